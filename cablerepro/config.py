@@ -1,0 +1,103 @@
+"""One configuration object per scale (REPRODUCTION.md section 7).
+
+`quick` runs the whole pipeline in minutes and proves the code runs; `full` has the
+paper's sizes and is what the book reports.  Every artifact stores the configuration
+that made it (`Scale.to_dict()`), and caches are keyed by `Scale.key(...)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Scale:
+    name: str
+    # --- data collection (section 2) ---
+    n_chains: int  # independent collection runs, each from its own reset
+    frames_per_chain: int  # frames per run; pairs = n_chains * (frames_per_chain - 1)
+    n_val_pairs: int  # validation pairs, taken from the end of the dataset
+    sim_noise: str = "default"  # uncertainty level of the simulator: zero | default | high
+    # --- training (section 3) ---
+    epochs: int = 40
+    batch_size: int = 128
+    lr: float = 1e-3
+    patience: int = 6  # epochs without validation improvement before stopping
+    # --- planning (section 4) ---
+    n_trials: int = 1000  # TPE trials for BBO and Ours
+    m_samples: int = 200  # samples of eps in g1 (eq. 3)
+    sigma2_robot: tuple[float, float] = (0.03, 0.05)  # sigma^2 band for the robot experiment
+    sigma2_pareto: tuple[float, float] = (0.0, 0.5)  # sigma^2 range for Fig. 6
+    bbo_range: tuple[int, int] = (-80, 80)  # integer joint range searched by TPE (deg)
+    grad_steps: int = 300  # Adam steps for the gradient methods
+    grad_lr: float = 0.02  # Adam step size on normalised joints
+    # --- robot experiment (section 5) ---
+    n_episodes: int = 150
+    episode_steps: int = 6  # random steps before planning
+    target_step: int = 3  # the image after this step is I_target
+    # --- figures ---
+    fig5_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 5
+    fig5_starts: int = 3  # different (I_t, J_t) with the same target
+    fig5_trials: int = 1000  # TPE trials per BBO run in Fig. 5
+    seed: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return self.n_chains * self.frames_per_chain
+
+    @property
+    def n_pairs(self) -> int:
+        return self.n_chains * (self.frames_per_chain - 1)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> Scale:
+        return dataclasses.replace(self, **changes)
+
+    def key(self, *fields: str) -> str:
+        """Short hash of the named fields (all when none are named), for cache keys."""
+        d = self.to_dict()
+        if fields:
+            d = {k: d[k] for k in fields}
+        blob = json.dumps(d, sort_keys=True, default=str).encode()
+        return hashlib.sha256(blob).hexdigest()[:12]
+
+
+QUICK = Scale(
+    name="quick",
+    n_chains=2,
+    frames_per_chain=201,
+    n_val_pairs=60,
+    epochs=6,
+    patience=3,
+    n_trials=60,
+    m_samples=200,
+    grad_steps=60,
+    n_episodes=4,
+    fig5_runs=6,
+    fig5_starts=2,
+    fig5_trials=40,
+)
+
+# The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).
+FULL = Scale(
+    name="full",
+    n_chains=2,
+    frames_per_chain=6001,
+    n_val_pairs=2000,
+)
+
+SCALES = {"quick": QUICK, "full": FULL}
+
+
+def get_scale(name: str) -> Scale:
+    """The configuration for `name` ('quick' or 'full'); a clear error otherwise."""
+    try:
+        return SCALES[name]
+    except KeyError:
+        raise ValueError(f"unknown scale {name!r}; choose one of {sorted(SCALES)}") from None
