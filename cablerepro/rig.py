@@ -54,8 +54,9 @@ class SnapshotRig(Rig):
     several methods can be executed from the identical state (REPRODUCTION.md section 5)."""
 
     @abc.abstractmethod
-    def snapshot(self):
-        """An opaque, immutable copy of the whole state."""
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """A copy of the whole state (bodies, random stream, step counters) as a dict of
+        numpy arrays, so it can be stored in an .npz file and restored in another process."""
 
     @abc.abstractmethod
     def restore(self, snap) -> None:
