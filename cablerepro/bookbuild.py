@@ -1,0 +1,149 @@
+"""Execute the book's notebooks with papermill, check them, and build the site.
+
+`python -m cablerepro.bookbuild --scale full` stages the pages listed in `_toc.yml` into
+`_build/<scale>/`, executes every notebook there with papermill (kernel `python3`, the
+`scale` parameter, an execution timeout), checks that each one ran cleanly, and builds the
+HTML with Jupyter Book, warnings as errors, into `_build/html`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from .paths import ROOT
+
+
+class NotebookCheckError(RuntimeError):
+    """An executed notebook with an error, without outputs, or without papermill metadata."""
+
+
+def toc_files(root: Path = ROOT) -> list[str]:
+    """Every file the table of contents lists, in order (paths without suffix)."""
+    toc = yaml.safe_load((root / "_toc.yml").read_text())
+    files = [toc["root"]]
+
+    def walk(entries):
+        for entry in entries or []:
+            if "file" in entry:
+                files.append(entry["file"])
+            walk(entry.get("sections"))
+            for part in entry.get("parts", []) or []:
+                walk(part.get("chapters"))
+
+    walk(toc.get("chapters"))
+    for part in toc.get("parts", []) or []:
+        walk(part.get("chapters"))
+    return files
+
+
+def toc_notebooks(root: Path = ROOT) -> list[Path]:
+    """The notebooks the table of contents lists (relative paths with suffix)."""
+    return [Path(f + ".ipynb") for f in toc_files(root) if (root / (f + ".ipynb")).exists()]
+
+
+def check_executed(path: Path) -> None:
+    """Raise `NotebookCheckError` unless `path` was executed by papermill, has outputs and
+    holds no error output."""
+    nb = json.loads(Path(path).read_text())
+    meta = nb.get("metadata", {}).get("papermill")
+    if not meta:
+        raise NotebookCheckError(f"{path}: no papermill metadata (not executed by papermill)")
+    if meta.get("exception"):
+        raise NotebookCheckError(f"{path}: papermill recorded an exception")
+    code = [c for c in nb.get("cells", []) if c.get("cell_type") == "code"]
+    if not any(c.get("outputs") for c in code):
+        raise NotebookCheckError(f"{path}: no code cell has any output")
+    for i, cell in enumerate(code):
+        for out in cell.get("outputs", []):
+            if out.get("output_type") == "error":
+                raise NotebookCheckError(f"{path}: code cell {i} has an error: {out.get('ename')}")
+
+
+def stage(scale: str, root: Path = ROOT) -> Path:
+    """Copy the configuration and the pages into `_build/<scale>/src`."""
+    dest = root / "_build" / scale / "src"
+    if dest.exists():
+        shutil.rmtree(dest)
+    dest.mkdir(parents=True)
+    for name in ("_config.yml", "_toc.yml"):
+        shutil.copy2(root / name, dest / name)
+    shutil.copytree(root / "book", dest / "book",
+                    ignore=shutil.ignore_patterns(".ipynb_checkpoints", "*.ipynb"))
+    return dest
+
+
+def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None = None) -> list[Path]:
+    """Execute every notebook of the table of contents with papermill into the staged tree."""
+    import papermill as pm
+
+    dest = stage(scale, root)
+    done = []
+    for rel in toc_notebooks(root):
+        out = dest / rel
+        if only and rel.stem not in only:
+            shutil.copy2(root / rel, out)
+            continue
+        t0 = time.perf_counter()
+        print(f"[book] executing {rel} (scale={scale})", flush=True)
+        pm.execute_notebook(
+            str(root / rel), str(out), parameters={"scale": scale}, kernel_name="python3",
+            execution_timeout=timeout, cwd=str(root / rel.parent), progress_bar=False,
+        )
+        check_executed(out)
+        print(f"[book] {rel}: ok in {time.perf_counter() - t0:.0f} s", flush=True)
+        done.append(out)
+    return done
+
+
+def build_html(src: Path, root: Path = ROOT) -> Path:
+    """Jupyter Book 1.x, warnings as errors, into `_build/html`."""
+    with tempfile.TemporaryDirectory(dir=root / "_build") as tmp:
+        cmd = [sys.executable, "-m", "jupyter_book", "build", str(src), "-W", "-n",
+               "--keep-going", "--path-output", tmp]
+        subprocess.run(cmd, check=True)
+        html = root / "_build" / "html"
+        if html.exists():
+            shutil.rmtree(html)
+        shutil.move(str(Path(tmp) / "_build" / "html"), html)
+    return html
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m cablerepro.bookbuild", description=__doc__)
+    p.add_argument("--scale", default="full", choices=["quick", "full"])
+    p.add_argument("--timeout", type=int, default=1800, help="papermill execution timeout per cell (s)")
+    p.add_argument("--no-html", action="store_true", help="execute and check only")
+    p.add_argument("--fresh-cache", action="store_true",
+                   help="compute everything into an empty cache folder (CI's quick run)")
+    p.add_argument("--only", nargs="*", help="execute only these notebooks (by name)")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    if args.fresh_cache:
+        cache = ROOT / "_build" / args.scale / "cache"
+        if cache.exists():
+            shutil.rmtree(cache)
+        os.environ["CABLEREPRO_CACHE"] = str(cache)
+    try:
+        execute(args.scale, args.timeout, only=args.only)
+    except NotebookCheckError as e:
+        print(f"[book] {e}", file=sys.stderr)
+        return 1
+    if not args.no_html:
+        html = build_html(ROOT / "_build" / args.scale / "src")
+        print(f"[book] site in {html.relative_to(ROOT)}")
+    print(f"[book] done in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
