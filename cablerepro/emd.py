@@ -1,0 +1,120 @@
+"""Earth Mover's Distance between cable images (paper section V-D; REPRODUCTION.md section 5).
+
+Exact optimal transport with POT (`ot.emd2`) between the cable pixels of two images.  Each
+image is a distribution: mass = pixel intensity, normalised to 1 on each side (a binary image
+is uniform over its cable pixels).  The ground cost is POT's default `ot.dist`, the
+squared Euclidean distance between pixel centres, so the EMD is W2^2; `metric="euclidean"`
+gives W1 instead.
+
+Units.  The paper reports EMD in pixels of its camera image.  With `units="camera"` (the
+default) the cost is expressed in pixels of the 640-px-wide camera view of the workspace
+(1.227 mm/px): an image of width W is on a grid of 640 / W camera px per cell (10 for the
+64 x 42 model grid), so W2^2 computed on the grid is multiplied by (640 / W)^2 and W1 by
+640 / W.  Then 125 and 175 mean an RMS cable shift of about 11-13 camera px (14-16 mm).
+`units="grid"` returns the value in cells of the image's own grid.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import ot
+
+from .imaging import CAMERA_W
+
+Metric = Literal["sqeuclidean", "euclidean"]
+Units = Literal["camera", "grid"]
+METRICS = ("sqeuclidean", "euclidean")
+UNITS = ("camera", "grid")
+
+
+class EMDInputError(ValueError):
+    """An image that has no EMD: wrong shape, not finite, negative, or without cable."""
+
+
+def check_image(img, name: str = "image") -> np.ndarray:
+    """A 2-D, finite, non-negative image with some mass, as float64."""
+    a = np.asarray(img)
+    if a.ndim == 3 and a.shape[0] == 1:  # a (1, H, W) model output
+        a = a[0]
+    if a.ndim != 2:
+        raise EMDInputError(f"{name} must be a 2-D image (H, W), got shape {a.shape}")
+    if a.dtype.kind not in "biuf":
+        raise EMDInputError(f"{name} must be numeric, got dtype {a.dtype}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        raise EMDInputError(f"{name} contains NaN or infinite values")
+    if np.any(a < 0):
+        raise EMDInputError(f"{name} has negative values (min {a.min():g}); mass must be >= 0")
+    if a.sum() <= 0:
+        raise EMDInputError(f"{name} is empty (no cable pixels): the EMD is undefined")
+    return a
+
+
+def signature(img, name: str = "image") -> tuple[np.ndarray, np.ndarray]:
+    """The cable pixels of `img` as (points (n, 2) in (x, y) cell units, weights summing to 1)."""
+    a = check_image(img, name)
+    ys, xs = np.nonzero(a > 0)
+    w = a[ys, xs]
+    return np.stack([xs, ys], axis=1).astype(np.float64), w / w.sum()
+
+
+def scale_factor(width: int, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
+    """Factor from grid cells of an image `width` cells wide to the requested units."""
+    _check_options(metric, units)
+    if units == "grid":
+        return 1.0
+    px_per_cell = CAMERA_W / width
+    return px_per_cell**2 if metric == "sqeuclidean" else px_per_cell
+
+
+def _check_options(metric: str, units: str) -> None:
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; choose one of {METRICS}")
+    if units not in UNITS:
+        raise ValueError(f"unknown units {units!r}; choose one of {UNITS}")
+
+
+def emd_points(xa: np.ndarray, wa: np.ndarray, xb: np.ndarray, wb: np.ndarray,
+               metric: Metric = "sqeuclidean") -> float:
+    """Exact EMD between two weighted point sets (weights each summing to 1), no rescaling."""
+    if metric not in METRICS:
+        raise ValueError(f"unknown metric {metric!r}; choose one of {METRICS}")
+    cost = ot.dist(xa, xb, metric=metric)
+    return float(ot.emd2(wa, wb, cost, numItermax=1_000_000))
+
+
+def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
+    """EMD between two cable images of the same shape (section V-D).
+
+    `metric`: "sqeuclidean" (W2^2, the default of `ot.dist`) or "euclidean" (W1).
+    `units`: "camera" (px of the 640-px-wide camera view; see the module docstring) or
+    "grid" (cells of the images' own grid).
+    """
+    _check_options(metric, units)
+    a = check_image(a, "first image")
+    b = check_image(b, "second image")
+    if a.shape != b.shape:
+        raise EMDInputError(f"images must have the same shape, got {a.shape} and {b.shape}")
+    xa, wa = signature(a)
+    xb, wb = signature(b)
+    return emd_points(xa, wa, xb, wb, metric) * scale_factor(a.shape[1], metric, units)
+
+
+def emd_across_grids(a, b, metric: Metric = "sqeuclidean") -> float:
+    """EMD in camera px between two images of possibly different grids over the same
+    workspace (each pixel centre mapped to camera coordinates).  Used to bound the
+    discretisation error of computing on a coarse grid."""
+    out = []
+    for img, name in ((a, "first image"), (b, "second image")):
+        arr = check_image(img, name)
+        x, w = signature(arr, name)
+        s = CAMERA_W / arr.shape[1]
+        out.append(((x + 0.5) * s, w))
+    return emd_points(out[0][0], out[0][1], out[1][0], out[1][1], metric)
+
+
+def emd_many(pairs, metric: Metric = "sqeuclidean", units: Units = "camera") -> np.ndarray:
+    """EMD of each (a, b) pair, as an array."""
+    return np.array([emd(a, b, metric, units) for a, b in pairs], dtype=np.float64)
