@@ -1,0 +1,848 @@
+"""Data collection and loading (paper section IV-B; REPRODUCTION.md section 2).
+
+The paper records 12,001 frames at "1 Hz": after every fast move to a random target (each
+joint uniform in [-90, 90] deg, re-drawn until the end-effector is inside the workspace) the
+robot and the cable come to rest, and the binarised, dilated image and the measured joints
+are stored.  Consecutive frames give the pairs (I_t, J_t, J_t+1, I_t+1) the forward model
+learns from.
+
+Here the frames come in `Scale.n_chains` independent chains of `Scale.frames_per_chain`
+frames, each from its own seeded `reset`; simulated chains run in parallel processes.
+
+Storage (a directory, standard formats only)::
+
+    manifest.json                 configuration, seed, rig, simulator config, package
+                                  versions, times, and every shard's SHA-256 and frame count
+    chain000-shard0000.npz        frames 0..49 of chain 0 (`SHARD_FRAMES` per shard)
+    chain000-shard0001.npz        ...
+
+Each shard holds `images` (n, 42, 64) uint8 0/1, `joints` (n, 3) measured deg, `targets`
+(n, 3) the commanded target that led to the frame (NaN where no move did: a chain's first
+frame), `link` (n,) whether the frame follows the previous one by a move, `frame` (n,) the
+index within the chain, the first `RGB_FRAMES` camera frames of the chain (for Fig. 1) and,
+for rigs that support it, the rig's snapshot after the shard's last frame (`snap__*`).
+
+Every file is written atomically (temporary file, fsync, `os.replace`) and the manifest is
+updated after each shard, so an interrupted run (Ctrl-C, `kill -9`, power cut) keeps every
+complete shard.  Running the same collection again continues from there: a simulated chain
+restores the stored snapshot, and since every random draw depends only on (seed, chain,
+frame) and on that snapshot, the finished dataset is bit-identical to an uninterrupted one.
+(To make this hold by construction, an uninterrupted chain also restores its own snapshot
+after every shard.)  The real rig has no snapshot; it resumes from its current physical state
+with a fresh observation, and no pair spans the gap.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import importlib
+import io
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import queue
+import signal
+import sys
+import traceback
+import zipfile
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__, paths
+from .config import Scale, get_scale
+from .imaging import GRID_SHAPE
+from .kinematics import N_JOINTS, normalise, random_target
+from .rig import Observation, Rig, SnapshotRig
+
+FORMAT = "cablerepro-dataset"
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+LOCK = ".lock"
+SHARD_FRAMES = 50  # frames per shard: what an interruption can cost at most
+RGB_FRAMES = 3  # camera frames kept at the start of every chain (Fig. 1)
+SNAP_PREFIX = "snap__"
+# The Scale fields that decide what is collected (the others, e.g. training, do not).
+COLLECTION_FIELDS = ("n_chains", "frames_per_chain", "sim_noise")
+# Manifest fields that must agree before a collection may continue in a directory.
+IDENTITY_FIELDS = ("format", "format_version", "collection", "seed", "rig", "rig_options",
+                   "sim_config", "shard_frames", "rgb_frames", "image_shape", "versions")
+_TAG_RESET, _TAG_TARGET = 1, 2  # keep the reset and target streams apart
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member times: shard bytes depend on content only
+_SHARD_KEYS = ("images", "joints", "targets", "link", "frame", "chain", "identity",
+               "rgb", "rgb_frame")
+
+
+class DatasetError(ValueError):
+    """A dataset that cannot be used as it is: missing, incomplete, corrupt or mismatched."""
+
+
+class DatasetMismatchError(DatasetError):
+    """A directory holds a collection of another configuration, seed or rig."""
+
+
+# --- seeds ----------------------------------------------------------------------------------
+
+
+def reset_seed(seed: int, chain: int) -> int:
+    """The seed of chain `chain`'s `rig.reset`, derived from (seed, chain) only."""
+    return int(np.random.SeedSequence([_TAG_RESET, seed, chain]).generate_state(1, np.uint32)[0])
+
+
+def target_rng(seed: int, chain: int, frame: int) -> np.random.Generator:
+    """The random stream of the target commanded after frame `frame` of `chain` (section IV-B),
+    derived from (seed, chain, frame) only, so an interruption never changes a draw."""
+    return np.random.default_rng([_TAG_TARGET, seed, chain, frame])
+
+
+# --- configuration --------------------------------------------------------------------------
+
+
+def _jsonable(obj: Any) -> Any:
+    """A JSON-safe copy (dataclasses and objects with `to_dict` become dicts)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        obj = dataclasses.asdict(obj)
+    elif hasattr(obj, "to_dict"):
+        obj = obj.to_dict()
+    return json.loads(json.dumps(obj, sort_keys=True, default=str))
+
+
+def _hash(obj: Any, n: int = 16) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:n]
+
+
+def collection_config(scale: Scale) -> dict:
+    """The Scale fields that decide what is collected."""
+    return {f: getattr(scale, f) for f in COLLECTION_FIELDS}
+
+
+def default_path(scale: Scale, seed: int, rig: str = "sim") -> Path:
+    """data/cache/dataset-<scale>-<key>/, keyed by the collection fields, the seed and the rig
+    (`paths.cache_dir()`; `CABLEREPRO_CACHE` overrides the cache folder)."""
+    key = _hash({"collection": collection_config(scale), "seed": int(seed), "rig": rig,
+                 "format_version": FORMAT_VERSION}, 12)
+    suffix = "" if rig == "sim" else "-" + "".join(ch if ch.isalnum() else "_" for ch in rig)
+    return paths.cache_dir() / f"dataset-{scale.name}{suffix}-{key}"
+
+
+def package_versions() -> dict[str, str | None]:
+    """Versions of everything the collected bytes depend on."""
+    import cv2
+
+    try:
+        import pymunk
+
+        pymunk_version: str | None = pymunk.version
+    except ImportError:  # pragma: no cover - pymunk is a dependency
+        pymunk_version = None
+    return {"python": platform.python_version(), "numpy": np.__version__,
+            "pymunk": pymunk_version, "opencv": cv2.__version__,
+            "zlib": zlib.ZLIB_RUNTIME_VERSION, "cablerepro": __version__}
+
+
+def _sim_config_record(rig: str, noise: str) -> dict | None:
+    if rig != "sim":
+        return None
+    from .sim import sim_config
+
+    return _jsonable(sim_config(noise))
+
+
+def _identity(scale: Scale, seed: int, rig: str, rig_options: dict, shard_frames: int,
+              rgb_frames: int) -> dict:
+    return {"format": FORMAT, "format_version": FORMAT_VERSION,
+            "collection": _jsonable(collection_config(scale)), "seed": int(seed), "rig": rig,
+            "rig_options": _jsonable(rig_options),
+            "sim_config": _sim_config_record(rig, scale.sim_noise),
+            "shard_frames": int(shard_frames), "rgb_frames": int(rgb_frames),
+            "image_shape": list(GRID_SHAPE), "versions": package_versions()}
+
+
+def _make_rig(rig: str, options: dict, sim_noise: str) -> Rig:
+    """'sim' (cablerepro.sim), 'real' (cablerepro.real.make_rig) or 'module:factory'."""
+    if rig == "sim":
+        from .sim import SimRig, sim_config
+
+        return SimRig(config=sim_config(sim_noise), **options)
+    if rig == "real":
+        from .real import make_rig
+
+        opts = dict(options)
+        calibration = opts.pop("calibration", None)
+        if calibration is None:
+            raise DatasetError("the real rig needs a calibration file (--calibration FILE)")
+        return make_rig(calibration, **opts)
+    if ":" in rig:
+        module, _, attr = rig.partition(":")
+        return getattr(importlib.import_module(module), attr)(**options)
+    raise DatasetError(f"unknown rig {rig!r}; choose 'sim' or 'real'")
+
+
+# --- files ----------------------------------------------------------------------------------
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write to a temporary file beside `path`, fsync, and `os.replace` it into place."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+    dfd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dfd)
+    finally:
+        os.close(dfd)
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An .npz archive (readable by `np.load`) whose bytes depend only on the arrays."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def shard_name(chain: int, index: int) -> str:
+    return f"chain{chain:03d}-shard{index:04d}.npz"
+
+
+def _read_shard(path: Path, sha256: str | None = None) -> dict[str, np.ndarray]:
+    """Every array of a shard, after checking its hash (when given) and its archive."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DatasetError(f"shard {path} is missing") from None
+    if sha256 is not None and hashlib.sha256(data).hexdigest() != sha256:
+        raise DatasetError(f"shard {path} is corrupt: its SHA-256 differs from the manifest's "
+                           f"(truncated or modified); delete it and run the collection again")
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as e:  # zipfile.BadZipFile, ValueError, EOFError, OSError, ...
+        raise DatasetError(f"shard {path} cannot be read ({type(e).__name__}: {e}); "
+                           f"delete it and run the collection again") from e
+
+
+def _check_shard(path: Path, z: dict[str, np.ndarray], identity: str, chain: int,
+                 first: int, n: int) -> None:
+    missing = [k for k in _SHARD_KEYS if k not in z]
+    if missing:
+        raise DatasetError(f"shard {path} lacks {missing}")
+    if str(z["identity"]) != identity:
+        raise DatasetError(f"shard {path} belongs to another collection (identity "
+                           f"{z['identity']}, the manifest's is {identity})")
+    problems = []
+    if int(z["chain"]) != chain:
+        problems.append(f"chain {int(z['chain'])}, expected {chain}")
+    if not np.array_equal(z["frame"], np.arange(first, first + n)):
+        problems.append(f"frames {z['frame'][:1]}.. ({len(z['frame'])}), expected {first}.. ({n})")
+    shapes = {"images": ((n, *GRID_SHAPE), np.uint8), "joints": ((n, N_JOINTS), np.float64),
+              "targets": ((n, N_JOINTS), np.float64), "link": ((n,), np.bool_)}
+    for k, (shape, dtype) in shapes.items():
+        if z[k].shape != shape or z[k].dtype != dtype:
+            problems.append(f"{k} is {z[k].dtype}{z[k].shape}, expected {np.dtype(dtype)}{shape}")
+    if not problems and z["images"].max(initial=0) > 1:
+        problems.append("images hold values other than 0 and 1")
+    if problems:
+        raise DatasetError(f"shard {path} does not match the manifest: " + "; ".join(problems))
+
+
+def _read_manifest(path: Path) -> dict:
+    manifest_path = path / MANIFEST
+    try:
+        manifest = json.loads(manifest_path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{manifest_path} is missing: {path} is not a dataset") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{manifest_path} is not valid JSON ({e})") from e
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise DatasetError(f"{manifest_path} is not a {FORMAT} manifest")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise DatasetError(f"{manifest_path} has format version {manifest.get('format_version')}; "
+                           f"this code reads version {FORMAT_VERSION}")
+    missing = [k for k in (*IDENTITY_FIELDS, "chains", "complete") if k not in manifest]
+    if missing:
+        raise DatasetError(f"{manifest_path} lacks {missing}")
+    return manifest
+
+
+def _write_manifest(path: Path, manifest: dict) -> None:
+    manifest["updated"] = _now()
+    _atomic_write(path / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode())
+
+
+def _identity_hash(manifest: dict) -> str:
+    return _hash({k: manifest[k] for k in IDENTITY_FIELDS})
+
+
+def _chain_frames(manifest: dict, chain: int) -> int:
+    return sum(s["n_frames"] for s in manifest["chains"][chain]["shards"])
+
+
+class _DirLock:
+    """An exclusive lock on a dataset directory, released when the process ends."""
+
+    def __init__(self, path: Path):
+        self.path = path / LOCK
+        self.fd: int | None = None
+
+    def __enter__(self) -> _DirLock:
+        import fcntl
+
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self.fd)
+            raise DatasetError(f"another collection is writing to {self.path.parent}") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+
+
+# --- collection -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _ChainTask:
+    out: str
+    chain: int
+    seed: int
+    reset_seed: int
+    frames: int
+    shard_frames: int
+    rgb_frames: int
+    rig: str
+    rig_options: dict
+    sim_noise: str
+    identity: str
+    done_shards: int  # complete shards on disk: the chain continues after them
+    last_sha256: str | None  # hash of the last complete shard
+
+
+class _ShardBuffer:
+    def __init__(self) -> None:
+        self.images: list[np.ndarray] = []
+        self.joints: list[np.ndarray] = []
+        self.targets: list[np.ndarray] = []
+        self.link: list[bool] = []
+        self.frames: list[int] = []
+        self.rgb: list[np.ndarray] = []
+        self.rgb_frame: list[int] = []
+
+    def add(self, frame: int, obs: Observation, target: np.ndarray | None, rgb: bool) -> None:
+        image = np.asarray(obs.image)
+        if image.shape != GRID_SHAPE:
+            raise DatasetError(f"the rig's image has shape {image.shape}, expected {GRID_SHAPE}")
+        u8 = image.astype(np.uint8)
+        if not np.array_equal(u8, image):
+            raise DatasetError("the rig's image holds values other than 0 and 1")
+        joints = np.asarray(obs.joints, np.float64)
+        if joints.shape != (N_JOINTS,):
+            raise DatasetError(f"the rig's joints have shape {joints.shape}, expected (3,)")
+        self.images.append(u8)
+        self.joints.append(joints)
+        self.targets.append(np.full(N_JOINTS, np.nan) if target is None
+                            else np.asarray(target, np.float64))
+        self.link.append(target is not None)
+        self.frames.append(frame)
+        if rgb:
+            self.rgb.append(np.asarray(obs.rgb, np.uint8))
+            self.rgb_frame.append(frame)
+
+    def arrays(self, task: _ChainTask) -> dict[str, np.ndarray]:
+        from .imaging import CAMERA_H, CAMERA_W
+
+        rgb = (np.stack(self.rgb) if self.rgb else np.zeros((0, CAMERA_H, CAMERA_W, 3), np.uint8))
+        return {"images": np.stack(self.images), "joints": np.stack(self.joints),
+                "targets": np.stack(self.targets), "link": np.array(self.link, np.bool_),
+                "frame": np.array(self.frames, np.int64), "chain": np.array(task.chain, np.int64),
+                "identity": np.array(task.identity), "rgb": rgb,
+                "rgb_frame": np.array(self.rgb_frame, np.int64)}
+
+
+def _snapshot_arrays(rig: SnapshotRig) -> dict[str, np.ndarray]:
+    snap = rig.snapshot()
+    out = {}
+    for k, v in snap.items():
+        a = np.array(v)
+        if a.dtype == object:
+            raise DatasetError(f"the rig's snapshot entry {k!r} is not a plain numpy array")
+        out[k] = a
+    return out
+
+
+Report = Callable[..., None]
+
+
+def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None:
+    """Collect the rest of one chain, writing a shard every `shard_frames` frames."""
+    own = rig is None
+    if rig is None:
+        rig = _make_rig(task.rig, task.rig_options, task.sim_noise)
+    try:
+        out, S = Path(task.out), task.shard_frames
+        k = task.done_shards * S  # the next frame to record
+        buf = _ShardBuffer()
+        if k == 0:
+            buf.add(0, rig.reset(task.reset_seed), None, task.rgb_frames > 0)
+            report("frame")
+            k = 1
+        else:
+            last = out / shard_name(task.chain, task.done_shards - 1)
+            z = _read_shard(last, task.last_sha256)
+            snap = {n[len(SNAP_PREFIX):]: v for n, v in z.items() if n.startswith(SNAP_PREFIX)}
+            if isinstance(rig, SnapshotRig):
+                if not snap:
+                    raise DatasetError(f"shard {last} holds no rig snapshot to resume from")
+                rig.reset(task.reset_seed)
+                rig.restore(snap)
+            else:  # the real rig: continue from where it physically is, no pair over the gap
+                buf.add(k, rig.observe(), None, k < task.rgb_frames)
+                report("frame")
+                k += 1
+        while True:
+            if buf.frames and (k % S == 0 or k == task.frames):
+                arrays = buf.arrays(task)
+                snap_arrays: dict[str, np.ndarray] = {}
+                if isinstance(rig, SnapshotRig):
+                    snap_arrays = _snapshot_arrays(rig)
+                    arrays.update({SNAP_PREFIX + n: v for n, v in snap_arrays.items()})
+                data = _npz_bytes(arrays)
+                index = buf.frames[0] // S
+                _atomic_write(out / shard_name(task.chain, index), data)
+                report("shard", {"file": shard_name(task.chain, index),
+                                 "first_frame": buf.frames[0], "n_frames": len(buf.frames),
+                                 "sha256": hashlib.sha256(data).hexdigest()})
+                if isinstance(rig, SnapshotRig):  # the path a resumed chain takes, always
+                    rig.restore({n: v.copy() for n, v in snap_arrays.items()})
+                buf = _ShardBuffer()
+            if k >= task.frames:
+                break
+            target = random_target(target_rng(task.seed, task.chain, k - 1))
+            buf.add(k, rig.move(target), target, k < task.rgb_frames)
+            report("frame")
+            k += 1
+    finally:
+        if own:
+            rig.close()
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Make a worker end when the collecting process does (also after `kill -9`)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG (Linux)
+    except Exception:  # pragma: no cover - other systems rely on the getppid check
+        pass
+    if os.getppid() != parent_pid:
+        os._exit(3)
+
+
+def _worker_main(task: _ChainTask, q: Any, parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops us
+    _die_with_parent(parent_pid)
+
+    def report(kind: str, *payload: Any) -> None:
+        if os.getppid() != parent_pid:
+            os._exit(3)
+        q.put((kind, task.chain, *payload))
+
+    try:
+        _run_chain(task, report)
+    except BaseException:
+        q.put(("error", task.chain, traceback.format_exc()))
+        q.close()
+        q.join_thread()
+        sys.exit(1)
+    q.put(("done", task.chain))
+    q.close()
+    q.join_thread()
+
+
+def _run_parallel(tasks: list[_ChainTask], workers: int, on_message: Report) -> None:
+    ctx = mp.get_context("spawn")  # no fork of a process holding OpenCV's thread pool
+    q = ctx.Queue()
+    pending = list(tasks)
+    running: dict[int, Any] = {}
+    try:
+        while pending or running:
+            while pending and len(running) < workers:
+                task = pending.pop(0)
+                p = ctx.Process(target=_worker_main, args=(task, q, os.getpid()), daemon=True,
+                                name=f"collect-chain{task.chain}")
+                p.start()
+                running[task.chain] = p
+            try:
+                msg = q.get(timeout=0.5)
+            except queue.Empty:
+                for chain, p in list(running.items()):
+                    if not p.is_alive():
+                        p.join()
+                        running.pop(chain)
+                        if p.exitcode != 0:
+                            raise DatasetError(f"the worker of chain {chain} died "
+                                               f"(exit code {p.exitcode})") from None
+                continue
+            kind, chain, *payload = msg
+            if kind == "error":
+                raise DatasetError(f"collecting chain {chain} failed:\n{payload[0]}")
+            if kind == "done":
+                running.pop(chain).join()
+            else:
+                on_message(kind, chain, *payload)
+    finally:
+        for p in running.values():
+            if p.is_alive():
+                p.terminate()
+        for p in running.values():
+            p.join(timeout=5)
+
+
+def _new_manifest(identity: dict, scale: Scale) -> dict:
+    m = dict(identity)
+    m.update({"scale": _jsonable(scale.to_dict()), "n_frames": scale.n_frames,
+              "complete": False, "created": _now(), "updated": None, "completed": None,
+              "chains": [{"chain": c, "reset_seed": reset_seed(identity["seed"], c),
+                          "n_frames": scale.frames_per_chain, "shards": []}
+                         for c in range(scale.n_chains)]})
+    return m
+
+
+def _mismatch(path: Path, manifest: dict, identity: dict) -> None:
+    diffs = [f"{k}: the directory has {json.dumps(manifest.get(k))}, "
+             f"asked for {json.dumps(identity[k])}"
+             for k in IDENTITY_FIELDS if manifest.get(k) != identity[k]]
+    if diffs:
+        raise DatasetMismatchError(
+            f"{path} holds another collection; never mixing them.  Differences:\n  "
+            + "\n  ".join(diffs) + "\nchoose another --out (or delete that directory)")
+
+
+def _verify_and_adopt(path: Path, manifest: dict) -> bool:
+    """Check every listed shard (hash and contents) and take in complete shards written after
+    the manifest's last update (an interruption between the two writes).  True if it adopted."""
+    ident = _identity_hash(manifest)
+    S = manifest["shard_frames"]
+    adopted = False
+    for entry in manifest["chains"]:
+        c, total = entry["chain"], entry["n_frames"]
+        for i, s in enumerate(entry["shards"]):
+            n = min(S, total - i * S)
+            if s["file"] != shard_name(c, i) or s["first_frame"] != i * S or s["n_frames"] != n:
+                raise DatasetError(f"{path / MANIFEST} lists shard {s['file']} out of order")
+            _check_shard(path / s["file"], _read_shard(path / s["file"], s["sha256"]),
+                         ident, c, i * S, n)
+        i = len(entry["shards"])
+        while i * S < total and (path / shard_name(c, i)).exists():
+            f = path / shard_name(c, i)
+            data = f.read_bytes()
+            n = min(S, total - i * S)
+            _check_shard(f, _read_shard(f), ident, c, i * S, n)
+            entry["shards"].append({"file": f.name, "first_frame": i * S, "n_frames": n,
+                                    "sha256": hashlib.sha256(data).hexdigest()})
+            adopted = True
+            i += 1
+    return adopted
+
+
+def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "sim",
+            workers: int | None = None, progress: bool = True,
+            rig_options: dict | None = None, *, shard_frames: int | None = None,
+            rgb_frames: int | None = None) -> Path:
+    """Collect (or continue collecting) the dataset of section IV-B into `out`.
+
+    `scale.n_chains` chains of `scale.frames_per_chain` frames; chain c starts from
+    `rig.reset(reset_seed(seed, c))` and the target after frame k is
+    `random_target(target_rng(seed, c, k))`.  Simulated chains run in up to `workers`
+    processes (default: all cores); the real rig runs its chains one after another in this
+    process.  `rig` is 'sim', 'real' (`rig_options` holds 'calibration' and the options of
+    `cablerepro.real.make_rig`) or 'module:factory' for another `Rig`.  `shard_frames`
+    (default `SHARD_FRAMES`) and `rgb_frames` (default `RGB_FRAMES`) default to the existing
+    directory's when continuing.  Returns the path.
+    """
+    if not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seed = int(seed)
+    if scale.n_chains < 1 or scale.frames_per_chain < 1:
+        raise ValueError("a collection needs n_chains >= 1 and frames_per_chain >= 1")
+    if (shard_frames is not None and shard_frames < 1) or (rgb_frames is not None
+                                                             and rgb_frames < 0):
+        raise ValueError("shard_frames must be >= 1 and rgb_frames >= 0")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    rig_options = dict(rig_options or {})
+    path = Path(out) if out is not None else default_path(scale, seed, rig)
+    if path.exists() and not path.is_dir():
+        raise DatasetError(f"{path} exists and is not a directory")
+    if shard_frames is None or rgb_frames is None:  # keep the directory's storage layout
+        try:
+            previous = json.loads((path / MANIFEST).read_text())
+        except (OSError, ValueError):
+            previous = {}
+        if not isinstance(previous, dict):
+            previous = {}
+        if shard_frames is None:
+            shard_frames = int(previous.get("shard_frames", SHARD_FRAMES))
+        if rgb_frames is None:
+            rgb_frames = int(previous.get("rgb_frames", RGB_FRAMES))
+    identity = _identity(scale, seed, rig, rig_options, shard_frames, rgb_frames)
+    path.mkdir(parents=True, exist_ok=True)
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr)
+
+    with _DirLock(path):
+        for tmp in path.glob(".*.tmp-*"):  # left by an interrupted write
+            tmp.unlink()
+        if (path / MANIFEST).exists():
+            manifest = _read_manifest(path)
+            _mismatch(path, manifest, identity)
+            if _verify_and_adopt(path, manifest):
+                _write_manifest(path, manifest)
+        else:
+            foreign = [p.name for p in path.iterdir() if not p.name.startswith(".")]
+            if foreign:
+                raise DatasetError(f"{path} is not empty ({', '.join(sorted(foreign)[:5])}) "
+                                   f"and has no {MANIFEST}; choose an empty or new directory")
+            manifest = _new_manifest(identity, scale)
+            _write_manifest(path, manifest)
+        done = sum(_chain_frames(manifest, c) for c in range(scale.n_chains))
+        if manifest["complete"] and done == scale.n_frames:
+            say(f"{path}: complete ({done} frames), nothing to do")
+            return path
+        if done:
+            say(f"{path}: continuing after {done} of {scale.n_frames} frames")
+        ident = _identity_hash(manifest)
+        tasks = []
+        for entry in manifest["chains"]:
+            c, shards = entry["chain"], entry["shards"]
+            if _chain_frames(manifest, c) < scale.frames_per_chain:
+                tasks.append(_ChainTask(
+                    out=str(path), chain=c, seed=seed, reset_seed=entry["reset_seed"],
+                    frames=scale.frames_per_chain, shard_frames=shard_frames,
+                    rgb_frames=rgb_frames, rig=rig, rig_options=rig_options,
+                    sim_noise=scale.sim_noise, identity=ident, done_shards=len(shards),
+                    last_sha256=shards[-1]["sha256"] if shards else None))
+        from tqdm import tqdm
+
+        bar = tqdm(total=scale.n_frames, initial=done, unit="frame", disable=not progress,
+                   desc=f"collect {scale.name}", dynamic_ncols=True)
+
+        def on_message(kind: str, chain: int, *payload: Any) -> None:
+            if kind == "frame":
+                bar.update(1)
+            elif kind == "shard":
+                record = payload[0]
+                shards = manifest["chains"][chain]["shards"]
+                expected = shard_name(chain, len(shards))
+                if record["file"] != expected:
+                    raise DatasetError(f"chain {chain} wrote {record['file']}, expected {expected}")
+                shards.append(record)
+                _write_manifest(path, manifest)
+
+        try:
+            n_workers = min(workers or os.cpu_count() or 1, len(tasks))
+            if rig == "real" or n_workers <= 1:
+                shared = _make_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
+                try:
+                    for task in tasks:
+                        _run_chain(task, lambda kind, *p, c=task.chain: on_message(kind, c, *p),
+                                   shared)
+                finally:
+                    if shared is not None:
+                        shared.close()
+            else:
+                _run_parallel(tasks, n_workers, on_message)
+        finally:
+            bar.close()
+        if _verify_and_adopt(path, manifest):  # a worker's last record may not have arrived
+            _write_manifest(path, manifest)
+        short = [c for c in range(scale.n_chains)
+                 if _chain_frames(manifest, c) != scale.frames_per_chain]
+        if short:
+            raise DatasetError(f"{path}: chain(s) {short} are incomplete after collection")
+        manifest["complete"] = True
+        manifest["completed"] = _now()
+        _write_manifest(path, manifest)
+    say(f"{path}: complete ({scale.n_frames} frames)")
+    return path
+
+
+# --- loading --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Pairs:
+    """Training or validation pairs (I_t, J_t, J_t+1, I_t+1) of section IV-B, as float32.
+
+    Joints are normalised to [0, 1] by `kinematics.normalise`; `joints_next` are the joints
+    measured at t+1 (the paper's J_t+1) and `target_next` the target commanded to get there.
+    `index` holds the (t, t+1) frame indices into the dataset."""
+
+    image_t: np.ndarray  # (n, 42, 64) float32 in {0, 1}
+    joints_t: np.ndarray  # (n, 3) float32, normalised
+    joints_next: np.ndarray  # (n, 3) float32, normalised
+    image_next: np.ndarray  # (n, 42, 64) float32 in {0, 1}
+    target_next: np.ndarray  # (n, 3) float32, normalised
+    index: np.ndarray  # (n, 2) int64
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
+@dataclass
+class Dataset:
+    """A loaded, validated collection: N frames in chain order (section IV-B)."""
+
+    path: Path
+    images: np.ndarray  # (N, 42, 64) uint8 0/1
+    joints: np.ndarray  # (N, 3) float64, measured, deg
+    targets: np.ndarray  # (N, 3) float64, commanded, deg; NaN where no move led to the frame
+    chain: np.ndarray  # (N,) int64
+    frame: np.ndarray  # (N,) int64, index within the chain
+    link: np.ndarray  # (N,) bool, frame follows the previous one by a move
+    meta: dict  # the manifest
+    rgb: dict[int, np.ndarray] = field(default_factory=dict)  # frame index -> camera frame
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def pairs(self) -> np.ndarray:
+        """(n, 2) frame indices (t, t+1) of consecutive frames of one chain, linked by a move."""
+        t = np.flatnonzero((self.chain[1:] == self.chain[:-1]) & self.link[1:])
+        return np.stack([t, t + 1], axis=1).astype(np.int64)
+
+    def take(self, index: np.ndarray) -> Pairs:
+        """The pairs with the given (t, t+1) indices, as float32 arrays."""
+        index = np.asarray(index, np.int64).reshape(-1, 2)
+        t, u = index[:, 0], index[:, 1]
+        return Pairs(image_t=self.images[t].astype(np.float32),
+                     joints_t=normalise(self.joints[t]).astype(np.float32),
+                     joints_next=normalise(self.joints[u]).astype(np.float32),
+                     image_next=self.images[u].astype(np.float32),
+                     target_next=normalise(self.targets[u]).astype(np.float32),
+                     index=index)
+
+    def split(self, n_val: int, drop_boundary: bool = True) -> tuple[Pairs, Pairs]:
+        """Train and validation pairs: validation = the last `n_val` pairs.  With
+        `drop_boundary` the train pair ending in validation's first frame is left out, so
+        no frame is shared across the split (REPRODUCTION.md section 2)."""
+        pairs = self.pairs()
+        if not 0 < n_val < len(pairs):
+            raise ValueError(f"n_val must be in (0, {len(pairs)}), got {n_val}")
+        train, val = pairs[:-n_val], pairs[-n_val:]
+        if drop_boundary:
+            train = train[~np.isin(train[:, 1], val[:, 0])]
+        return self.take(train), self.take(val)
+
+
+def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
+    """Load a complete dataset, checking its manifest, every shard's SHA-256 and contents, and
+    (when `scale` is given) that it was collected with `scale`'s collection fields."""
+    path = Path(path)
+    if not path.is_dir():
+        raise DatasetError(f"no dataset at {path}")
+    manifest = _read_manifest(path)
+    if scale is not None and manifest["collection"] != _jsonable(collection_config(scale)):
+        raise DatasetMismatchError(
+            f"{path} was collected with {manifest['collection']}, but scale {scale.name!r} "
+            f"asks for {collection_config(scale)}")
+    total = manifest["n_frames"]
+    S = manifest["shard_frames"]
+    done = sum(s["n_frames"] for e in manifest["chains"] for s in e["shards"])
+    if not manifest["complete"]:
+        raise DatasetError(f"{path} is incomplete ({done} of {total} frames); run the same "
+                           f"collection again to finish it")
+    ident = _identity_hash(manifest)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("images", "joints", "targets",
+                                                          "link", "frame", "chain")}
+    rgb: dict[int, np.ndarray] = {}
+    offset = 0
+    for entry in manifest["chains"]:
+        c, n_chain = entry["chain"], entry["n_frames"]
+        n_shards = math.ceil(n_chain / S)
+        if len(entry["shards"]) != n_shards:
+            raise DatasetError(f"{path / MANIFEST} lists {len(entry['shards'])} shards for "
+                               f"chain {c}, expected {n_shards}")
+        for i, s in enumerate(entry["shards"]):
+            f = path / shard_name(c, i)
+            if s["file"] != f.name:
+                raise DatasetError(f"{path / MANIFEST} lists {s['file']} where {f.name} belongs")
+            n = min(S, n_chain - i * S)
+            if s["n_frames"] != n or s["first_frame"] != i * S:
+                raise DatasetError(f"{path / MANIFEST}: shard {f.name} has the wrong frame count")
+            z = _read_shard(f, s["sha256"])
+            _check_shard(f, z, ident, c, i * S, n)
+            for k in ("images", "joints", "targets", "link", "frame"):
+                parts[k].append(z[k])
+            parts["chain"].append(np.full(n, c, np.int64))
+            for fr, img in zip(z["rgb_frame"], z["rgb"], strict=True):
+                rgb[offset + int(fr)] = img
+        offset += n_chain
+    arrays = {k: np.concatenate(v) for k, v in parts.items()}
+    if len(arrays["images"]) != total:
+        raise DatasetError(f"{path} holds {len(arrays['images'])} frames, "
+                           f"the manifest says {total}")
+    return Dataset(path=path, meta=manifest, rgb=rgb, **arrays)
+
+
+# --- command line ---------------------------------------------------------------------------
+
+
+def _cli_collect(args: Any) -> int:
+    try:
+        scale = get_scale(args.scale)
+        options: dict = {}
+        if args.rig == "real":
+            if not args.calibration:
+                raise DatasetError("--rig real needs --calibration FILE")
+            options["calibration"] = str(Path(args.calibration).resolve())
+        elif args.calibration:
+            raise DatasetError("--calibration is only for --rig real")
+        out = collect(scale, args.seed, args.out, rig=args.rig, workers=args.workers,
+                      progress=not args.quiet, rig_options=options)
+    except (DatasetError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
+def add_cli(sub: Any) -> None:
+    """Register `cablerepro collect`."""
+    p = sub.add_parser("collect", help="collect the dataset of section IV-B (resumable)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--scale", required=True, choices=["quick", "full"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None,
+                   help="dataset directory (default: data/cache/dataset-<scale>-<key>/)")
+    p.add_argument("--rig", choices=["sim", "real"], default="sim")
+    p.add_argument("--calibration", default=None, help="calibration file of the real rig")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes for simulated chains (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cli_collect)
