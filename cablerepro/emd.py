@@ -12,6 +12,14 @@ default) the cost is expressed in pixels of the 640-px-wide camera view of the w
 64 x 42 model grid), so W2^2 computed on the grid is multiplied by (640 / W)^2 and W1 by
 640 / W.  Then 125 and 175 mean an RMS cable shift of about 11-13 camera px (14-16 mm).
 `units="grid"` returns the value in cells of the image's own grid.
+
+Resolution matters near the paper's thresholds.  On the 64 x 42 grid a cell is 10 camera
+px, so W2 is only known to within about half a cell (measured: |W2(64 x 42) - W2(128 x 84)|
+<= 5.1 camera px for the same cable pair rendered on both grids, tests/test_emd.py), and
+W2^2 = 125-175 px^2 is W2 = 11-13 px, about one cell: small EMDs come out biased upwards on
+the coarse grid (e.g. 148 vs 97 vs 44 px^2 for one slightly shifted cable on 64 x 42,
+128 x 84 and 320 x 210).  Images on finer grids can be passed as they are (the camera
+mapping handles mixed grids), at a cost of about 2 ms (128 x 84) to 50 ms (320 x 210) a pair.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from typing import Literal
 import numpy as np
 import ot
 
-from .imaging import CAMERA_W
+from .imaging import CAMERA_H, CAMERA_W
 
 Metric = Literal["sqeuclidean", "euclidean"]
 Units = Literal["camera", "grid"]
@@ -85,34 +93,40 @@ def emd_points(xa: np.ndarray, wa: np.ndarray, xb: np.ndarray, wb: np.ndarray,
     return float(ot.emd2(wa, wb, cost, numItermax=1_000_000))
 
 
+def _camera_signature(img, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Cable pixels of `img` with their centres in camera px (640 px across the workspace)."""
+    arr = check_image(img, name)
+    h, w = arr.shape
+    if abs(h / w - CAMERA_H / CAMERA_W) > 0.02:
+        raise EMDInputError(f"{name} of shape {arr.shape} does not have the camera's aspect "
+                            f"{CAMERA_W} x {CAMERA_H}; use units='grid'")
+    x, wt = signature(arr, name)
+    return (x + 0.5) * np.array([CAMERA_W / w, CAMERA_H / h]), wt
+
+
 def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
-    """EMD between two cable images of the same shape (section V-D).
+    """EMD between two cable images (section V-D).
 
     `metric`: "sqeuclidean" (W2^2, the default of `ot.dist`) or "euclidean" (W1).
     `units`: "camera" (px of the 640-px-wide camera view; see the module docstring) or
-    "grid" (cells of the images' own grid).
+    "grid" (cells of the images' own grid; both images must then have the same shape).
+    With "camera" the two images may come from different grids of the workspace (e.g. a
+    model output on 64 x 42 and a finer camera mask): each pixel centre is mapped to camera
+    coordinates.  On one grid this equals the grid value times `scale_factor`.
     """
     _check_options(metric, units)
-    a = check_image(a, "first image")
-    b = check_image(b, "second image")
-    if a.shape != b.shape:
-        raise EMDInputError(f"images must have the same shape, got {a.shape} and {b.shape}")
-    xa, wa = signature(a)
-    xb, wb = signature(b)
-    return emd_points(xa, wa, xb, wb, metric) * scale_factor(a.shape[1], metric, units)
-
-
-def emd_across_grids(a, b, metric: Metric = "sqeuclidean") -> float:
-    """EMD in camera px between two images of possibly different grids over the same
-    workspace (each pixel centre mapped to camera coordinates).  Used to bound the
-    discretisation error of computing on a coarse grid."""
-    out = []
-    for img, name in ((a, "first image"), (b, "second image")):
-        arr = check_image(img, name)
-        x, w = signature(arr, name)
-        s = CAMERA_W / arr.shape[1]
-        out.append(((x + 0.5) * s, w))
-    return emd_points(out[0][0], out[0][1], out[1][0], out[1][1], metric)
+    if units == "grid":
+        a = check_image(a, "first image")
+        b = check_image(b, "second image")
+        if a.shape != b.shape:
+            raise EMDInputError(f"with units='grid' the images must have the same shape, "
+                                f"got {a.shape} and {b.shape}")
+        xa, wa = signature(a)
+        xb, wb = signature(b)
+    else:
+        xa, wa = _camera_signature(a, "first image")
+        xb, wb = _camera_signature(b, "second image")
+    return emd_points(xa, wa, xb, wb, metric)
 
 
 def emd_many(pairs, metric: Metric = "sqeuclidean", units: Units = "camera") -> np.ndarray:
