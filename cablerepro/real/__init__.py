@@ -1,0 +1,73 @@
+"""The real rig: three Dynamixel XM430-W350-R servos and a RealSense D415 (paper IV-A).
+
+`make_rig(calibration_path, port=..., baud=..., ids=...)` returns an opened `RealRig`
+(a `cablerepro.rig.Rig`); `cablerepro collect --rig real` and `cablerepro evaluate
+--rig real` call it.  See book/real_rig.md for wiring, calibration and the safety checks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .calibration import Calibration, CalibrationError
+from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
+from .dynamixel import DEFAULT_BAUD, DEFAULT_IDS, DEFAULT_PORT, ArmDriver, DynamixelError
+from .rig import RealRig, RigFaultError
+
+__all__ = [
+    "ArmDriver", "Calibration", "CalibrationError", "Camera", "CameraError", "DynamixelError",
+    "FrameSource", "RealRig", "RealSenseSource", "RigFaultError", "SensorSource", "make_rig",
+    "parse_ids",
+]
+
+
+def parse_ids(ids: str | Sequence[int]) -> tuple[int, ...]:
+    """Servo IDs from "1,2,3" (or "1 2 3") or a sequence of integers."""
+    if isinstance(ids, str):
+        parts = ids.replace(",", " ").split()
+        try:
+            return tuple(int(p) for p in parts)
+        except ValueError:
+            raise ValueError(f"servo IDs must be integers, got {ids!r}") from None
+    return tuple(int(i) for i in ids)
+
+
+def make_rig(calibration_path, *, port: str = DEFAULT_PORT, baud: int | str = DEFAULT_BAUD,
+             ids: str | Sequence[int] = DEFAULT_IDS, camera: FrameSource | None = None,
+             serial: str | None = None, width: int = 1280, height: int = 720, fps: int = 30,
+             warmup_frames: int = 30, camera_timeout_ms: int = 1000, camera_retries: int = 3,
+             settle_s: float = 0.5, cadence_s: float = 1.0, motion_timeout_s: float = 5.0,
+             tolerance_deg: float = 1.0, profile_velocity: int = 200,
+             profile_acceleration: int = 100, retries: int = 3,
+             home_deg: Sequence[float] = (0.0, 0.0, 0.0), write_limits: bool = True,
+             handle_signals: bool = True) -> RealRig:
+    """Open the real rig from a calibration file (see `cablerepro calibrate`).
+
+    port/baud/ids: the U2D2 (or other USB serial adapter) device, its baud rate and the
+    servo IDs from base to tip.  camera: a frame source to use instead of the RealSense
+    (tests pass a software sensor); otherwise serial/width/height/fps pick the RealSense
+    stream, whose size must match the calibration's frame size.  The rest tune the motion
+    (servo profile units, tolerance, timeouts), the settle wait and the cadence.
+    """
+    cal = Calibration.load(calibration_path)
+    ids_t = parse_ids(ids)
+    if len(ids_t) != len(cal.arm.zero_ticks):
+        raise CalibrationError(f"{len(ids_t)} servo IDs {ids_t} but the calibration has "
+                               f"{len(cal.arm.zero_ticks)} joints")
+    if camera is None:
+        w, h = cal.camera.frame_size
+        if (int(width), int(height)) != (w, h):
+            width, height = w, h  # the calibration fixes the stream size
+        camera = RealSenseSource(serial=serial, width=int(width), height=int(height), fps=int(fps))
+    arm = ArmDriver(port, int(baud), ids_t, zero_ticks=cal.arm.zero_ticks,
+                    direction=cal.arm.direction,
+                    profile_velocity=int(profile_velocity),
+                    profile_acceleration=int(profile_acceleration),
+                    tolerance_ticks=max(1, round(float(tolerance_deg) / (360 / 4096))),
+                    retries=int(retries), write_limits=write_limits)
+    cam = Camera(camera, cal.camera, warmup=int(warmup_frames), retries=int(camera_retries),
+                 timeout_ms=int(camera_timeout_ms))
+    rig = RealRig(arm, cam, settle_s=float(settle_s), cadence_s=float(cadence_s),
+                  motion_timeout_s=float(motion_timeout_s), home_deg=home_deg,
+                  handle_signals=handle_signals)
+    return rig.open()
