@@ -1,0 +1,136 @@
+"""`RealRig`: the Dynamixel arm and the RealSense camera behind the `Rig` interface.
+
+Safety: `move` validates the target with `kinematics.check_joints(..., workspace=True)`
+before any packet is sent (the driver checks the ticks again).  Torque goes off on
+`close()`, on any exception while the rig works (the exception is then re-raised) and on
+Ctrl-C; SIGTERM and SIGHUP are turned into KeyboardInterrupt while the rig is open, so a
+`kill` also switches torque off.  A process that exits without closing still switches
+torque off from an `atexit` hook.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import signal
+import threading
+import time
+from collections.abc import Iterator, Sequence
+
+import numpy as np
+
+from ..kinematics import check_joints
+from ..rig import Observation, Rig
+from .camera import Camera
+from .dynamixel import ArmDriver
+
+
+class RigFaultError(RuntimeError):
+    """The rig stopped (torque off) after a fault; `reset()` re-arms it."""
+
+
+def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
+    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+
+class RealRig(Rig):
+    """The paper's rig.  Moves are fast (the servo profile), then the rig waits until the
+    servos report the goal reached, waits `settle_s` for the cable, and observes no sooner
+    than `cadence_s` after the command started (1 s: the paper's 1 Hz)."""
+
+    def __init__(self, arm: ArmDriver, camera: Camera, *, settle_s: float = 0.5,
+                 cadence_s: float = 1.0, motion_timeout_s: float = 5.0,
+                 home_deg: Sequence[float] = (0.0, 0.0, 0.0), handle_signals: bool = True) -> None:
+        self.arm, self.camera = arm, camera
+        self.settle_s, self.cadence_s = float(settle_s), float(cadence_s)
+        self.motion_timeout_s = float(motion_timeout_s)
+        self.home_deg = check_joints(home_deg, workspace=True)
+        self.handle_signals = handle_signals
+        self._old_handlers: dict[int, object] = {}
+        self._open = False
+        self._faulted = False
+
+    # --- lifecycle ------------------------------------------------------------------
+    def open(self) -> RealRig:
+        """Connect the arm (torque on) and start the camera."""
+        self._install_signals()
+        atexit.register(self.close)
+        self._open = True
+        try:
+            self.arm.open()
+            self.camera.start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def close(self) -> None:
+        """Torque off, camera off, signal handlers restored.  Safe to call twice."""
+        if not self._open:
+            return
+        self._open = False
+        try:
+            self.arm.close()
+        finally:
+            try:
+                self.camera.stop()
+            finally:
+                self._restore_signals()
+                atexit.unregister(self.close)
+
+    def _install_signals(self) -> None:
+        if not self.handle_signals or threading.current_thread() is not threading.main_thread():
+            return
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            self._old_handlers[sig] = signal.signal(sig, _interrupt)
+
+    def _restore_signals(self) -> None:
+        for sig, old in self._old_handlers.items():
+            with contextlib.suppress(ValueError, TypeError):
+                signal.signal(sig, old)
+        self._old_handlers.clear()
+
+    @contextlib.contextmanager
+    def _guard(self) -> Iterator[None]:
+        """Any exception (Ctrl-C included) while working switches torque off first."""
+        if not self._open:
+            raise RigFaultError("the rig is closed")
+        try:
+            yield
+        except BaseException:
+            self._faulted = True
+            self.arm.torque_off_best_effort()
+            raise
+
+    # --- Rig interface ----------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> Observation:
+        """Re-arm after a fault (torque on) and move to `home_deg`.  The real rig cannot be
+        seeded; `seed` is accepted for the interface and ignored."""
+        del seed
+        with self._guard():
+            if self._faulted or not self.arm.torque_on:
+                self.arm.configure()
+                self._faulted = False
+        return self.move(self.home_deg)
+
+    def observe(self) -> Observation:
+        with self._guard():
+            joints = self.arm.present_deg()
+            return self.camera.observe(joints)
+
+    def move(self, target_deg) -> Observation:
+        target = check_joints(target_deg, workspace=True)  # refused before any packet
+        if self._faulted:
+            raise RigFaultError("the rig stopped after a fault; call reset() first")
+        with self._guard():
+            start = time.monotonic()
+            self.arm.move_to(target, timeout_s=self.motion_timeout_s)
+            wait = max(self.settle_s, self.cadence_s - (time.monotonic() - start))
+            time.sleep(wait)
+            joints = self.arm.present_deg()
+            return self.camera.observe(joints)
+
+    @property
+    def joints(self) -> np.ndarray:
+        with self._guard():
+            return self.arm.present_deg()
