@@ -700,7 +700,8 @@ class Pairs:
     """Training or validation pairs (I_t, J_t, J_t+1, I_t+1) of section IV-B, as float32.
 
     Joints are normalised to [0, 1] by `kinematics.normalise`; `joints_next` are the joints
-    measured at t+1 (the paper's J_t+1) and `target_next` the target commanded to get there.
+    measured at t+1 (the paper's J_t+1; a measured joint may pass +-90 deg by the servo's
+    error, so by a little [0, 1]) and `target_next` the target commanded to get there.
     `index` holds the (t, t+1) frame indices into the dataset."""
 
     image_t: np.ndarray  # (n, 42, 64) float32 in {0, 1}
