@@ -1,0 +1,597 @@
+"""The simulated rig: a planar 3-DoF arm dragging a 250 mm cable across a table, in pymunk
+(paper section IV-A/B; REPRODUCTION.md section 1).
+
+Seen from above, so there is no in-plane gravity.  Units are millimetres, grams and seconds
+(forces in g mm / s^2).  The cable is a chain of rigid segments joined by `PivotJoint`s; its
+bending stiffness and damping are `DampedRotarySpring`s between neighbours.  Table friction is
+pymunk's top-down idiom: per segment a `PivotJoint` (sliding) and a `GearJoint` (turning) to the
+static body with `max_bias = 0` and `max_force` capped at the Coulomb limit, so a segment sticks
+until the pull on it exceeds mu m g and then slides against a constant drag.  The first segment
+is clamped to the end-effector (a pivot plus a bending spring to the last link).  The arm links
+are kinematic bodies whose positions *and* velocities follow a smooth joint trajectory every
+step, so the cable feels the arm's motion and keeps moving with inertia after the arm stops.
+The links ride above the table and do not touch the cable; walls at the edges of the 785 x 515 mm
+workspace keep the cable in the camera's view.
+
+Aleatory uncertainty (section I: "slight differences in friction conditions or delays in the
+robot's motion") comes from explicit, seeded knobs in `SimConfig`; with all of them at zero the
+simulator is deterministic and bit-reproducible across processes.  Each move builds a fresh
+pymunk space from the state arrays, so continuing a run and restoring a snapshot (in this or
+another process) take the identical path and give bit-identical results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import ClassVar
+
+import cv2
+import numpy as np
+import pymunk
+import pymunk.batch
+
+from . import imaging, kinematics
+from .kinematics import LINK_LENGTHS_MM, WORKSPACE_MM
+from .rig import Observation, SnapshotRig
+
+SNAPSHOT_VERSION = 1
+
+# Colours of the rendered frame (RGB).  The threshold of `imaging` keeps grey levels below 90.
+TABLE_RGB = (208, 206, 200)  # light table top
+ARM_RGB = (150, 178, 226)  # light blue links: grey level about 177, removed by the threshold
+BASE_RGB = (128, 128, 132)  # the arm's base: grey level about 128, removed by the threshold
+CABLE_RGB = (28, 28, 32)  # dark cable: the only thing the threshold keeps
+ARM_WIDTH_MM = 18.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Parameters of the simulated rig (REPRODUCTION.md section 1).  Units: mm, g, s.
+
+    The physical defaults describe a light, flexible 250 mm cable (1 g per 10 mm; bending
+    stiffness EI = k L = 2e-5 N m^2, a thin signal cable) on a table with a friction
+    coefficient of 0.4, so it stops within a few tenths of a second after the arm does, as a
+    real cable on a table does.  The arm moves in 0.4 s (section IV-B: "the robot moves
+    quickly"), so the cable whips; the motion is integrated at 0.5 ms steps, the slide to rest
+    at 2 ms.  During the fastest whips the chain's joints open transiently by up to about 2 %
+    of the length (solver compliance); at rest the length is within about 0.5 %.
+
+    The noise knobs (aleatory uncertainty, paper section I: friction conditions and delays of
+    the robot's motion) default to a level at which a repeated command gives a visibly
+    different image; `sim_config("zero")` switches them all off and makes the simulator
+    deterministic.
+    """
+
+    # --- cable ---
+    cable_length_mm: float = 250.0
+    n_segments: int = 25  # rigid segments of the chain (>= 25)
+    cable_mass_g: float = 25.0
+    cable_radius_mm: float = 2.5  # collision radius against the walls; drawn 5 mm wide
+    bend_stiffness: float = 2.0e6  # g mm^2 / s^2 per rad, per joint between segments
+    bend_damping: float = 1.0e4  # g mm^2 / s per rad, per joint
+    clamp_stiffness: float = 2.0e6  # bending spring between the last link and the cable
+    friction_mu: float = 0.4  # Coulomb coefficient of cable on table
+    gravity_mm_s2: float = 9810.0  # only sets the normal force of the table friction
+    wall_friction: float = 0.3
+    # --- integration ---
+    dt_s: float = 0.0005  # step while the arm moves and the cable whips
+    settle_dt_s: float = 0.002  # step while the cable slides to rest
+    iterations: int = 4  # pymunk solver iterations per step
+    joint_error_bias: float = 0.0018  # share of a chain joint's opening left after 1 s
+    collision_slop_mm: float = 0.05  # allowed overlap, well below one camera pixel (1.23 mm)
+    # --- motion ---
+    move_duration_s: float = 0.4  # minimum-jerk joint trajectory, "the robot moves quickly"
+    settle_speed_mm_s: float = 2.0  # at rest when no point of the cable moves faster than this
+    settle_check_steps: int = 10  # check for rest every this many steps
+    stretch_check_steps: int = 25  # measure the chain's stretch every this many motion steps
+    settle_cap_s: float = 3.0  # give up waiting for rest after this long past the motion
+    reset_moves: int = 2  # random moves from a straight lay that make a reset's rest pose
+    # --- aleatory uncertainty: each knob is drawn afresh for every move; 0 switches it off ---
+    friction_jitter: float = 0.10  # relative std of the table friction, whole cable
+    friction_jitter_segment: float = 0.05  # relative std of the friction, per segment
+    stiffness_jitter: float = 0.05  # relative std of the bending stiffness, whole cable
+    start_delay_s: float = 0.02  # each joint starts after a delay uniform in [0, this]
+    duration_jitter: float = 0.03  # relative std of each joint's motion duration
+    track_noise_deg: float = 0.5  # std of a smooth servo deviation along the trajectory
+    final_error_deg: float = 0.2  # std of the joint error where the servo comes to rest
+
+    NOISE_FIELDS: ClassVar[tuple[str, ...]] = (
+        "friction_jitter", "friction_jitter_segment", "stiffness_jitter", "start_delay_s",
+        "duration_jitter", "track_noise_deg", "final_error_deg")
+
+    def __post_init__(self):
+        if self.n_segments < 2:
+            raise ValueError("the cable needs at least 2 segments")
+        if min(self.dt_s, self.settle_dt_s, self.move_duration_s) <= 0 or self.settle_cap_s < 0:
+            raise ValueError("dt_s, settle_dt_s and move_duration_s must be positive, "
+                             "settle_cap_s >= 0")
+        for name in self.NOISE_FIELDS:
+            if getattr(self, name) < 0:
+                raise ValueError(f"noise knob {name} must be >= 0")
+
+    @property
+    def segment_mm(self) -> float:
+        return self.cable_length_mm / self.n_segments
+
+    def replace(self, **changes) -> SimConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def noise_free(self) -> SimConfig:
+        return self.replace(**{k: 0.0 for k in self.NOISE_FIELDS})
+
+
+NOISE_LEVELS = ("zero", "default", "high")
+
+
+def sim_config(noise: str = "default", **changes) -> SimConfig:
+    """The simulator's configuration at an uncertainty level (config.Scale.sim_noise):
+    "zero" (deterministic), "default" (the documented defaults of `SimConfig`) or "high"
+    (every knob 2.5 times the default)."""
+    base = SimConfig()
+    if noise == "zero":
+        base = base.noise_free()
+    elif noise == "high":
+        base = base.replace(**{k: 2.5 * getattr(base, k) for k in SimConfig.NOISE_FIELDS})
+    elif noise != "default":
+        raise ValueError(f"unknown noise level {noise!r}; choose one of {list(NOISE_LEVELS)}")
+    return base.replace(**changes)
+
+
+@dataclass(frozen=True)
+class MoveInfo:
+    """What happened during the last move."""
+
+    motion_s: float  # duration of the arm's trajectory, delays included
+    settle_s: float  # time from the end of the trajectory until the cable was at rest
+    capped: bool  # True when the cable was still moving at `settle_cap_s`
+    steps: int  # physics steps in all
+    max_gap_mm: float  # largest opening of a joint of the chain during the move
+    max_stretch: float  # largest relative stretch of the cable during the move
+    commanded: np.ndarray  # the target as commanded, deg
+    reached: np.ndarray  # where the servos came to rest, deg
+
+
+# ---------------------------------------------------------------------------------------------
+# rendering
+
+
+def render_rgb(joints_deg, cable_points_mm) -> np.ndarray:
+    """An RGB camera frame (CAMERA_H x CAMERA_W x 3, uint8) of the table seen from above: the
+    arm at `joints_deg` in a light colour and the cable, a polyline through `cable_points_mm`
+    (n x 2, mm), in a dark one, so `imaging`'s threshold keeps only the cable (Fig. 1).
+
+    The cable is drawn over the links: the real links are narrow and ride above it, and the
+    threshold removes them either way."""
+    img = np.empty((imaging.CAMERA_H, imaging.CAMERA_W, 3), np.uint8)
+    img[:] = TABLE_RGB
+    shift = 4  # sub-pixel precision of the drawing
+    scale = 1 << shift
+    arm_px = imaging.mm_to_px(kinematics.joint_positions(joints_deg))
+    arm = np.round(arm_px * scale).astype(np.int32)
+    base_r = int(round(30.0 * imaging.PX_PER_MM * scale))
+    cv2.circle(img, tuple(int(v) for v in arm[0]), base_r, BASE_RGB, -1, cv2.LINE_AA, shift)
+    arm_w = max(1, int(round(ARM_WIDTH_MM * imaging.PX_PER_MM)))
+    cv2.polylines(img, [arm], False, ARM_RGB, arm_w, cv2.LINE_AA, shift)
+    pts = np.asarray(cable_points_mm, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise ValueError(f"cable points must have shape (n, 2), got {pts.shape}")
+    cable = np.round(imaging.mm_to_px(pts) * scale).astype(np.int32)
+    cable_w = max(1, int(round(2 * SimConfig.cable_radius_mm * imaging.PX_PER_MM)))
+    cv2.polylines(img, [cable], False, CABLE_RGB, cable_w, cv2.LINE_AA, shift)
+    return img
+
+
+# ---------------------------------------------------------------------------------------------
+# trajectories
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    tau = np.clip(tau, 0.0, 1.0)
+    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+
+
+def joint_trajectory(start_deg, end_deg, dt_s: float, duration_s, delay_s=0.0,
+                     wobble_deg=0.0) -> np.ndarray:
+    """Joint angles (deg) at t = 0, dt, ..., up to the end of the slowest joint: each joint
+    follows a minimum-jerk profile from `start_deg` to `end_deg` over its `duration_s` after its
+    `delay_s`, plus a smooth servo deviation `wobble_deg * sin(pi s)` that vanishes at both
+    ends (section IV-B: the robot moves quickly).  Shape (n_steps + 1, 3)."""
+    start = np.asarray(start_deg, np.float64)
+    end = np.asarray(end_deg, np.float64)
+    dur = np.broadcast_to(np.asarray(duration_s, np.float64), start.shape)
+    delay = np.broadcast_to(np.asarray(delay_s, np.float64), start.shape)
+    wobble = np.broadcast_to(np.asarray(wobble_deg, np.float64), start.shape)
+    n = max(1, int(math.ceil(float(np.max(delay + dur)) / dt_s - 1e-9)))
+    t = np.arange(n + 1, dtype=np.float64)[:, None] * dt_s
+    s = _min_jerk((t - delay) / dur)
+    out = start + (end - start) * s + wobble * np.sin(np.pi * s)
+    out[-1] = end
+    return out
+
+
+def _link_poses(joints_traj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (n, 3, 2) and angles (n, 3) of the three links: each link's body frame sits at
+    its proximal joint with x along the link."""
+    pos = kinematics.joint_positions(joints_traj)[..., :3, :]
+    ang = np.pi / 2 + np.cumsum(np.radians(joints_traj), axis=-1)
+    return pos, ang
+
+
+# ---------------------------------------------------------------------------------------------
+# the rig
+
+
+class SimRig(SnapshotRig):
+    """The pymunk rig behind the `Rig` interface (REPRODUCTION.md section 1).
+
+    State: the cable's segment poses and velocities, the arm's joints, and the random stream,
+    which is counter-based: the noise of move k is drawn from `default_rng([seed, k])`, so the
+    stream's whole state is (seed, k) and travels in `snapshot()`.
+    """
+
+    def __init__(self, config: SimConfig | None = None, seed: int | None = 0):
+        self.config = config or SimConfig()
+        self.last_move: MoveInfo | None = None
+        self._obs: Observation | None = None
+        self.reset(seed)
+
+    # --- state ---------------------------------------------------------------------------
+
+    def _lay_straight(self, joints_deg) -> None:
+        """Cable straight out of the end-effector along the last link, at rest."""
+        c = self.config
+        n, L = c.n_segments, c.segment_mm
+        ee = kinematics.end_effector(joints_deg)
+        heading = np.pi / 2 + np.radians(np.sum(joints_deg))
+        d = np.array([np.cos(heading), np.sin(heading)])
+        self.seg_pos = ee + np.outer((np.arange(n) + 0.5) * L, d)
+        self.seg_angle = np.full(n, heading)
+        self.seg_vel = np.zeros((n, 2))
+        self.seg_angvel = np.zeros(n)
+        self.joints = np.asarray(joints_deg, np.float64).copy()
+
+    def reset(self, seed: int | None = None) -> Observation:
+        """A seeded random rest pose: the cable laid straight out of the arm at 0 deg, then
+        `reset_moves` fast moves to random targets (section IV-B's sampling)."""
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % (1 << 63))
+        if not 0 <= int(seed) < (1 << 63):
+            raise ValueError(f"seed must be in [0, 2**63), got {seed}")
+        self.seed = int(seed)
+        self.n_moves = 0
+        self._lay_straight(np.zeros(3))
+        layout = np.random.default_rng([self.seed, (1 << 63) - 1])
+        for _ in range(self.config.reset_moves):
+            self._move(kinematics.random_target(layout), None)
+        self._obs = None
+        return self.observe()
+
+    def cable_points(self) -> np.ndarray:
+        """The cable as a polyline (n_segments + 1, 2) in mm: its end at the end-effector, then
+        the far end of every segment."""
+        L = self.config.segment_mm
+        d = np.stack([np.cos(self.seg_angle), np.sin(self.seg_angle)], axis=-1) * (L / 2)
+        return np.concatenate([self.seg_pos[:1] - d[:1], self.seg_pos + d], axis=0)
+
+    def cable_length(self) -> float:
+        """Length of the polyline through the chain's joints (the midpoints of neighbouring
+        segment ends), in mm; 250 mm when no joint has opened."""
+        L = self.config.segment_mm
+        d = np.stack([np.cos(self.seg_angle), np.sin(self.seg_angle)], axis=-1) * (L / 2)
+        heads, tails = self.seg_pos - d, self.seg_pos + d
+        knots = np.concatenate([heads[:1], (tails[:-1] + heads[1:]) / 2, tails[-1:]], axis=0)
+        return float(np.sum(np.linalg.norm(np.diff(knots, axis=0), axis=-1)))
+
+    def observe(self) -> Observation:
+        """The current frame (rendered), its model-grid image and the joints; nothing moves."""
+        if self._obs is None:
+            rgb = render_rgb(self.joints, self.cable_points())
+            self._obs = Observation(rgb=rgb, image=imaging.rgb_to_grid(rgb),
+                                    joints=self.joints.copy())
+        return self._obs
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """The whole state as a dict of numpy arrays (storable with `np.savez`)."""
+        return {
+            "version": np.array(SNAPSHOT_VERSION, np.int64),
+            "seg_pos": self.seg_pos.copy(),
+            "seg_angle": self.seg_angle.copy(),
+            "seg_vel": self.seg_vel.copy(),
+            "seg_angvel": self.seg_angvel.copy(),
+            "joints": self.joints.copy(),
+            "stream": np.array([self.seed, self.n_moves], np.int64),
+        }
+
+    def restore(self, snap, *, stream: bool = True) -> None:
+        """Return exactly to a state from `snapshot()` (also one loaded from an .npz file).
+
+        With `stream=False` only the physical state is restored and the rig's random stream
+        runs on, so repeating a command draws fresh noise, as on the real rig."""
+        try:
+            version = int(np.asarray(snap["version"]))
+            arrays = {k: np.array(snap[k], np.float64)
+                      for k in ("seg_pos", "seg_angle", "seg_vel", "seg_angvel", "joints")}
+            seed, n_moves = (int(v) for v in np.asarray(snap["stream"], np.int64))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"not a SimRig snapshot: {e}") from e
+        n = self.config.n_segments
+        if version != SNAPSHOT_VERSION:
+            raise ValueError(f"snapshot version {version}, this simulator reads {SNAPSHOT_VERSION}")
+        if (arrays["seg_pos"].shape != (n, 2) or arrays["seg_vel"].shape != (n, 2)
+                or arrays["seg_angle"].shape != (n,) or arrays["seg_angvel"].shape != (n,)
+                or arrays["joints"].shape != (3,)):
+            raise ValueError(f"snapshot does not match a cable of {n} segments and a 3-joint arm")
+        for k, v in arrays.items():
+            setattr(self, k, v)
+        if stream:
+            self.seed, self.n_moves = seed, n_moves
+        self._obs = None
+        self.last_move = None
+
+    def close(self) -> None:
+        """Nothing to release in simulation."""
+
+    # --- motion ----------------------------------------------------------------------------
+
+    def move(self, target_deg, duration_s: float | None = None) -> Observation:
+        """Validate `target_deg` (kinematics.check_joints: shape (3,), finite, within [-90, 90]
+        deg) before anything moves, move the arm along a fast smooth trajectory (the config's
+        `move_duration_s`, or `duration_s`, e.g. 5 s for a slow move), simulate until the cable is
+        at rest (or `settle_cap_s` has passed) and observe (section IV-B).  `last_move` tells
+        how long it took to settle."""
+        target = kinematics.check_joints(target_deg)
+        if duration_s is not None:
+            duration_s = float(duration_s)
+            if not (math.isfinite(duration_s) and duration_s > 0):
+                raise ValueError(f"duration_s must be positive and finite, got {duration_s}")
+        self._move(target, duration_s)
+        self._obs = None
+        return self.observe()
+
+    def _draw_noise(self, rng: np.random.Generator) -> dict:
+        """This move's noise.  Every draw is made whatever the knobs, so a knob at zero changes
+        nothing else; a knob at zero contributes exactly nothing."""
+        c = self.config
+        z_fric = rng.standard_normal()
+        z_seg = rng.standard_normal(c.n_segments)
+        z_stiff = rng.standard_normal()
+        u_delay = rng.random(3)
+        z_dur = rng.standard_normal(3)
+        z_track = rng.standard_normal(3)
+        z_final = rng.standard_normal(3)
+        fric = max(0.2, 1.0 + c.friction_jitter * z_fric)
+        return {
+            "friction": fric * np.maximum(0.2, 1.0 + c.friction_jitter_segment * z_seg),
+            "stiffness": max(0.2, 1.0 + c.stiffness_jitter * z_stiff),
+            "delay": c.start_delay_s * u_delay,
+            "duration": np.maximum(0.25, 1.0 + c.duration_jitter * z_dur),
+            "wobble": c.track_noise_deg * z_track,
+            "final": c.final_error_deg * z_final,
+        }
+
+    def _build_space(self, noise: dict):
+        """A fresh space holding the current state (so every move starts from the arrays)."""
+        c = self.config
+        n, L = c.n_segments, c.segment_mm
+        space = pymunk.Space()
+        space.iterations = c.iterations
+        space.collision_slop = c.collision_slop_mm
+        static = space.static_body
+        w, h = WORKSPACE_MM
+        wall_r = 10.0
+        corners = [(-wall_r, -wall_r), (w + wall_r, -wall_r), (w + wall_r, h + wall_r),
+                   (-wall_r, h + wall_r)]
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            wall = pymunk.Segment(static, a, b, wall_r)
+            wall.friction = c.wall_friction
+            space.add(wall)
+
+        pos, ang = _link_poses(self.joints[None])
+        links = []
+        for i in range(3):
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position = tuple(pos[0, i])
+            body.angle = float(ang[0, i])
+            links.append(body)
+        space.add(*links)
+
+        m = c.cable_mass_g / n
+        moment = pymunk.moment_for_segment(m, (-L / 2, 0), (L / 2, 0), c.cable_radius_mm)
+        mu_g = c.friction_mu * c.gravity_mm_s2 * m
+        k_bend = c.bend_stiffness * noise["stiffness"]
+        no_self = pymunk.ShapeFilter(group=1)
+        segs = []
+        for i in range(n):
+            body = pymunk.Body(m, moment)
+            body.position = tuple(self.seg_pos[i])
+            body.angle = float(self.seg_angle[i])
+            body.velocity = tuple(self.seg_vel[i])
+            body.angular_velocity = float(self.seg_angvel[i])
+            shape = pymunk.Segment(body, (-L / 2, 0), (L / 2, 0), c.cable_radius_mm)
+            shape.friction = c.wall_friction
+            shape.filter = no_self
+            space.add(body, shape)
+            segs.append(body)
+        # Constraints are solved in the order they are added: friction first, then the chain
+        # from the end-effector outwards, so that each solver pass carries the arm's pull down
+        # the whole cable and the joints of the chain have the last word.
+        for i, body in enumerate(segs):
+            slide = pymunk.PivotJoint(static, body, (0, 0), (0, 0))
+            slide.max_bias = 0.0
+            slide.max_force = mu_g * noise["friction"][i]
+            turn = pymunk.GearJoint(static, body, 0.0, 1.0)
+            turn.max_bias = 0.0
+            turn.max_force = mu_g * noise["friction"][i] * L / 4  # uniform pressure on a rod
+            space.add(slide, turn)
+        chain = [pymunk.PivotJoint(links[2], segs[0], (LINK_LENGTHS_MM[2], 0), (-L / 2, 0))]
+        chain += [pymunk.PivotJoint(a, b, (L / 2, 0), (-L / 2, 0))
+                  for a, b in zip(segs, segs[1:], strict=False)]
+        springs = [pymunk.DampedRotarySpring(links[2], segs[0], 0.0, c.clamp_stiffness,
+                                             c.bend_damping)]
+        springs += [pymunk.DampedRotarySpring(a, b, 0.0, k_bend, c.bend_damping)
+                    for a, b in zip(segs, segs[1:], strict=False)]
+        for joint in chain:
+            joint.error_bias = c.joint_error_bias
+        space.add(*springs, *chain)
+        return space, links, segs
+
+    def _move(self, target: np.ndarray, duration_s: float | None) -> None:
+        c = self.config
+        rng = np.random.default_rng([self.seed, self.n_moves])
+        self.n_moves += 1
+        noise = self._draw_noise(rng)
+        reached = np.clip(target + noise["final"], -kinematics.JOINT_LIMIT_DEG,
+                          kinematics.JOINT_LIMIT_DEG)
+        dur = (duration_s or c.move_duration_s) * noise["duration"]
+        dt = c.dt_s
+        traj = joint_trajectory(self.joints, reached, dt, dur, noise["delay"], noise["wobble"])
+        lpos, lang = _link_poses(traj)
+        # Velocities that carry each link exactly from one pose of the trajectory to the next.
+        lvel = (np.diff(lpos, axis=0) / dt).tolist()
+        lw = (np.diff(lang, axis=0) / dt).tolist()
+
+        space, links, segs = self._build_space(noise)
+        probe = _Probe(space, segs, c.segment_mm)
+        step = space.step
+        max_gap = max_stretch = 0.0
+        n_motion = len(traj) - 1
+        # Only the last link carries the cable, so only it is driven step by step (through the
+        # property setters, which skip pymunk's per-attribute check); the other links touch
+        # nothing and are placed at the end.
+        ee_link = links[2]
+        set_v, set_w = pymunk.Body.velocity.fset, pymunk.Body.angular_velocity.fset
+        lvel3 = [v[2] for v in lvel]
+        lw3 = [w[2] for w in lw]
+        check = c.stretch_check_steps
+        for k in range(n_motion):
+            set_v(ee_link, lvel3[k])
+            set_w(ee_link, lw3[k])
+            step(dt)
+            if k % check == 0:
+                gap, stretch = probe.gaps()
+                max_gap, max_stretch = max(max_gap, gap), max(max_stretch, stretch)
+        # the arm holds still at the last pose of its trajectory
+        for body, p, a in zip(links, lpos[-1].tolist(), lang[-1].tolist(), strict=True):
+            body.position = p
+            body.angle = a
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+        sdt = c.settle_dt_s
+        cap = int(math.ceil(c.settle_cap_s / sdt - 1e-9))
+        n_settle = 0
+        capped = True
+        while n_settle < cap:
+            for _ in range(c.settle_check_steps):
+                step(sdt)
+            n_settle += c.settle_check_steps
+            if probe.fastest() < c.settle_speed_mm_s:
+                capped = False
+                break
+        gap, stretch = probe.gaps()
+        max_gap, max_stretch = max(max_gap, gap), max(max_stretch, stretch)
+        state = probe.read()
+        self.seg_pos, self.seg_angle = state[:, 0:2].copy(), state[:, 2].copy()
+        self.seg_vel, self.seg_angvel = state[:, 3:5].copy(), state[:, 5].copy()
+        self.joints = traj[-1].copy()
+        self.last_move = MoveInfo(motion_s=n_motion * dt, settle_s=n_settle * sdt, capped=capped,
+                                  steps=n_motion + n_settle, max_gap_mm=max_gap,
+                                  max_stretch=max_stretch, commanded=target.copy(),
+                                  reached=self.joints.copy())
+
+
+_FIELDS = (pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.ANGLE
+           | pymunk.batch.BodyFields.VELOCITY | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
+_LAYOUT = pymunk.batch.get_body_layout(_FIELDS)
+_COLUMNS = [_LAYOUT[f][0] + i for f, n in ((pymunk.batch.BodyFields.POSITION, 2),
+                                           (pymunk.batch.BodyFields.ANGLE, 1),
+                                           (pymunk.batch.BodyFields.VELOCITY, 2),
+                                           (pymunk.batch.BodyFields.ANGULAR_VELOCITY, 1))
+            for i in range(n)]
+
+
+class _Probe:
+    """Reads the cable's state from the space in one call (pymunk.batch): columns x, y, angle,
+    vx, vy, w per segment."""
+
+    def __init__(self, space: pymunk.Space, segs: list[pymunk.Body], segment_mm: float):
+        self.space = space
+        self.buf = pymunk.batch.Buffer()
+        pymunk.batch.get_space_bodies(space, pymunk.batch.BodyFields.BODY_ID, self.buf)
+        ids = list(memoryview(self.buf.int_buf()).cast("P"))
+        self.rows = np.array([ids.index(b.id) for b in segs])
+        self.half = segment_mm / 2
+        self.length = segment_mm * len(segs)
+
+    def read(self) -> np.ndarray:
+        self.buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _FIELDS, self.buf)
+        data = np.frombuffer(self.buf.float_buf(), np.float64).reshape(-1, _LAYOUT.float_stride)
+        return data[self.rows][:, _COLUMNS]
+
+    def fastest(self) -> float:
+        """The largest speed of any segment's end, mm/s."""
+        s = self.read()
+        return float(np.sqrt(np.max(np.sum(s[:, 3:5] ** 2, axis=1))) + np.max(np.abs(s[:, 5]))
+                     * self.half)
+
+    def gaps(self) -> tuple[float, float]:
+        """The widest opening of a joint of the chain (mm) and the relative stretch of the
+        polyline through the joints."""
+        s = self.read()
+        d = np.stack([np.cos(s[:, 2]), np.sin(s[:, 2])], axis=-1) * self.half
+        heads, tails = s[:, 0:2] - d, s[:, 0:2] + d
+        gap = tails[:-1] - heads[1:]
+        knots = np.concatenate([heads[:1], (tails[:-1] + heads[1:]) / 2, tails[-1:]], axis=0)
+        links = np.diff(knots, axis=0)
+        length = np.sum(np.hypot(links[:, 0], links[:, 1]))
+        return float(np.sqrt(np.max(np.sum(gap**2, axis=1)))), float(length / self.length - 1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# benchmark
+
+
+def _bench_worker(job: tuple[int, int, str]) -> tuple[int, float, int]:
+    seed, frames, noise = job
+    rig = SimRig(sim_config(noise), seed=seed)
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    capped = 0
+    for _ in range(frames):
+        rig.move(kinematics.random_target(rng))
+        capped += rig.last_move.capped
+    return frames, time.perf_counter() - t0, capped
+
+
+def benchmark(args=None) -> int:
+    """`cablerepro bench sim`: frames per second of data collection (one move, render and
+    image per frame) in `workers` processes, the projected time of the full 12,002 frames and
+    the ratio to the real rig's 1 frame/s (section IV-B)."""
+    frames = getattr(args, "frames", None) or 600
+    workers = getattr(args, "workers", None) or os.cpu_count() or 1
+    per = [frames // workers + (i < frames % workers) for i in range(workers)]
+    jobs = [(1000 + i, n, "default") for i, n in enumerate(per) if n > 0]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
+        results = list(pool.map(_bench_worker, jobs))
+    wall = time.perf_counter() - t0
+    done = sum(r[0] for r in results)
+    busy = sum(r[1] for r in results)
+    capped = sum(r[2] for r in results)
+    fps = done / wall
+    full = 12002
+    print(f"simulator: {done} frames in {wall:.1f} s with {len(jobs)} worker(s)")
+    print(f"  {fps:.1f} frames/s ({1000 * busy / done:.1f} ms per frame per worker), "
+          f"{capped} frame(s) hit the settle cap")
+    print(f"  projected full dataset ({full} frames): {full / fps:.0f} s "
+          f"= {full / fps / 60:.1f} min")
+    print(f"  {fps:.0f} x the real rig's 1 frame/s ({full / 3600:.1f} h there)")
+    return 0
