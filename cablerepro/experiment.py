@@ -1,0 +1,273 @@
+"""The robot experiment of section V-D (REPRODUCTION.md section 5).
+
+For each episode: from a seeded reset the rig performs `episode_steps` (6) random steps; the
+image after step `target_step` (3) is I_target, the joints and image after the last step are
+J_t and I_t, and the whole rig state is snapshotted.  Every method plans J* from that same
+(I_t, J_t, I_target) with the same model, and the rig executes it from the restored snapshot
+with the same random stream, so the methods are compared on identical episodes.  Recorded
+per episode and method: J* (and whether it had to be clipped), I_inferred = f(I_t, J_t, J*),
+I_robot, the three EMDs and the timings.  Beyond the paper, each executed J* is also run
+from the same snapshot under the other uncertainty levels of the simulator (the ablation).
+
+Results go to one file per episode (written atomically), so an interrupted run continues at
+the next episode; `load_evaluation` assembles them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import kinematics
+from .config import Scale
+from .emd import emd
+
+TABLE_METHODS = ("gradient", "bbo", "ours")
+EMD_PAIRS = (("target", "inferred"), ("target", "robot"), ("robot", "inferred"))
+ABLATION_LEVELS = ("zero", "default", "high")
+
+
+@dataclass
+class Episode:
+    index: int
+    image_target: np.ndarray  # (42, 64) float32
+    joints_target: np.ndarray  # joints when I_target was taken (deg)
+    image_t: np.ndarray
+    joints_t: np.ndarray
+    snapshot: dict
+
+
+def episode_seed(seed: int, index: int, stream: int) -> int:
+    """An independent 32-bit seed for (experiment seed, episode, stream)."""
+    return int(np.random.SeedSequence([seed, index, stream]).generate_state(1)[0])
+
+
+def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Episode:
+    """Section V-D: six random steps from a seeded reset; I_target after step 3."""
+    seed = scale.seed if seed is None else seed
+    rig.reset(seed=episode_seed(seed, index, 0))
+    rng = np.random.default_rng(episode_seed(seed, index, 1))
+    target = joints_target = None
+    obs = rig.observe()
+    for step in range(1, scale.episode_steps + 1):
+        obs = rig.move(kinematics.random_target(rng))
+        if step == scale.target_step:
+            target, joints_target = obs.image.copy(), obs.joints.copy()
+    if target is None:
+        raise ValueError(f"target_step {scale.target_step} is not within {scale.episode_steps} steps")
+    return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), rig.snapshot())
+
+
+def _sim_rig(noise: str):
+    from .sim import SimRig, sim_config
+
+    return SimRig(config=sim_config(noise))
+
+
+def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
+                ablation: bool = True) -> dict:
+    """Plan with every method on one episode and execute each plan from the same snapshot."""
+    from .optimisers import plan
+
+    rig = _sim_rig(scale.sim_noise)
+    ep = make_episode(rig, scale, index)
+    others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if ablation and lvl != scale.sim_noise}
+    rows, images = [], {"target": ep.image_target, "start": ep.image_t}
+    for m_i, method in enumerate(methods):
+        p = plan(method, model, ep.image_t, ep.joints_t, ep.image_target, scale,
+                 seed=episode_seed(scale.seed, index, 10 + m_i))
+        t0 = time.perf_counter()
+        rig.restore(ep.snapshot)
+        robot = rig.move(p.executed_deg).image
+        exec_s = time.perf_counter() - t0
+        imgs = {"target": ep.image_target, "inferred": p.inferred, "robot": robot}
+        row = {
+            "episode": index, "method": method,
+            **{f"j{k + 1}_planned": float(p.joints_deg[k]) for k in range(3)},
+            **{f"j{k + 1}": float(p.executed_deg[k]) for k in range(3)},
+            "clipped": bool(p.clipped), "sigma2": p.sigma2, "plan_mse": float(p.mse),
+            "plan_s": float(p.seconds), "exec_s": exec_s,
+        }
+        for a, b in EMD_PAIRS:
+            row[f"emd_{a}_{b}"] = _safe_emd(imgs[a], imgs[b])
+        row[f"emd_target_robot_{scale.sim_noise}"] = row["emd_target_robot"]
+        for lvl, other in others.items():
+            other.restore(ep.snapshot)
+            row[f"emd_target_robot_{lvl}"] = _safe_emd(ep.image_target, other.move(p.executed_deg).image)
+        rows.append(row)
+        images[f"{method}_inferred"] = p.inferred
+        images[f"{method}_robot"] = robot
+    return {"rows": rows, "images": images, "joints_t": ep.joints_t, "joints_target": ep.joints_target}
+
+
+def _safe_emd(a, b) -> float:
+    """EMD in camera px^2; NaN when an image holds no cable at all (counted as a failure)."""
+    a = np.clip(np.asarray(a, np.float64), 0, 1)
+    b = np.clip(np.asarray(b, np.float64), 0, 1)
+    if a.sum() <= 0 or b.sum() <= 0:
+        return float("nan")
+    return float(emd(a, b))
+
+
+# ------------------------------------------------------------------ the resumable run
+
+
+def _episode_file(folder: Path, index: int) -> Path:
+    return folder / f"episode-{index:04d}.npz"
+
+
+def _write_episode(folder: Path, index: int, result: dict) -> None:
+    arrays = {f"img_{k}": np.round(np.clip(v, 0, 1) * 255).astype(np.uint8)
+              for k, v in result["images"].items()}
+    arrays["joints_t"] = np.asarray(result["joints_t"], np.float64)
+    arrays["joints_target"] = np.asarray(result["joints_target"], np.float64)
+    arrays["rows"] = np.frombuffer(json.dumps(result["rows"]).encode(), np.uint8)
+    tmp = folder / f".episode-{index:04d}.tmp.npz"
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, _episode_file(folder, index))
+
+
+_MODEL = None
+
+
+def _init_worker(model_path: str, threads: int) -> None:
+    import torch
+
+    from .model import load_checkpoint
+
+    global _MODEL
+    torch.set_num_threads(threads)
+    _MODEL, _ = load_checkpoint(model_path)
+    _MODEL.eval()
+
+
+def _worker(job) -> tuple[int, dict]:
+    scale, index, methods = job
+    return index, run_episode(_MODEL, scale, index, methods)
+
+
+def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
+             methods=TABLE_METHODS, progress: bool = True) -> Path:
+    """Run (or continue) the robot experiment into folder `out`; one file per episode."""
+    import multiprocessing as mp
+
+    from tqdm.auto import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"scale": scale.to_dict(), "model": str(Path(model_path).name), "methods": list(methods)}
+    cfg_file = out / "config.json"
+    if cfg_file.exists():
+        old = json.loads(cfg_file.read_text())
+        if old != json.loads(json.dumps(config)):
+            raise ValueError(f"{out} holds an evaluation of another configuration; "
+                             "use another folder or remove it")
+    else:
+        cfg_file.write_text(json.dumps(config, indent=1))
+    todo = [i for i in range(scale.n_episodes) if not _episode_file(out, i).exists()]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    bar = tqdm(total=scale.n_episodes, initial=scale.n_episodes - len(todo), desc="episodes",
+               disable=not progress)
+    jobs = [(scale, i, tuple(methods)) for i in todo]
+    if workers == 1:
+        _init_worker(str(model_path), max(1, os.cpu_count() or 1))
+        for job in jobs:
+            i, res = _worker(job)
+            _write_episode(out, i, res)
+            bar.update()
+    else:
+        ctx = mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_init_worker, initargs=(str(model_path), 1)) as pool:
+            for i, res in pool.imap_unordered(_worker, jobs):
+                _write_episode(out, i, res)
+                bar.update()
+    bar.close()
+    return out
+
+
+def load_evaluation(folder: str | Path, n_episodes: int | None = None):
+    """(rows as a pandas DataFrame, images {name: (n_episodes, 42, 64) float32}, joints)."""
+    import pandas as pd
+
+    folder = Path(folder)
+    files = sorted(folder.glob("episode-*.npz"))
+    if n_episodes is not None and len(files) != n_episodes:
+        raise ValueError(f"{folder} holds {len(files)} episodes, expected {n_episodes} "
+                         "(incomplete run? run the same command again to continue)")
+    if not files:
+        raise ValueError(f"{folder} holds no episodes")
+    rows, images, joints = [], {}, {"joints_t": [], "joints_target": []}
+    for f in files:
+        try:
+            with np.load(f) as z:
+                rows += json.loads(z["rows"].tobytes().decode())
+                for k in z.files:
+                    if k.startswith("img_"):
+                        images.setdefault(k[4:], []).append(z[k].astype(np.float32) / 255.0)
+                for k in joints:
+                    joints[k].append(z[k])
+        except Exception as e:  # noqa: BLE001 - any failure here means a damaged file
+            raise ValueError(f"{f} is damaged ({e}); delete it and run again to redo that episode") from e
+    return (pd.DataFrame(rows), {k: np.stack(v) for k, v in images.items()},
+            {k: np.stack(v) for k, v in joints.items()})
+
+
+# ------------------------------------------------------------------------------ CLI
+
+
+def _cli_evaluate(args) -> int:
+    from . import pipeline
+    from .config import get_scale
+
+    scale = get_scale(args.scale)
+    if args.rig != "sim":
+        raise SystemExit("evaluate on the real rig: see the book page 'Re-running on a real rig'; "
+                         "episodes there cannot be replayed from a snapshot")
+    model_path = args.model or pipeline.model(scale)
+    out = args.out or pipeline.evaluation_work_path(scale)
+    evaluate(scale, model_path, out, workers=args.workers)
+    print(out)
+    return 0
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("evaluate", help="the 150-episode robot experiment (section V-D)")
+    p.add_argument("--scale", default="full")
+    p.add_argument("--model", default=None, help="checkpoint (default: train one for the scale)")
+    p.add_argument("--out", default=None, help="results folder (resumable)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--rig", default="sim", choices=["sim", "real"])
+    p.set_defaults(func=_cli_evaluate)
+
+
+def benchmark(args) -> int:
+    """Time a few full-scale episodes on all cores and project the 150-episode run."""
+    import tempfile
+
+    from . import pipeline
+    from .config import get_scale
+
+    scale = get_scale(args.scale)
+    workers = args.workers or os.cpu_count() or 1
+    n = max(workers, 2 * workers)
+    model_path = args.data or pipeline.model(scale)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        evaluate(scale.replace(n_episodes=n), model_path, tmp, workers=workers, progress=False)
+        dt = time.perf_counter() - t0
+        df, _, _ = load_evaluation(tmp)
+    per = df.groupby("method")["plan_s"].mean()
+    print(f"{n} episodes x {len(TABLE_METHODS)} methods on {workers} workers: {dt:.1f} s")
+    for m, s in per.items():
+        print(f"  plan time per episode, {m}: {s:.2f} s")
+    print(f"projected {scale.n_episodes} episodes: {dt / n * scale.n_episodes / 60:.1f} min "
+          "(target: under 60 min)")
+    return 0
