@@ -10,8 +10,8 @@ until the pull on it exceeds mu m g and then slides against a constant drag.  Th
 is clamped to the end-effector (a pivot plus a bending spring to the last link).  The arm links
 are kinematic bodies whose positions *and* velocities follow a smooth joint trajectory every
 step, so the cable feels the arm's motion and keeps moving with inertia after the arm stops.
-The links ride above the table and do not touch the cable; walls at the edges of the 785 x 515 mm
-workspace keep the cable in the camera's view.
+The links ride above the table and do not touch the cable; walls at three edges of the
+785 x 515 mm workspace keep the cable in the camera's view (the base's edge is open).
 
 Aleatory uncertainty (section I: "slight differences in friction conditions or delays in the
 robot's motion") comes from explicit, seeded knobs in `SimConfig`; with all of them at zero the
@@ -59,7 +59,7 @@ class SimConfig:
     real cable on a table does.  The arm moves in 0.4 s (section IV-B: "the robot moves
     quickly"), so the cable whips; the motion is integrated at 0.5 ms steps, the slide to rest
     at 2 ms.  During the fastest whips the chain's joints open transiently by up to about 2 %
-    of the length (solver compliance); at rest the length is within about 0.5 %.
+    of the length, rarely 4 % (solver compliance); at rest it is within about 0.5 %.
 
     The noise knobs (aleatory uncertainty, paper section I: friction conditions and delays of
     the robot's motion) default to a level at which a repeated command gives a visibly
@@ -183,9 +183,10 @@ def render_rgb(joints_deg, cable_points_mm) -> np.ndarray:
     pts = np.asarray(cable_points_mm, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise ValueError(f"cable points must have shape (n, 2), got {pts.shape}")
-    cable = np.round(imaging.mm_to_px(pts) * scale).astype(np.int32)
-    cable_w = max(1, int(round(2 * SimConfig.cable_radius_mm * imaging.PX_PER_MM)))
-    cv2.polylines(img, [cable], False, CABLE_RGB, cable_w, cv2.LINE_AA, shift)
+    if len(pts) >= 2:
+        cable = np.round(imaging.mm_to_px(pts) * scale).astype(np.int32)
+        cable_w = max(1, int(round(2 * SimConfig.cable_radius_mm * imaging.PX_PER_MM)))
+        cv2.polylines(img, [cable], False, CABLE_RGB, cable_w, cv2.LINE_AA, shift)
     return img
 
 
@@ -386,10 +387,13 @@ class SimRig(SnapshotRig):
         space.collision_slop = c.collision_slop_mm
         static = space.static_body
         w, h = WORKSPACE_MM
+        # Walls on the left, far and right edges keep the cable in view.  The base's edge
+        # (y = 0) is open: the end-effector can pass beyond it (targets are only checked
+        # against the joint range), and a wall there would pinch the clamped cable.
         wall_r = 10.0
-        corners = [(-wall_r, -wall_r), (w + wall_r, -wall_r), (w + wall_r, h + wall_r),
-                   (-wall_r, h + wall_r)]
-        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+        corners = [(-wall_r, -h), (-wall_r, h + wall_r), (w + wall_r, h + wall_r),
+                   (w + wall_r, -h)]
+        for a, b in zip(corners, corners[1:], strict=False):
             wall = pymunk.Segment(static, a, b, wall_r)
             wall.friction = c.wall_friction
             space.add(wall)
