@@ -211,8 +211,8 @@ class ArmDriver:
         for i in self.ids:
             try:
                 self.write(i, "torque_enable", 0, ignore_alert=True)
-            except (DynamixelError, OSError) as e:
-                faults.append(str(e))
+            except Exception as e:  # noqa: BLE001 - best effort, reported to the caller
+                faults.append(f"servo ID {i}: {e}")
         self.torque_on = False
         return faults
 

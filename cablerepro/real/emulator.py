@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import select
+import sys
 import threading
 import time
 import tty
@@ -156,6 +157,11 @@ class BusEmulator:
 
     # --- lifecycle ---------------------------------------------------------------
     def start(self) -> BusEmulator:
+        # The SDK polls the port in a busy loop; with the default 5 ms switch interval the
+        # serving thread could wait that long for the GIL at every step and a status packet
+        # would miss the SDK's ~35 ms timeout on a loaded machine.
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(min(self._switch, 0.0005))
         self._thread.start()
         return self
 
@@ -163,6 +169,7 @@ class BusEmulator:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2)
+            sys.setswitchinterval(self._switch)
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
@@ -335,7 +342,7 @@ class BusEmulator:
                 self._send_error(s, fault["error"])
             return
         if inst == INST_PING:
-            self._reply(s, T.MODEL_NUMBER_XM430_W350.to_bytes(2, "little")
+            self._reply(s, s.get("model_number").to_bytes(2, "little")
                         + bytes([s.get("firmware_version")]))
         elif inst == INST_READ:
             addr = params[0] | (params[1] << 8)
