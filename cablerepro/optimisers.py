@@ -40,6 +40,7 @@ and the m samples of g1 are one batch under ``torch.inference_mode``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import time
@@ -81,6 +82,10 @@ TPE_FIXED_DEFAULTS: dict[str, Any] = {
     "consider_endpoints": False, "gamma": "default_gamma (default_gamma_multiobjective "
     "for several objectives)", "weights": "default_weights", "warn_independent_sampling": False,
 }
+# Torch intra-op threads while planning [choice]: one batch of 200 small images does not
+# pay for thread hand-offs, and on a busy 2-core machine 2 threads were measured 7x slower
+# than 1 (60 vs 9 ms a batch); the experiment runs episodes in parallel processes instead.
+PLAN_TORCH_THREADS: int | None = 1
 DT_LOSS = "sum(P*D)/(sum(P)+1e-6)/hypot(H-1,W-1) + MSE(P, I_target)"
 
 
@@ -178,11 +183,20 @@ class Context:
                                   device=self.device).reshape(1, N_JOINTS)
         self.target = torch.as_tensor(image_target, device=self.device).reshape(
             1, 1, *image_target.shape)
+        # cablerepro.model.ForwardModel broadcasts a batch-1 code and J_t itself (its first
+        # layer then multiplies the code once, not B times) and validates its inputs on
+        # every call; the inputs here are already validated, so that check is skipped.
+        fast = _is_forward_model(model)
+        self.broadcast = fast or bool(getattr(model, "decode_broadcasts", False))
+        self.decode_kwargs = {"check": False} if fast else {}
 
     def decode(self, joints01: torch.Tensor) -> torch.Tensor:
         """f(I_t, J_t, J) for a batch of normalised joints (B, 3) -> (B, 1, H, W)."""
+        if self.broadcast:
+            return self.model.decode(self.code, self.jt, joints01, **self.decode_kwargs)
         b = joints01.shape[0]
-        return self.model.decode(self.code.expand(b, -1), self.jt.expand(b, -1), joints01)
+        return self.model.decode(self.code.expand(b, -1), self.jt.expand(b, -1), joints01,
+                                 **self.decode_kwargs)
 
     def mse(self, pred: torch.Tensor) -> torch.Tensor:
         """Per-image MSE against the target: (B,)."""
@@ -195,6 +209,14 @@ class Context:
         with torch.inference_mode():
             out = self.decode(j)
         return out[:, 0].float().cpu().numpy()
+
+
+def _is_forward_model(model) -> bool:
+    try:
+        from .model import ForwardModel
+    except ImportError:
+        return False
+    return isinstance(model, ForwardModel)
 
 
 def distance_image(image_target: np.ndarray, threshold: float = 0.5) -> np.ndarray:
@@ -310,24 +332,39 @@ def _run_study(study: optuna.Study, objective, n_trials: int, seed: int,
         if old is not None and old != attrs.get("inputs"):
             raise PlanInputError(f"study {study.study_name!r} was made for other inputs")
     study.sampler = make_sampler(_resume_seed(seed, done))
-    spent = [0.0]
-
-    def timed(trial):
-        t0 = time.perf_counter()
-        try:
-            return objective(trial)
-        finally:
-            spent[0] += time.perf_counter() - t0
-
     remaining = max(n_trials - done, 0)
+    clock.seconds = 0.0
     t0 = time.perf_counter()
     if remaining:
         with torch.inference_mode():
-            study.optimize(timed, n_trials=remaining, gc_after_trial=False,
+            study.optimize(objective, n_trials=remaining, gc_after_trial=False,
                            show_progress_bar=False)
     total = time.perf_counter() - t0
-    return {"trials_before": done, "trials_run": remaining, "model_seconds": spent[0],
-            "study_seconds": total, "sampler_seconds": total - spent[0]}
+    return {"trials_before": done, "trials_run": remaining, "model_seconds": clock.seconds,
+            "study_seconds": total, "sampler_seconds": total - clock.seconds,
+            "torch_threads": PLAN_TORCH_THREADS}
+
+
+class _Clock:
+    """Seconds spent in the model (the objectives time themselves after the suggest_*
+    calls, inside which Optuna's TPE does its sampling)."""
+
+    seconds = 0.0
+
+
+clock = _Clock()
+
+
+@contextlib.contextmanager
+def torch_threads(n: int | None):
+    """Run with `n` intra-op torch threads (None: leave the setting alone)."""
+    prev = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev)
 
 
 def pareto_front(study: optuna.Study) -> list[FrozenTrial]:
@@ -424,15 +461,17 @@ def plan(method: str, model: torch.nn.Module, image_t, joints_t_deg, image_targe
     was_training = bool(getattr(model, "training", False))
     model.eval()
     try:
-        if method in ("gradient", "gradient_dt"):
-            return _plan_gradient(method, ctx, scale, seed, init_deg, t0)
-        n = scale.n_trials if n_trials is None else int(n_trials)
-        if n < 1:
-            raise PlanInputError(f"n_trials must be >= 1, got {n}")
-        if method == "bbo":
-            return _plan_bbo(ctx, scale, seed, n, storage, study_name, t0)
-        rng = _check_sigma2_range(scale.sigma2_robot if sigma2_range is None else sigma2_range)
-        return _plan_ours(ctx, scale, seed, n, rng, storage, study_name, t0)
+        with torch_threads(PLAN_TORCH_THREADS):
+            if method in ("gradient", "gradient_dt"):
+                return _plan_gradient(method, ctx, scale, seed, init_deg, t0)
+            n = scale.n_trials if n_trials is None else int(n_trials)
+            if n < 1:
+                raise PlanInputError(f"n_trials must be >= 1, got {n}")
+            if method == "bbo":
+                return _plan_bbo(ctx, scale, seed, n, storage, study_name, t0)
+            band = scale.sigma2_robot if sigma2_range is None else sigma2_range
+            return _plan_ours(ctx, scale, seed, n, _check_sigma2_range(band), storage,
+                              study_name, t0)
     finally:
         model.train(was_training)
 
@@ -461,8 +500,11 @@ def _plan_bbo(ctx, scale, seed, n, storage, study_name, t0) -> Plan:
 
     def objective(trial: optuna.Trial) -> float:
         j = [trial.suggest_int(f"j{i + 1}", lo, hi) for i in range(N_JOINTS)]
+        t = time.perf_counter()
         x = torch.as_tensor(normalise(j), dtype=torch.float32, device=ctx.device).reshape(1, 3)
-        return float(ctx.mse(ctx.decode(x))[0])
+        v = float(ctx.mse(ctx.decode(x))[0])
+        clock.seconds += time.perf_counter() - t
+        return v
 
     attrs = {"method": "bbo", "inputs": digest, "seed": int(seed), "bbo_range": [lo, hi],
              "optuna_version": optuna.__version__, "tpe": TPE_SETTINGS}
@@ -482,16 +524,17 @@ def _plan_ours(ctx, scale, seed, n, band, storage, study_name, t0) -> Plan:
     eps = draw_eps(m, seed, ctx.device)
     digest = _inputs_digest(ctx, "ours", seed, lo, hi, s_lo, s_hi, m)
     study = open_study(study_name or f"ours-{digest}", ["minimize", "maximize"], seed, storage)
-    code_m, jt_m = ctx.code.expand(m, -1), ctx.jt.expand(m, -1)
     deg2n = 1.0 / (2 * JOINT_LIMIT_DEG)
 
     def objective(trial: optuna.Trial) -> tuple[float, float]:
         mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(N_JOINTS)]
         s2 = trial.suggest_float("sigma2", s_lo, s_hi)
+        t = time.perf_counter()
         mu01 = torch.tensor([(v + JOINT_LIMIT_DEG) * deg2n for v in mu], dtype=torch.float32,
                             device=ctx.device)
-        pred = ctx.model.decode(code_m, jt_m, mu01 + s2 * eps)
-        return float(((pred - ctx.target) ** 2).mean()), s2
+        v = float(((ctx.decode(mu01 + s2 * eps) - ctx.target) ** 2).mean())
+        clock.seconds += time.perf_counter() - t
+        return v, s2
 
     attrs = {"method": "ours", "inputs": digest, "seed": int(seed), "bbo_range": [lo, hi],
              "sigma2_range": [s_lo, s_hi], "m_samples": m, "optuna_version": optuna.__version__,
@@ -588,6 +631,10 @@ def benchmark(args) -> int:
     print(f"{'  of which model (objective)':34s}{mt:10.2f}{mt / n * 1e3:10.2f}")
     print(f"{'  of which Optuna sampler':34s}{st:10.2f}{st / n * 1e3:10.2f}")
     ratio = mt / st if st > 0 else float("inf")
-    print(f"model share of the run: {mt / p.seconds:.1%}; model / sampler = {ratio:.2f} "
-          f"(target <= 0.50: {'met' if ratio <= 0.5 else 'NOT met'})")
+    ratio_alone = mt / alone
+    print(f"model share of the run: {mt / p.seconds:.1%}; model / sampler: {ratio:.2f} "
+          f"(sampler of the same run), {ratio_alone:.2f} (sampler alone); target <= 0.50: "
+          f"{'met' if max(ratio, ratio_alone) <= 0.5 else 'NOT met'}")
+    print(f"torch threads while planning: {PLAN_TORCH_THREADS}; timings on a shared machine "
+          "vary, compare the rows of one run")
     return 0

@@ -22,6 +22,8 @@ SCALE = QUICK.replace(n_trials=20, m_samples=50, grad_steps=40)
 class BlobModel(nn.Module):
     """f(I_t, J_t, J) = a Gaussian blob (std `width` cells) at the end-effector of J."""
 
+    decode_broadcasts = True  # a batch-1 code broadcasts over the joints
+
     def __init__(self, width: float = 1.0):
         super().__init__()
         self.gain = nn.Parameter(torch.ones(()))
