@@ -125,9 +125,11 @@ def collection_config(scale: Scale) -> dict:
 
 
 def default_path(scale: Scale, seed: int, rig: str = "sim") -> Path:
-    """data/cache/dataset-<scale>-<key>/, keyed by the collection fields, the seed and the rig
+    """data/cache/dataset-<scale>-<key>/, keyed by the collection fields, the seed, the rig and
+    the simulator's configuration, so a changed simulator gets a fresh directory
     (`paths.cache_dir()`; `CABLEREPRO_CACHE` overrides the cache folder)."""
     key = _hash({"collection": collection_config(scale), "seed": int(seed), "rig": rig,
+                 "sim_config": _sim_config_record(rig, scale.sim_noise),
                  "format_version": FORMAT_VERSION}, 12)
     suffix = "" if rig == "sim" else "-" + "".join(ch if ch.isalnum() else "_" for ch in rig)
     return paths.cache_dir() / f"dataset-{scale.name}{suffix}-{key}"
@@ -533,9 +535,12 @@ def _new_manifest(identity: dict, scale: Scale) -> dict:
 
 
 def _mismatch(path: Path, manifest: dict, identity: dict) -> None:
+    # a finished collection stays usable under other package versions; an unfinished one
+    # would mix bytes made by two of them
+    fields = [k for k in IDENTITY_FIELDS if k != "versions" or not manifest.get("complete")]
     diffs = [f"{k}: the directory has {json.dumps(manifest.get(k))}, "
              f"asked for {json.dumps(identity[k])}"
-             for k in IDENTITY_FIELDS if manifest.get(k) != identity[k]]
+             for k in fields if manifest.get(k) != identity[k]]
     if diffs:
         raise DatasetMismatchError(
             f"{path} holds another collection; never mixing them.  Differences:\n  "
@@ -666,7 +671,9 @@ def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "
 
         try:
             n_workers = min(workers or os.cpu_count() or 1, len(tasks))
-            if rig == "real" or n_workers <= 1:
+            if not tasks:  # every shard was there; only the final record was missing
+                pass
+            elif rig == "real" or n_workers <= 1:
                 shared = _make_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
                 try:
                     for task in tasks:

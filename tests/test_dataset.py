@@ -141,7 +141,7 @@ def _spawn_collect(out: Path, scale, seed: int, rig: str, options: dict, shard: 
         "    print('interrupted', file=sys.stderr)\n"
         "    sys.exit(130)\n"
     )
-    env = dict(os.environ, FAKE_RIG_DELAY_S="0.004")
+    env = dict(os.environ, FAKE_RIG_DELAY_S="0.02")
     return subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE,
                             text=True, env=env)
 
@@ -355,6 +355,21 @@ def test_default_path_is_keyed_by_collection_fields(monkeypatch, tmp_path):
     assert ds.default_path(QUICK, 1) != p
     assert ds.default_path(QUICK.replace(sim_noise="zero"), 0) != p
     assert ds.default_path(QUICK, 0, rig="real") != p
+    monkeypatch.setattr(ds, "_sim_config_record", lambda rig, noise: {"dt_s": 1.0})
+    assert ds.default_path(QUICK, 0) != p  # a changed simulator gets a fresh directory
+
+
+def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monkeypatch):
+    out = tmp_path / "copy"
+    shutil.copytree(fake_ref, out)
+    versions = dict(ds.package_versions(), numpy="0.0")
+    monkeypatch.setattr(ds, "package_versions", lambda: versions)
+    ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)  # complete: nothing to do
+    m = json.loads((out / ds.MANIFEST).read_text())
+    m["complete"] = False
+    (out / ds.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(ds.DatasetMismatchError, match="numpy"):
+        ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)
 
 
 def test_cli_collect(monkeypatch, tmp_path, capsys):
