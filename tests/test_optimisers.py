@@ -264,3 +264,64 @@ def test_pareto_front_on_a_known_set():
                                                   distributions={"sigma2": dist}))
     front = O.pareto_front(study)
     assert [tuple(t.values) for t in front] == [(0.5, 0.0), (1.0, 0.1), (2.0, 0.3), (2.5, 0.5)]
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def test_figure_data(blob):
+    from cablerepro import figures as F
+
+    goal = [30.0, -20.0, 10.0]
+    target = blob_image(blob, goal)
+    rows = F.fig4_rows(blob, [(I_T, J_T, target), {"image_t": I_T, "joints_t": J_T,
+                                                    "image_target": target}], SCALE, seed=0)
+    assert len(rows) == 2
+    for r in rows:
+        for m in ("gradient", "gradient_dt"):
+            assert r[m]["init_image"].shape == (GRID_H, GRID_W)
+            assert len(r[m]["loss_history"]) == SCALE.grad_steps + 1
+        assert r["bbo"]["mse"] == pytest.approx(float(np.min(r["bbo"]["best_value_history"])))
+    d5 = F.fig5_data(blob, target, goal, [(I_T, J_T), (I_T, [10.0, 10.0, 10.0])], SCALE,
+                     runs=3, bbo_trials=10)
+    assert len(d5["ik"]) > 0
+    assert np.all(np.abs(K.end_effector(d5["ik"]) - K.end_effector(goal)) <= 5.0 + 1e-9)
+    assert len(d5["starts"]) == 2
+    for st in d5["starts"]:
+        assert st["bbo"].shape == (3, 3) and st["gradient"].shape == (3, 3)
+        assert np.all(np.abs(st["bbo"]) <= 80)
+        # the batched gradient runs equal single runs from the same start
+        one = O.plan("gradient", blob, I_T, st["joints_t"], target, SCALE, 0,
+                     init_deg=st["gradient_init"][1])
+        np.testing.assert_allclose(one.joints_deg, st["gradient"][1], atol=1e-3)
+    d6 = F.fig6_data(blob, I_T, J_T, target, SCALE.replace(n_trials=30), n_images=4)
+    assert len(d6["g1"]) == 30 and d6["sigma2"].max() <= 0.5
+    assert np.all(np.diff(d6["front_sigma2"]) >= 0)
+    assert np.all(np.diff(d6["front_g1"]) >= 0)  # more sigma^2 costs g1 along the front
+    assert d6["images"].shape[1:] == (GRID_H, GRID_W) and len(d6["images"]) <= 4
+
+
+def test_with_the_forward_model():
+    M = pytest.importorskip("cablerepro.model")
+    torch.manual_seed(0)
+    model = M.ForwardModel()
+    rng = np.random.default_rng(0)
+    it = (rng.random((GRID_H, GRID_W)) > 0.9).astype(np.float32)
+    tg = (rng.random((GRID_H, GRID_W)) > 0.9).astype(np.float32)
+    for method in O.METHODS:
+        p = O.plan(method, model, it, J_T, tg, SCALE.replace(n_trials=12, grad_steps=5), 0)
+        assert p.inferred.shape == (GRID_H, GRID_W)
+        assert 0 <= p.inferred.min() and p.inferred.max() <= 1
+    # the broadcast fast path equals the plain forward pass, and g1 matches a manual batch
+    q = O.plan("ours", model, it, J_T, tg, SCALE.replace(n_trials=3), 7)
+    t = q.trace.trials[-1]
+    mu = np.array([t.params[f"mu{i}"] for i in (1, 2, 3)], dtype=np.float64)
+    eps = O.draw_eps(SCALE.m_samples, 7)
+    jn = torch.as_tensor(K.normalise(mu), dtype=torch.float32) + t.params["sigma2"] * eps
+    b = len(jn)
+    with torch.no_grad():
+        ref = model(torch.as_tensor(it)[None, None].expand(b, -1, -1, -1),
+                    torch.as_tensor(K.normalise(J_T), dtype=torch.float32)[None].expand(b, -1),
+                    jn)
+    manual = float(((ref - torch.as_tensor(tg)) ** 2).mean())
+    assert t.values[0] == pytest.approx(manual, rel=1e-4)

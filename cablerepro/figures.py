@@ -1,0 +1,158 @@
+"""Data behind Figs. 4, 5 and 6 of the paper (REPRODUCTION.md section 6).
+
+Every function takes plain numpy inputs (grid images (42, 64) float in [0, 1], joints in
+degrees), so the experiment and the book can feed episodes from the rig or the dataset.
+
+- `fig4_rows`: per episode, the target, I_t, and for gradient and gradient_dt the image at
+  the random start and at the result, and the BBO result, each with its loss (section V-A).
+- `fig5_data`: for one target and several (I_t, J_t), the IK grid solutions around the
+  target's end-effector, `runs` BBO and `runs` gradient solutions per start (section V-B).
+- `fig6_data`: one MOBBO study with sigma^2 in `scale.sigma2_pareto`: all trials
+  (g1, sigma^2), the Pareto front and f(I_t, J_t, mu) along it (section V-C).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from optuna.trial import TrialState
+
+from . import optimisers as O
+from .config import Scale
+from .kinematics import approximate_ik, denormalise, end_effector
+
+Episode = Mapping[str, Any] | Sequence[Any]
+
+
+def _episode(ep: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(image_t, joints_t_deg, image_target) from a tuple or a mapping with those keys."""
+    if isinstance(ep, Mapping):
+        return ep["image_t"], ep["joints_t"], ep["image_target"]
+    image_t, joints_t, image_target = ep[:3]
+    return image_t, joints_t, image_target
+
+
+def fig4_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
+              seed: int = 0, n_trials: int | None = None) -> list[dict]:
+    """Fig. 4: for each episode, gradient and gradient_dt (random start image and result)
+    and BBO (result), all with MSE to the target; the gradient methods share one random
+    start per episode so the rows compare the losses, not the luck of the start."""
+    rows = []
+    for k, ep in enumerate(episodes):
+        image_t, joints_t, target = _episode(ep)
+        s = seed + k
+        row: dict[str, Any] = {"target": O.check_image(target, "image_target"),
+                               "image_t": O.check_image(image_t, "image_t"),
+                               "joints_t": np.asarray(joints_t, dtype=np.float64), "seed": s}
+        for method in ("gradient", "gradient_dt"):
+            p = O.plan(method, model, image_t, joints_t, target, scale, s)
+            init_img = O.predict(model, image_t, joints_t, p.init_deg)
+            row[method] = {
+                "init_deg": p.init_deg, "init_image": init_img,
+                "init_mse": float(np.mean((init_img - row["target"]) ** 2)),
+                "joints_deg": p.joints_deg, "executed_deg": p.executed_deg,
+                "clipped": p.clipped, "image": p.inferred, "mse": p.mse,
+                "loss_history": np.asarray(p.trace), "seconds": p.seconds}
+        p = O.plan("bbo", model, image_t, joints_t, target, scale, s, n_trials=n_trials)
+        row["bbo"] = {"joints_deg": p.joints_deg, "image": p.inferred, "mse": p.mse,
+                      "best_value_history": _best_so_far(p.trace), "seconds": p.seconds}
+        rows.append(row)
+    return rows
+
+
+def _best_so_far(study) -> np.ndarray:
+    vals = [t.value for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
+    return np.minimum.accumulate(np.asarray(vals, dtype=np.float64))
+
+
+def fig5_data(model: torch.nn.Module, image_target, target_joints_deg,
+              starts: Sequence[tuple[Any, Any]], scale: Scale, runs: int | None = None,
+              seed: int = 0, delta_mm: float = 5.0, step_deg: float = 2.0,
+              bbo_trials: int | None = None,
+              progress: Callable[[str, int, int], None] | None = None) -> dict:
+    """Fig. 5: IK grid solutions (kinematics.approximate_ik within +-delta_mm of the
+    end-effector of `target_joints_deg`) and, for each (I_t, J_t) of `starts`, `runs` BBO
+    solutions (`scale.fig5_trials` trials each, seeds seed..seed+runs-1) and `runs`
+    gradient solutions from seeded uniform random starts.
+
+    The gradient runs of one start go through Adam as one batch (Adam is elementwise, so
+    this equals `runs` separate runs).  Cost: runs x len(starts) BBO studies; at full scale
+    (200 x 3 x 1000 trials) that is hours on a CPU, so pass `progress` to follow it."""
+    runs = scale.fig5_runs if runs is None else int(runs)
+    n_trials = scale.fig5_trials if bbo_trials is None else int(bbo_trials)
+    target = O.check_image(image_target, "image_target")
+    tj = O._check_joints(target_joints_deg, "target_joints")
+    ee = end_effector(tj)
+    out: dict[str, Any] = {"target": target, "target_joints": tj, "target_ee_mm": ee,
+                           "ik": approximate_ik(ee, delta_mm=delta_mm, step_deg=step_deg),
+                           "delta_mm": delta_mm, "runs": runs, "bbo_trials": n_trials,
+                           "starts": []}
+    for si, (image_t, joints_t) in enumerate(starts):
+        t0 = time.perf_counter()
+        ctx = O._context(model, image_t, joints_t, target)
+        rng = np.random.default_rng(np.random.SeedSequence([seed, si, 5]))
+        init01 = rng.uniform(0.0, 1.0, (runs, 3))
+        was = bool(getattr(model, "training", False))
+        model.eval()
+        try:
+            with O.torch_threads(O.PLAN_TORCH_THREADS):
+                final01, hist = O.gradient_descent(ctx, init01, scale.grad_steps, scale.grad_lr)
+        finally:
+            model.train(was)
+        grad = denormalise(final01)
+        g_exec = np.clip(grad, -90.0, 90.0)
+        g_mse = _mse_many(model, ctx, g_exec)
+        t_grad = time.perf_counter() - t0
+        bbo = np.zeros((runs, 3))
+        b_mse = np.zeros(runs)
+        t1 = time.perf_counter()
+        for r in range(runs):
+            p = O.plan("bbo", model, image_t, joints_t, target, scale, seed + r,
+                       n_trials=n_trials)
+            bbo[r], b_mse[r] = p.joints_deg, p.mse
+            if progress is not None:
+                progress(f"start {si + 1}/{len(starts)} bbo", r + 1, runs)
+        out["starts"].append({
+            "image_t": ctx.image_t, "joints_t": np.asarray(joints_t, dtype=np.float64),
+            "gradient_init": denormalise(init01), "gradient": grad, "gradient_executed": g_exec,
+            "gradient_clipped": np.any(g_exec != grad, axis=1), "gradient_mse": g_mse,
+            "gradient_final_loss": hist[-1], "bbo": bbo, "bbo_mse": b_mse,
+            "seconds_gradient": t_grad, "seconds_bbo": time.perf_counter() - t1})
+    return out
+
+
+def _mse_many(model, ctx: O.Context, joints_deg: np.ndarray) -> np.ndarray:
+    imgs = ctx.predict_deg(joints_deg)
+    return np.mean((imgs - ctx.target_np[None]) ** 2, axis=(1, 2)).astype(np.float64)
+
+
+def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale: Scale,
+              seed: int = 0, n_trials: int | None = None, n_images: int = 6,
+              storage=None) -> dict:
+    """Fig. 6: one MOBBO study (eqs. 3-4) with sigma^2 in `scale.sigma2_pareto`; all trials
+    (g1, sigma^2, mu), the Pareto front sorted by sigma^2, and f(I_t, J_t, mu) for
+    `n_images` front members spread evenly along it."""
+    p = O.plan("ours", model, image_t, joints_t_deg, image_target, scale, seed,
+               sigma2_range=scale.sigma2_pareto, n_trials=n_trials, storage=storage)
+    trials = p.trace.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    mu = np.array([[t.params[f"mu{i}"] for i in (1, 2, 3)] for t in trials], dtype=np.float64)
+    front = sorted(O.pareto_front(p.trace), key=lambda t: t.params["sigma2"])
+    f_mu = np.array([[t.params[f"mu{i}"] for i in (1, 2, 3)] for t in front], dtype=np.float64)
+    k = min(n_images, len(front))
+    pick = np.unique(np.linspace(0, len(front) - 1, k).round().astype(int))
+    images = O.predict(model, image_t, joints_t_deg, f_mu[pick])
+    return {
+        "g1": np.array([t.values[0] for t in trials]),
+        "sigma2": np.array([t.params["sigma2"] for t in trials]), "mu": mu,
+        "number": np.array([t.number for t in trials]),
+        "front_g1": np.array([t.values[0] for t in front]),
+        "front_sigma2": np.array([t.params["sigma2"] for t in front]), "front_mu": f_mu,
+        "front_number": np.array([t.number for t in front]),
+        "images": images, "images_sigma2": np.array([front[i].params["sigma2"] for i in pick]),
+        "images_mu": f_mu[pick], "plan": p, "sigma2_range": tuple(scale.sigma2_pareto),
+    }
+
