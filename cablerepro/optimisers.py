@@ -53,6 +53,7 @@ import cv2
 import numpy as np
 import optuna
 import torch
+import torch.nn.functional as F
 from optuna.samplers import TPESampler
 from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend
@@ -333,23 +334,31 @@ def _run_study(study: optuna.Study, objective, n_trials: int, seed: int,
             raise PlanInputError(f"study {study.study_name!r} was made for other inputs")
     study.sampler = make_sampler(_resume_seed(seed, done))
     remaining = max(n_trials - done, 0)
-    clock.seconds = 0.0
-    t0 = time.perf_counter()
+    clock.seconds = clock.cpu_seconds = 0.0
+    t0, c0 = time.perf_counter(), time.thread_time()
     if remaining:
         with torch.inference_mode():
             study.optimize(objective, n_trials=remaining, gc_after_trial=False,
                            show_progress_bar=False)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.thread_time() - c0
     return {"trials_before": done, "trials_run": remaining, "model_seconds": clock.seconds,
             "study_seconds": total, "sampler_seconds": total - clock.seconds,
-            "torch_threads": PLAN_TORCH_THREADS}
+            "model_cpu_seconds": clock.cpu_seconds, "study_cpu_seconds": cpu,
+            "sampler_cpu_seconds": cpu - clock.cpu_seconds, "torch_threads": PLAN_TORCH_THREADS}
 
 
 class _Clock:
-    """Seconds spent in the model (the objectives time themselves after the suggest_*
-    calls, inside which Optuna's TPE does its sampling)."""
+    """Seconds spent in the model, wall-clock and CPU of this thread (the objectives time
+    themselves after the suggest_* calls, inside which Optuna's TPE does its sampling).
+    With one torch thread all model work runs on this thread, so CPU time is robust to
+    other load on a shared machine."""
 
     seconds = 0.0
+    cpu_seconds = 0.0
+
+    def add(self, t0: float, c0: float) -> None:
+        self.seconds += time.perf_counter() - t0
+        self.cpu_seconds += time.thread_time() - c0
 
 
 clock = _Clock()
@@ -500,10 +509,10 @@ def _plan_bbo(ctx, scale, seed, n, storage, study_name, t0) -> Plan:
 
     def objective(trial: optuna.Trial) -> float:
         j = [trial.suggest_int(f"j{i + 1}", lo, hi) for i in range(N_JOINTS)]
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         x = torch.as_tensor(normalise(j), dtype=torch.float32, device=ctx.device).reshape(1, 3)
         v = float(ctx.mse(ctx.decode(x))[0])
-        clock.seconds += time.perf_counter() - t
+        clock.add(t, c)
         return v
 
     attrs = {"method": "bbo", "inputs": digest, "seed": int(seed), "bbo_range": [lo, hi],
@@ -525,15 +534,16 @@ def _plan_ours(ctx, scale, seed, n, band, storage, study_name, t0) -> Plan:
     digest = _inputs_digest(ctx, "ours", seed, lo, hi, s_lo, s_hi, m)
     study = open_study(study_name or f"ours-{digest}", ["minimize", "maximize"], seed, storage)
     deg2n = 1.0 / (2 * JOINT_LIMIT_DEG)
+    target_m = ctx.target.expand(m, -1, -1, -1)
 
     def objective(trial: optuna.Trial) -> tuple[float, float]:
         mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(N_JOINTS)]
         s2 = trial.suggest_float("sigma2", s_lo, s_hi)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         mu01 = torch.tensor([(v + JOINT_LIMIT_DEG) * deg2n for v in mu], dtype=torch.float32,
                             device=ctx.device)
-        v = float(((ctx.decode(mu01 + s2 * eps) - ctx.target) ** 2).mean())
-        clock.seconds += time.perf_counter() - t
+        v = float(F.mse_loss(ctx.decode(mu01 + s2 * eps), target_m))  # one fused pass
+        clock.add(t, c)
         return v, s2
 
     attrs = {"method": "ours", "inputs": digest, "seed": int(seed), "bbo_range": [lo, hi],
@@ -620,21 +630,25 @@ def benchmark(args) -> int:
         s2 = trial.suggest_float("sigma2", s_lo, s_hi)
         return float(sum((a - b) ** 2 for a, b in zip(mu, jn, strict=True)) * 1e-4 + s2), s2
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     study.optimize(trivial, n_trials=n)
-    alone = time.perf_counter() - t0
+    alone, alone_cpu = time.perf_counter() - t0, time.thread_time() - c0
     p = plan("ours", model, image_t, jt, target, scale, seed=0, n_trials=n)
-    mt, st = p.meta["model_seconds"], p.meta["sampler_seconds"]
-    print(f"{'':34s}{'seconds':>10s}{'ms/trial':>10s}")
-    print(f"{'sampler alone (trivial objective)':34s}{alone:10.2f}{alone / n * 1e3:10.2f}")
-    print(f"{'real MOBBO run, total':34s}{p.seconds:10.2f}{p.seconds / n * 1e3:10.2f}")
-    print(f"{'  of which model (objective)':34s}{mt:10.2f}{mt / n * 1e3:10.2f}")
-    print(f"{'  of which Optuna sampler':34s}{st:10.2f}{st / n * 1e3:10.2f}")
-    ratio = mt / st if st > 0 else float("inf")
-    ratio_alone = mt / alone
-    print(f"model share of the run: {mt / p.seconds:.1%}; model / sampler: {ratio:.2f} "
-          f"(sampler of the same run), {ratio_alone:.2f} (sampler alone); target <= 0.50: "
-          f"{'met' if max(ratio, ratio_alone) <= 0.5 else 'NOT met'}")
+    q = p.meta
+    rows = [("sampler alone (trivial objective)", alone, alone_cpu),
+            ("real MOBBO run (Optuna loop)", q["study_seconds"], q["study_cpu_seconds"]),
+            ("  of which model (objective)", q["model_seconds"], q["model_cpu_seconds"]),
+            ("  of which Optuna sampler", q["sampler_seconds"], q["sampler_cpu_seconds"])]
+    print(f"{'':36s}{'wall s':>9s}{'ms/trial':>10s}{'CPU s':>9s}{'ms/trial':>10s}")
+    for name, w, c in rows:
+        print(f"{name:36s}{w:9.2f}{w / n * 1e3:10.2f}{c:9.2f}{c / n * 1e3:10.2f}")
+    for label, mt, st, sa in (("wall", q["model_seconds"], q["sampler_seconds"], alone),
+                              ("CPU", q["model_cpu_seconds"], q["sampler_cpu_seconds"],
+                               alone_cpu)):
+        r1, r2 = mt / max(st, 1e-9), mt / max(sa, 1e-9)
+        print(f"{label:4s}: model share of the run {mt / (mt + st):.1%}; model / sampler "
+              f"{r1:.2f} (same run), {r2:.2f} (sampler alone); target <= 0.50: "
+              f"{'met' if max(r1, r2) <= 0.5 else 'NOT met'}")
     print(f"torch threads while planning: {PLAN_TORCH_THREADS}; timings on a shared machine "
           "vary, compare the rows of one run")
     return 0
