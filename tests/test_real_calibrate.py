@@ -51,6 +51,7 @@ def test_calibrate_camera_and_read_joint_zeros(tmp_path, frame_png, capsys):
         assert emu.torque() == {1: 0, 2: 0, 3: 0}  # read with torque off
     cal = Calibration.load(out)
     assert cal.arm.zero_ticks == (2030, 2077, 1990) and cal.arm.direction == (1, -1, 1)
+    assert (cal.bus.port, cal.bus.baud, cal.bus.ids) == (emu.port, 57600, (1, 2, 3))
     assert cal.camera.frame_size == FRAME
     np.testing.assert_allclose(cal.camera.corners_px, example_corners(FRAME), atol=0.01)
     assert 28 < cal.camera.threshold <= 128  # Otsu: the cable only, not the arm's base

@@ -12,17 +12,17 @@ from dynamixel_sdk import (
     GroupSyncRead,
     GroupSyncWrite,
     PacketHandler,
-    PortHandler,
 )
 
 from cablerepro.real import tables as T
+from cablerepro.real.dynamixel import LatencyPort
 from cablerepro.real.emulator import BusEmulator, crc16, make_packet, stuff, unstuff
 
 
 @pytest.fixture
 def bus():
     emu = BusEmulator((1, 2, 3), allowed=(1024, 3072), instant=True).start()
-    port = PortHandler(emu.port)
+    port = LatencyPort(emu.port, latency_ms=60)  # generous: the test machine may be busy
     assert port.openPort() and port.setBaudRate(57600)
     yield emu, port, PacketHandler(2.0)
     port.closePort()
@@ -97,7 +97,7 @@ def test_violations_are_recorded(bus):
 
 def test_motion_at_profile_velocity():
     with BusEmulator((1,), speed_scale=1.0) as emu:
-        port = PortHandler(emu.port)
+        port = LatencyPort(emu.port, latency_ms=60)
         assert port.openPort()
         ph = PacketHandler(2.0)
         ph.write4ByteTxRx(port, 1, 112, 100)  # 22.9 rev/min = 1563 ticks/s
@@ -124,3 +124,16 @@ def test_fault_injection(bus):
     assert ph.ping(port, 3)[2] & T.STATUS_ALERT
     assert ph.read1ByteTxRx(port, 3, 70)[0] == 0x20
     assert ph.ping(port, 1) == (T.MODEL_NUMBER_XM430_W350, COMM_SUCCESS, 0)  # faults are spent
+
+
+def test_the_sdk_port_handler_opens_the_pty_by_path():
+    from dynamixel_sdk import PortHandler
+
+    with BusEmulator((1,)) as emu:
+        assert emu.port.startswith("/dev/pts/")
+        port = PortHandler(emu.port)
+        assert port.openPort() and port.setBaudRate(57600) and port.getBaudRate() == 57600
+        ph = PacketHandler(2.0)
+        results = [ph.ping(port, 1)[1] for _ in range(5)]
+        assert COMM_SUCCESS in results  # the SDK's own 34 ms timeout may be missed when busy
+        port.closePort()

@@ -107,12 +107,12 @@ CHILD = textwrap.dedent("""
     from cablerepro.real.synthetic import EmulatedSetup
     s = EmulatedSetup(tempfile.mkdtemp(), speed_scale=0.2).start()
     try:
-        rig = make_rig(s.calibration_path, **s.rig_options(motion_timeout_s=60))
         try:
-            print("ready", flush=True)
-            while True:
-                rig.move([60.0, 0.0, 0.0])
-                rig.move([-60.0, 0.0, 0.0])
+            with make_rig(s.calibration_path, **s.rig_options(motion_timeout_s=60)) as rig:
+                print("ready", flush=True)
+                while True:
+                    rig.move([60.0, 0.0, 0.0])
+                    rig.move([-60.0, 0.0, 0.0])
         except KeyboardInterrupt:
             print(json.dumps({"torque": s.emulator.torque()}), flush=True)
     finally:

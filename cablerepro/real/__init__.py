@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 from .calibration import Calibration, CalibrationError
 from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
-from .dynamixel import DEFAULT_BAUD, DEFAULT_IDS, DEFAULT_PORT, ArmDriver, DynamixelError
+from .dynamixel import ArmDriver, DynamixelError
 from .rig import RealRig, RigFaultError
 
 __all__ = [
@@ -32,25 +32,29 @@ def parse_ids(ids: str | Sequence[int]) -> tuple[int, ...]:
     return tuple(int(i) for i in ids)
 
 
-def make_rig(calibration_path, *, port: str = DEFAULT_PORT, baud: int | str = DEFAULT_BAUD,
-             ids: str | Sequence[int] = DEFAULT_IDS, camera: FrameSource | None = None,
+def make_rig(calibration_path, *, port: str | None = None, baud: int | str | None = None,
+             ids: str | Sequence[int] | None = None, camera: FrameSource | None = None,
              serial: str | None = None, width: int = 1280, height: int = 720, fps: int = 30,
              warmup_frames: int = 30, camera_timeout_ms: int = 1000, camera_retries: int = 3,
              settle_s: float = 0.5, cadence_s: float = 1.0, motion_timeout_s: float = 5.0,
              tolerance_deg: float = 1.0, profile_velocity: int = 200,
              profile_acceleration: int = 100, retries: int = 3,
              home_deg: Sequence[float] = (0.0, 0.0, 0.0), write_limits: bool = True,
-             handle_signals: bool = True) -> RealRig:
+             latency_ms: float = 16.0, handle_signals: bool = True) -> RealRig:
     """Open the real rig from a calibration file (see `cablerepro calibrate`).
 
     port/baud/ids: the U2D2 (or other USB serial adapter) device, its baud rate and the
-    servo IDs from base to tip.  camera: a frame source to use instead of the RealSense
+    servo IDs from base to tip; by default those stored in the calibration file (which
+    `cablerepro calibrate --port/--baud/--ids` writes), else /dev/ttyUSB0, 57600, 1,2,3.
+    camera: a frame source to use instead of the RealSense
     (tests pass a software sensor); otherwise serial/width/height/fps pick the RealSense
     stream, whose size must match the calibration's frame size.  The rest tune the motion
     (servo profile units, tolerance, timeouts), the settle wait and the cadence.
     """
     cal = Calibration.load(calibration_path)
-    ids_t = parse_ids(ids)
+    port = cal.bus.port if port is None else port
+    baud = cal.bus.baud if baud is None else baud
+    ids_t = cal.bus.ids if ids is None else parse_ids(ids)
     if len(ids_t) != len(cal.arm.zero_ticks):
         raise CalibrationError(f"{len(ids_t)} servo IDs {ids_t} but the calibration has "
                                f"{len(cal.arm.zero_ticks)} joints")
@@ -64,7 +68,8 @@ def make_rig(calibration_path, *, port: str = DEFAULT_PORT, baud: int | str = DE
                     profile_velocity=int(profile_velocity),
                     profile_acceleration=int(profile_acceleration),
                     tolerance_ticks=max(1, round(float(tolerance_deg) / (360 / 4096))),
-                    retries=int(retries), write_limits=write_limits)
+                    retries=int(retries), write_limits=write_limits,
+                    latency_ms=float(latency_ms))
     cam = Camera(camera, cal.camera, warmup=int(warmup_frames), retries=int(camera_retries),
                  timeout_ms=int(camera_timeout_ms))
     rig = RealRig(arm, cam, settle_s=float(settle_s), cadence_s=float(cadence_s),

@@ -20,6 +20,7 @@ import numpy as np
 from .. import imaging
 from .calibration import (
     ArmCalibration,
+    BusSettings,
     Calibration,
     CalibrationError,
     CameraCalibration,
@@ -116,7 +117,11 @@ def calibrate(args: argparse.Namespace) -> Calibration | None:
         threshold = camera.threshold if args.threshold == "otsu" else int(args.threshold)
         camera = CameraCalibration(corners, camera.frame_size if args.frame_size is None
                                    else tuple(_ints(args.frame_size, "--frame-size")), threshold)
-    ids = _ints(args.ids, "--ids")
+    if args.port is None:
+        args.port = cal.bus.port
+    if args.baud is None:
+        args.baud = cal.bus.baud
+    ids = _ints(args.ids, "--ids") if args.ids else cal.bus.ids
     directions = _ints(args.directions, "--directions") if args.directions else arm.direction
     if args.zeros == "read":
         zeros = read_zero_ticks(args.port, args.baud, ids)
@@ -128,7 +133,8 @@ def calibrate(args: argparse.Namespace) -> Calibration | None:
         raise CalibrationError(f"{len(ids)} servo IDs need as many zeros and directions "
                                f"(got {len(zeros)} and {len(directions)})")
     arm = ArmCalibration(zero_ticks=tuple(zeros), direction=tuple(directions))
-    return Calibration(camera=camera, arm=arm, notes=args.notes or cal.notes)
+    bus = BusSettings(port=args.port, baud=args.baud, ids=ids)
+    return Calibration(camera=camera, arm=arm, notes=args.notes or cal.notes, bus=bus)
 
 
 def _cli(args: argparse.Namespace) -> int:
@@ -175,9 +181,12 @@ def add_cli(sub) -> None:
     cam.add_argument("--fps", type=int, default=30)
     cam.add_argument("--warmup", type=int, default=30, help="frames discarded first")
     arm = p.add_argument_group("arm")
-    arm.add_argument("--port", default=DEFAULT_PORT, help=f"serial port (default {DEFAULT_PORT})")
-    arm.add_argument("--baud", type=int, default=DEFAULT_BAUD)
-    arm.add_argument("--ids", default="1,2,3", help="servo IDs, base to tip (default 1,2,3)")
+    arm.add_argument("--port", default=None, help=f"serial port, stored in the file for "
+                     f"make_rig and collect (default: keep, else {DEFAULT_PORT})")
+    arm.add_argument("--baud", type=int, default=None,
+                     help=f"baud rate (default: keep, else {DEFAULT_BAUD})")
+    arm.add_argument("--ids", default=None, help="servo IDs, base to tip (default: keep, "
+                     "else 1,2,3)")
     arm.add_argument("--zeros", help="'read' (torque off, arm held straight, read present "
                      "positions) or the zero ticks 'T1,T2,T3'; default: keep (2048 each)")
     arm.add_argument("--directions", help="+1/-1 per joint, e.g. '1,1,-1' (default: keep)")

@@ -98,11 +98,28 @@ class ArmCalibration:
 
 
 @dataclass(frozen=True)
+class BusSettings:
+    """Where the servos are: serial port, baud rate, IDs from base to tip.  `make_rig` uses
+    these unless it is given others."""
+
+    port: str = "/dev/ttyUSB0"
+    baud: int = 57600
+    ids: tuple[int, ...] = (1, 2, 3)
+
+    def __post_init__(self) -> None:
+        if int(self.baud) not in T.BAUD_CODES:
+            raise CalibrationError(f"baud rate {self.baud} is not one the XM430 supports")
+        if len(set(self.ids)) != len(self.ids):
+            raise CalibrationError(f"servo IDs must be distinct, got {self.ids}")
+
+
+@dataclass(frozen=True)
 class Calibration:
     camera: CameraCalibration = field(default_factory=CameraCalibration)
     arm: ArmCalibration = field(default_factory=ArmCalibration)
     created: str = ""
     notes: str = ""
+    bus: BusSettings = field(default_factory=BusSettings)
 
     def to_dict(self) -> dict:
         return {
@@ -119,6 +136,8 @@ class Calibration:
                 "zero_ticks": list(map(int, self.arm.zero_ticks)),
                 "direction": list(map(int, self.arm.direction)),
             },
+            "bus": {"port": self.bus.port, "baud": int(self.bus.baud),
+                    "ids": list(map(int, self.bus.ids))},
         }
 
     @classmethod
@@ -136,11 +155,15 @@ class Calibration:
             )
             arm_cal = ArmCalibration(zero_ticks=tuple(int(z) for z in arm["zero_ticks"]),
                                      direction=tuple(int(s) for s in arm["direction"]))
+            b = d.get("bus", {})
+            bus = BusSettings(port=str(b.get("port", BusSettings.port)),
+                              baud=int(b.get("baud", BusSettings.baud)),
+                              ids=tuple(int(i) for i in b.get("ids", BusSettings.ids)))
         except (KeyError, TypeError, ValueError, IndexError) as e:
             if isinstance(e, CalibrationError):
                 raise
             raise CalibrationError(f"malformed calibration: {e!r}") from e
-        return cls(camera, arm_cal, str(d.get("created", "")), str(d.get("notes", "")))
+        return cls(camera, arm_cal, str(d.get("created", "")), str(d.get("notes", "")), bus)
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write atomically: a temporary file in the same folder, fsync, then rename."""

@@ -48,6 +48,19 @@ class UnsafeTargetError(JointTargetError):
     """A goal in ticks outside the joint's range of motion; refused before sending."""
 
 
+class LatencyPort(PortHandler):
+    """A PortHandler whose status-packet timeout uses `latency_ms` for the USB adapter's
+    latency timer (the SDK assumes the FTDI default of 16 ms)."""
+
+    def __init__(self, port_name: str, latency_ms: float = 16.0) -> None:
+        super().__init__(port_name)
+        self.latency_ms = float(latency_ms)
+
+    def setPacketTimeout(self, packet_length):  # noqa: N802 - the SDK's name
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_ms * 2.0 + 2.0
+
+
 @dataclass(frozen=True)
 class ServoState:
     """One poll of a servo: commanded goal, Moving flag and present position (ticks)."""
@@ -71,6 +84,7 @@ class ArmDriver:
     zero_ticks/direction: per joint, the tick value at 0 deg and +1/-1 for the sense of
     rotation (from the calibration file).  profile_velocity/profile_acceleration are in
     XM430 units (0.229 rev/min and 214.577 rev/min^2); 0 means "as fast as the limits allow".
+    latency_ms: the USB adapter's latency timer, which sets the status-packet timeout.
     """
 
     def __init__(self, port: str = DEFAULT_PORT, baud: int = DEFAULT_BAUD,
@@ -80,8 +94,8 @@ class ArmDriver:
                  limit_deg: float = JOINT_LIMIT_DEG,
                  profile_velocity: int = 200, profile_acceleration: int = 100,
                  tolerance_ticks: int = 12, retries: int = 3, poll_s: float = 0.005,
-                 write_limits: bool = True,
-                 port_factory: Callable[[str], PortHandler] = PortHandler) -> None:
+                 write_limits: bool = True, latency_ms: float = 16.0,
+                 port_factory: Callable[[str], PortHandler] | None = None) -> None:
         self.ids = tuple(int(i) for i in ids)
         if len(self.ids) != len(set(self.ids)) or not all(0 <= i <= 252 for i in self.ids):
             raise ValueError(f"servo IDs must be distinct integers in 0..252, got {ids!r}")
@@ -109,7 +123,7 @@ class ArmDriver:
         self.retries = int(retries)
         self.poll_s = float(poll_s)
         self.write_limits = write_limits
-        self._port_factory = port_factory
+        self._port_factory = port_factory or (lambda name: LatencyPort(name, latency_ms))
         self.port: PortHandler | None = None
         self.ph = PacketHandler(2.0)
         self._goal: np.ndarray | None = None

@@ -33,6 +33,23 @@ def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
     raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold Ctrl-C and termination signals while torque goes off, so a second Ctrl-C cannot
+    cut the shutdown short; they are delivered afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class RealRig(Rig):
     """The paper's rig.  Moves are fast (the servo profile), then the rig waits until the
     servos report the goal reached, waits `settle_s` for the cable, and observes no sooner
@@ -70,7 +87,8 @@ class RealRig(Rig):
             return
         self._open = False
         try:
-            self.arm.close()
+            with _signals_held():
+                self.arm.close()
         finally:
             try:
                 self.camera.stop()
@@ -99,7 +117,8 @@ class RealRig(Rig):
             yield
         except BaseException:
             self._faulted = True
-            self.arm.torque_off_best_effort()
+            with _signals_held():
+                self.arm.torque_off_best_effort()
             raise
 
     # --- Rig interface ----------------------------------------------------------------

@@ -150,14 +150,10 @@ class EmulatedSetup:
                  fps: float = 100.0) -> None:
         from pathlib import Path
 
-        from .calibration import ArmCalibration, Calibration
+        from .calibration import ArmCalibration, BusSettings, Calibration
         from .emulator import BusEmulator
 
         self.ids = (1, 2, 3)
-        self.calibration = Calibration(
-            CameraCalibration(example_corners(frame_size), frame_size, threshold),
-            ArmCalibration(tuple(zero_ticks), tuple(direction)))
-        self.calibration_path = self.calibration.save(Path(directory) / "calibration.json")
         self.zero = np.asarray(zero_ticks)
         self.direction = np.asarray(direction)
         span = 1024  # 90 deg
@@ -165,6 +161,11 @@ class EmulatedSetup:
         self.emulator = BusEmulator(
             self.ids, allowed={i: (z - span, z + span) for i, z in pairs},
             speed_scale=speed_scale, start_ticks=dict(pairs))
+        self.calibration = Calibration(
+            CameraCalibration(example_corners(frame_size), frame_size, threshold),
+            ArmCalibration(tuple(zero_ticks), tuple(direction)),
+            bus=BusSettings(port=self.emulator.port, baud=57600, ids=self.ids))
+        self.calibration_path = self.calibration.save(Path(directory) / "calibration.json")
         self.camera = SoftwareCamera(self.frame, frame_size, fps)
 
     def joints_deg(self) -> np.ndarray:
@@ -177,8 +178,9 @@ class EmulatedSetup:
         return raw_view(render_workspace(self.joints_deg()), self.calibration.camera)
 
     def rig_options(self, **overrides) -> dict:
-        """Options for `make_rig` that point it at the emulator and the software camera."""
-        opts = dict(port=self.emulator.port, camera=self.camera.source, settle_s=0.01,
+        """Options for `make_rig` that point it at the software camera and make it quick
+        (the emulator's port is in the calibration file)."""
+        opts = dict(camera=self.camera.source, settle_s=0.01,
                     cadence_s=0.0, warmup_frames=2, motion_timeout_s=2.0, camera_timeout_ms=300)
         opts.update(overrides)
         return opts
