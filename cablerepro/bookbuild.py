@@ -108,7 +108,8 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
 def build_html(src: Path, root: Path = ROOT) -> Path:
     """Jupyter Book 1.x, warnings as errors, into `_build/html`."""
     with tempfile.TemporaryDirectory(dir=root / "_build") as tmp:
-        cmd = [sys.executable, "-m", "jupyter_book", "build", str(src), "-W", "-n",
+        jb = Path(sys.executable).with_name("jupyter-book")
+        cmd = [str(jb), "build", str(src), "-W", "-n",
                "--keep-going", "--path-output", tmp]
         subprocess.run(cmd, check=True)
         html = root / "_build" / "html"

@@ -70,22 +70,33 @@ def _sim_rig(noise: str):
 
 
 def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
-                ablation: bool = True) -> dict:
-    """Plan with every method on one episode and execute each plan from the same snapshot."""
-    from .optimisers import plan
+                ablation: bool = True, rig=None) -> dict:
+    """Plan with every method on one episode and execute each plan.
 
-    rig = _sim_rig(scale.sim_noise)
+    On the simulator (or any `SnapshotRig`) every method's J* is executed from the restored
+    snapshot of the same episode.  A rig that cannot be restored (the real arm) replays the
+    episode's six random steps before each method instead: the same commands, though not
+    the identical physical state, as in the paper's own experiment."""
+    from .optimisers import plan
+    from .rig import SnapshotRig
+
+    rig = rig if rig is not None else _sim_rig(scale.sim_noise)
+    replay = not isinstance(rig, SnapshotRig)
     ep = make_episode(rig, scale, index)
-    others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if ablation and lvl != scale.sim_noise}
+    others = {}
+    if ablation and not replay:
+        others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
     rows, images = [], {"target": ep.image_target, "start": ep.image_t}
     for m_i, method in enumerate(methods):
-        p = plan(method, model, ep.image_t, ep.joints_t, ep.image_target, scale,
+        ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
+        p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
                  seed=episode_seed(scale.seed, index, 10 + m_i))
         t0 = time.perf_counter()
-        rig.restore(ep.snapshot)
+        if not replay:
+            rig.restore(ep.snapshot)
         robot = rig.move(p.executed_deg).image
         exec_s = time.perf_counter() - t0
-        imgs = {"target": ep.image_target, "inferred": p.inferred, "robot": robot}
+        imgs = {"target": ep_m.image_target, "inferred": p.inferred, "robot": robot}
         row = {
             "episode": index, "method": method,
             **{f"j{k + 1}_planned": float(p.joints_deg[k]) for k in range(3)},
@@ -95,13 +106,17 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         }
         for a, b in EMD_PAIRS:
             row[f"emd_{a}_{b}"] = _safe_emd(imgs[a], imgs[b])
-        row[f"emd_target_robot_{scale.sim_noise}"] = row["emd_target_robot"]
+        if not replay:
+            row[f"emd_target_robot_{scale.sim_noise}"] = row["emd_target_robot"]
         for lvl, other in others.items():
             other.restore(ep.snapshot)
             row[f"emd_target_robot_{lvl}"] = _safe_emd(ep.image_target, other.move(p.executed_deg).image)
         rows.append(row)
         images[f"{method}_inferred"] = p.inferred
         images[f"{method}_robot"] = robot
+        if replay:
+            images[f"{method}_target"] = ep_m.image_target
+            images[f"{method}_start"] = ep_m.image_t
     return {"rows": rows, "images": images, "joints_t": ep.joints_t, "joints_target": ep.joints_target}
 
 
@@ -155,15 +170,19 @@ def _worker(job) -> tuple[int, dict]:
 
 
 def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
-             methods=TABLE_METHODS, progress: bool = True) -> Path:
-    """Run (or continue) the robot experiment into folder `out`; one file per episode."""
+             methods=TABLE_METHODS, progress: bool = True, rig=None) -> Path:
+    """Run (or continue) the robot experiment into folder `out`; one file per episode.
+
+    Simulated episodes run in `workers` processes (default: all cores); with `rig` (e.g. the
+    real arm from `cablerepro.real.make_rig`) they run one after another on that rig."""
     import multiprocessing as mp
 
     from tqdm.auto import tqdm
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    config = {"scale": scale.to_dict(), "model": str(Path(model_path).name), "methods": list(methods)}
+    config = {"scale": scale.to_dict(), "model": str(Path(model_path).name), "methods": list(methods),
+              "rig": "sim" if rig is None else type(rig).__name__}
     cfg_file = out / "config.json"
     if cfg_file.exists():
         old = json.loads(cfg_file.read_text())
@@ -177,7 +196,12 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     bar = tqdm(total=scale.n_episodes, initial=scale.n_episodes - len(todo), desc="episodes",
                disable=not progress)
     jobs = [(scale, i, tuple(methods)) for i in todo]
-    if workers == 1:
+    if rig is not None:
+        _init_worker(str(model_path), max(1, os.cpu_count() or 1))
+        for _, i, _m in jobs:
+            _write_episode(out, i, run_episode(_MODEL, scale, i, methods, rig=rig))
+            bar.update()
+    elif workers == 1:
         _init_worker(str(model_path), max(1, os.cpu_count() or 1))
         for job in jobs:
             i, res = _worker(job)
@@ -228,9 +252,16 @@ def _cli_evaluate(args) -> int:
     from .config import get_scale
 
     scale = get_scale(args.scale)
-    if args.rig != "sim":
-        raise SystemExit("evaluate on the real rig: see the book page 'Re-running on a real rig'; "
-                         "episodes there cannot be replayed from a snapshot")
+    if args.rig == "real":
+        if not (args.calibration and args.model and args.out):
+            raise SystemExit("evaluate --rig real needs --calibration FILE, --model CHECKPOINT "
+                             "(trained on data from that rig) and --out FOLDER")
+        from .real import make_rig
+
+        with make_rig(args.calibration) as rig:
+            evaluate(scale, args.model, args.out, rig=rig)
+        print(args.out)
+        return 0
     model_path = args.model or pipeline.model(scale)
     out = args.out or pipeline.evaluation_work_path(scale)
     evaluate(scale, model_path, out, workers=args.workers)
@@ -245,6 +276,7 @@ def add_cli(sub) -> None:
     p.add_argument("--out", default=None, help="results folder (resumable)")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
+    p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
     p.set_defaults(func=_cli_evaluate)
 
 
