@@ -80,7 +80,8 @@ TPE_SETTINGS: dict[str, Any] = {
 }
 TPE_FIXED_DEFAULTS: dict[str, Any] = {
     "consider_prior": True, "prior_weight": 1.0, "consider_magic_clip": True,
-    "consider_endpoints": False, "gamma": "default_gamma (default_gamma_multiobjective "
+    "consider_endpoints": False, "constraints_func": None,
+    "gamma": "default_gamma (default_gamma_multiobjective "
     "for several objectives)", "weights": "default_weights", "warn_independent_sampling": False,
 }
 # Torch intra-op threads while planning [choice]: one batch of 200 small images does not
