@@ -20,6 +20,11 @@ W2^2 = 125-175 px^2 is W2 = 11-13 px, about one cell: small EMDs come out biased
 the coarse grid (e.g. 148 vs 97 vs 44 px^2 for one slightly shifted cable on 64 x 42,
 128 x 84 and 320 x 210).  Images on finer grids can be passed as they are (the camera
 mapping handles mixed grids), at a cost of about 2 ms (128 x 84) to 50 ms (320 x 210) a pair.
+
+Model outputs.  With mass = intensity, the faint haze of a sigmoid output counts: adding
+0.005 to every cell of a cable image gives an EMD of about 4,000 px^2 against the clean image
+(0.02: about 10,800), far above the thresholds.  `floor` drops pixels at or below an
+intensity before the masses are normalised.
 """
 
 from __future__ import annotations
@@ -60,10 +65,16 @@ def check_image(img, name: str = "image") -> np.ndarray:
     return a
 
 
-def signature(img, name: str = "image") -> tuple[np.ndarray, np.ndarray]:
-    """The cable pixels of `img` as (points (n, 2) in (x, y) cell units, weights summing to 1)."""
+def signature(img, name: str = "image", floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The cable pixels of `img` (intensity > `floor`) as (points (n, 2) in (x, y) cell
+    units, weights summing to 1)."""
     a = check_image(img, name)
-    ys, xs = np.nonzero(a > 0)
+    if not 0 <= floor < 1:
+        raise ValueError(f"floor must be in [0, 1), got {floor}")
+    a = np.where(a > floor, a, 0.0)
+    if a.sum() <= 0:
+        raise EMDInputError(f"{name} has no pixel above floor {floor:g}: the EMD is undefined")
+    ys, xs = np.nonzero(a)
     w = a[ys, xs]
     return np.stack([xs, ys], axis=1).astype(np.float64), w / w.sum()
 
@@ -93,18 +104,19 @@ def emd_points(xa: np.ndarray, wa: np.ndarray, xb: np.ndarray, wb: np.ndarray,
     return float(ot.emd2(wa, wb, cost, numItermax=1_000_000))
 
 
-def _camera_signature(img, name: str) -> tuple[np.ndarray, np.ndarray]:
+def _camera_signature(img, name: str, floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Cable pixels of `img` with their centres in camera px (640 px across the workspace)."""
     arr = check_image(img, name)
     h, w = arr.shape
     if abs(h / w - CAMERA_H / CAMERA_W) > 0.02:
         raise EMDInputError(f"{name} of shape {arr.shape} does not have the camera's aspect "
                             f"{CAMERA_W} x {CAMERA_H}; use units='grid'")
-    x, wt = signature(arr, name)
+    x, wt = signature(arr, name, floor)
     return (x + 0.5) * np.array([CAMERA_W / w, CAMERA_H / h]), wt
 
 
-def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
+def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera",
+        floor: float = 0.0) -> float:
     """EMD between two cable images (section V-D).
 
     `metric`: "sqeuclidean" (W2^2, the default of `ot.dist`) or "euclidean" (W1).
@@ -113,6 +125,10 @@ def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
     With "camera" the two images may come from different grids of the workspace (e.g. a
     model output on 64 x 42 and a finer camera mask): each pixel centre is mapped to camera
     coordinates.  On one grid this equals the grid value times `scale_factor`.
+    `floor`: pixels at or below this intensity carry no mass (default 0: every pixel with
+    any intensity counts, as specified).  A model output (sigmoid) is never exactly 0, so a
+    faint haze over the whole grid carries mass far from the cable; a floor such as 0.05
+    ignores it.
     """
     _check_options(metric, units)
     if units == "grid":
@@ -121,14 +137,15 @@ def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera") -> float:
         if a.shape != b.shape:
             raise EMDInputError(f"with units='grid' the images must have the same shape, "
                                 f"got {a.shape} and {b.shape}")
-        xa, wa = signature(a)
-        xb, wb = signature(b)
+        xa, wa = signature(a, "first image", floor)
+        xb, wb = signature(b, "second image", floor)
     else:
-        xa, wa = _camera_signature(a, "first image")
-        xb, wb = _camera_signature(b, "second image")
+        xa, wa = _camera_signature(a, "first image", floor)
+        xb, wb = _camera_signature(b, "second image", floor)
     return emd_points(xa, wa, xb, wb, metric)
 
 
-def emd_many(pairs, metric: Metric = "sqeuclidean", units: Units = "camera") -> np.ndarray:
+def emd_many(pairs, metric: Metric = "sqeuclidean", units: Units = "camera",
+             floor: float = 0.0) -> np.ndarray:
     """EMD of each (a, b) pair, as an array."""
-    return np.array([emd(a, b, metric, units) for a, b in pairs], dtype=np.float64)
+    return np.array([emd(a, b, metric, units, floor) for a, b in pairs], dtype=np.float64)

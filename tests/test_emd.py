@@ -69,6 +69,15 @@ def test_mass_is_intensity_normalised():
     assert E.emd(b, c, units="grid") == pytest.approx(0.25 * 16.0)
 
 
+def test_faint_haze_carries_mass_unless_floored():
+    a = grid_cable()
+    hazy = np.clip(a + 0.02, 0, 1)  # a sigmoid output is never exactly 0
+    assert E.emd(a, hazy) > 100.0  # the haze is far from the cable
+    assert E.emd(a, hazy, floor=0.05) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(E.EMDInputError, match="floor"):
+        E.emd(a, 0.01 * a, floor=0.05)
+
+
 def test_agrees_with_cv2_emd():
     rng = np.random.default_rng(1)
     for _ in range(3):
