@@ -589,22 +589,24 @@ def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndar
     return to_grid(dilate(mask), shape)
 
 
-def _benchmark_model() -> tuple[torch.nn.Module, str]:
-    try:
-        from . import train
-    except ImportError:
-        train = None
-    if hasattr(train, "default_model_path") and hasattr(train, "load_checkpoint"):
-        path = Path(train.default_model_path())
-        if path.exists():
-            loaded = train.load_checkpoint(path)
-            model = loaded[0] if isinstance(loaded, tuple) else loaded
-            model = getattr(model, "model", model)
-            return model, f"trained checkpoint {path}"
-    from .model import ForwardModel
+def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
+    """The trained model at `path` or at train.default_model_path(scale) when one exists,
+    else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
+    from .model import ForwardModel, load_checkpoint
 
+    if path is None:
+        try:
+            from .train import default_model_path
+        except ImportError:
+            default_model_path = None
+        if default_model_path is not None:
+            path = str(default_model_path(scale))
+    if path is not None and Path(path).is_file():
+        model, _ = load_checkpoint(path, device="cpu")
+        return model, f"trained checkpoint {path}"
     torch.manual_seed(0)
-    return ForwardModel(), "freshly initialised ForwardModel (no trained checkpoint found)"
+    return ForwardModel(), ("freshly initialised ForwardModel (no trained checkpoint at "
+                            f"{path})")
 
 
 def benchmark(args) -> int:
@@ -614,7 +616,7 @@ def benchmark(args) -> int:
 
     scale = get_scale(getattr(args, "scale", "full") or "full")
     n = 1000
-    model, which = _benchmark_model()
+    model, which = _benchmark_model(scale, getattr(args, "data", None))
     model.eval()
     jt, jn = np.array([10.0, -20.0, 30.0]), np.array([-30.0, 40.0, 10.0])
     jg = np.array([40.0, -30.0, 20.0])
