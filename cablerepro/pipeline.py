@@ -89,14 +89,108 @@ def load_npz(path: Path) -> tuple[dict, dict]:
     return arrays, meta
 
 
-def fig5(scale: Scale, into: Path | None = None) -> Path:
-    """Fig. 5: IK grid solutions, BBO and gradient solutions for several (I_t, J_t), one target."""
+FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step")
+FIG_EPISODE_OFFSET = 100_000  # figure episodes are drawn apart from the robot experiment's
+
+
+def _figure_episode(scale: Scale, index: int):
+    from .experiment import make_episode
+    from .sim import SimRig, sim_config
+
+    return make_episode(SimRig(config=sim_config(scale.sim_noise)), scale, FIG_EPISODE_OFFSET + index)
+
+
+def fig4_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
+    """Fig. 4 for `n_cases` episodes, stacked: target, image_t and, per method, the images,
+    MSEs and loss histories of `figures.fig4_rows`."""
     from . import figures
 
-    net, _ = load_model(scale)
+    eps = [_figure_episode(scale, k) for k in range(n_cases)]
+    rows = figures.fig4_rows(net, [(e.image_t, e.joints_t, e.image_target) for e in eps], scale,
+                             seed=scale.seed)
+    out = {"target": np.stack([r["target"] for r in rows]),
+           "image_t": np.stack([r["image_t"] for r in rows]),
+           "joints_t": np.stack([r["joints_t"] for r in rows])}
+    for m in ("gradient", "gradient_dt"):
+        for k in ("init_image", "init_mse", "image", "mse", "loss_history", "init_deg", "joints_deg",
+                  "clipped"):
+            out[f"{m}_{k}"] = np.stack([np.asarray(r[m][k]) for r in rows])
+    for k in ("image", "mse", "best_value_history", "joints_deg"):
+        out[f"bbo_{k}"] = np.stack([np.asarray(r["bbo"][k]) for r in rows])
+    return out, {"episodes": [FIG_EPISODE_OFFSET + k for k in range(n_cases)]}
+
+
+def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> Path:
+    """Fig. 4: gradient vs gradient + distance transform vs BBO on a few episodes."""
+    n_cases = n_cases or (6 if scale.name == "full" else 2)
 
     def compute(work: Path) -> None:
-        arrays, meta = figures.fig5_compute(net, scale)
+        net, _ = load_model(scale)
+        arrays, meta = fig4_arrays(net, scale, n_cases)
+        _save_npz(work, arrays, meta)
+
+    return results.artifact("fig4", scale, scale.key(*FIG4_FIELDS) + f"-{n_cases}", compute,
+                            suffix=".npz", into=into)
+
+
+def fig5_starts(scale: Scale, index: int = 0):
+    """One target and `scale.fig5_starts` different (I_t, J_t) that lead on from it: after the
+    target is taken (step 3), each start continues with its own random steps."""
+    from . import kinematics
+    from .experiment import episode_seed, make_episode
+    from .sim import SimRig, sim_config
+
+    rig = SimRig(config=sim_config(scale.sim_noise))
+    ep = make_episode(rig, scale.replace(episode_steps=scale.target_step), FIG_EPISODE_OFFSET + 50 + index)
+    starts = []
+    for s in range(scale.fig5_starts):
+        rig.restore(ep.snapshot)
+        rng = np.random.default_rng(episode_seed(scale.seed, FIG_EPISODE_OFFSET + 50 + index, 100 + s))
+        for _ in range(scale.episode_steps - scale.target_step):
+            obs = rig.move(kinematics.random_target(rng))
+        starts.append((obs.image.copy(), obs.joints.copy()))
+    return ep.image_target, ep.joints_target, starts
+
+
+def _fig5_one_start(job) -> dict:
+    import torch
+
+    scale, si = job
+    torch.set_num_threads(1)
+    net, _ = load_model(scale)
+    target, target_joints, starts = fig5_starts(scale)
+    from . import figures
+
+    d = figures.fig5_data(net, target, target_joints, [starts[si]], scale, seed=scale.seed + 1000 * si)
+    return {"start": d["starts"][0], "ik": d["ik"], "target": d["target"],
+            "target_joints": d["target_joints"], "delta_mm": d["delta_mm"]}
+
+
+def fig5_arrays(scale: Scale, workers: int | None = None) -> tuple[dict, dict]:
+    import multiprocessing as mp
+
+    jobs = [(scale, s) for s in range(scale.fig5_starts)]
+    workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
+    if workers == 1:
+        parts = [_fig5_one_start(j) for j in jobs]
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            parts = pool.map(_fig5_one_start, jobs)
+    st = [p["start"] for p in parts]
+    out = {"ik": parts[0]["ik"], "target": parts[0]["target"],
+           "target_joints": parts[0]["target_joints"]}
+    for k in ("image_t", "joints_t", "gradient_init", "gradient", "gradient_executed",
+              "gradient_clipped", "gradient_mse", "bbo", "bbo_mse", "seconds_gradient", "seconds_bbo"):
+        out[k] = np.stack([np.asarray(x[k]) for x in st])
+    return out, {"delta_mm": parts[0]["delta_mm"], "runs": scale.fig5_runs,
+                 "bbo_trials": scale.fig5_trials}
+
+
+def fig5(scale: Scale, into: Path | None = None) -> Path:
+    """Fig. 5: IK grid solutions, BBO and gradient solutions for several (I_t, J_t), one target."""
+
+    def compute(work: Path) -> None:
+        arrays, meta = fig5_arrays(scale)
         _save_npz(work, arrays, meta)
 
     return results.artifact("fig5", scale, scale.key(*FIG5_FIELDS), compute, suffix=".npz",
@@ -107,11 +201,14 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
     """Fig. 6: one MOBBO study with sigma^2 in [0, 0.5], its Pareto front and inferred images."""
     from . import figures
 
-    net, _ = load_model(scale)
-
     def compute(work: Path) -> None:
-        arrays, meta = figures.fig6_compute(net, scale)
-        _save_npz(work, arrays, meta)
+        net, _ = load_model(scale)
+        ep = _figure_episode(scale, 99)
+        d = figures.fig6_data(net, ep.image_t, ep.joints_t, ep.image_target, scale, seed=scale.seed)
+        study = d.pop("plan").trace
+        arrays = {k: np.asarray(v) for k, v in d.items()}
+        arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
+        _save_npz(work, arrays, {"optuna": study.user_attrs, "n_trials": len(study.trials)})
 
     return results.artifact("fig6", scale, scale.key(*FIG6_FIELDS), compute, suffix=".npz",
                             into=into)
@@ -120,8 +217,8 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
 def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
     """Compute every result the book reads; with `into=data/results` also commit-ready,
     listed in the manifest, and stale committed results of this scale removed."""
-    produced = [model(scale, into=into), evaluation(scale, into=into), fig5(scale, into=into),
-                fig6(scale, into=into)]
+    produced = [model(scale, into=into), evaluation(scale, into=into), fig4(scale, into=into),
+                fig5(scale, into=into), fig6(scale, into=into)]
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
         keep = {p.name for p in produced}
         keep |= {n for n, e in results.read_manifest().items() if e["scale"] != scale.name}
