@@ -23,11 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinematics
+from . import imaging, kinematics
 from .config import Scale
 from .emd import emd
 
 TABLE_METHODS = ("gradient", "bbo", "ours")
+# The EMD of section V-D is computed between camera masks on a 160 x 105 grid (4 camera px a
+# cell), where the rig's images are known that finely, and the model's 64 x 42 output; cells
+# below EMD_FLOOR (a 10 % share of cable) carry no mass, so a model output's faint haze does not.
+EMD_SHAPE = (105, 160)
+EMD_FLOOR = 0.1
 EMD_PAIRS = (("target", "inferred"), ("target", "robot"), ("robot", "inferred"))
 ABLATION_LEVELS = ("zero", "default", "high")
 
@@ -39,12 +44,18 @@ class Episode:
     joints_target: np.ndarray  # joints when I_target was taken (deg)
     image_t: np.ndarray
     joints_t: np.ndarray
-    snapshot: dict
+    snapshot: dict | None
+    target_mask: np.ndarray  # I_target as a camera mask on EMD_SHAPE, for the EMD
 
 
 def episode_seed(seed: int, index: int, stream: int) -> int:
     """An independent 32-bit seed for (experiment seed, episode, stream)."""
     return int(np.random.SeedSequence([seed, index, stream]).generate_state(1)[0])
+
+
+def emd_mask(obs) -> np.ndarray:
+    """The camera mask of an observation (dilated, as the model's images) on EMD_SHAPE."""
+    return imaging.coverage(imaging.process(obs.rgb).dilated, EMD_SHAPE)
 
 
 def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Episode:
@@ -57,10 +68,11 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
     for step in range(1, scale.episode_steps + 1):
         obs = rig.move(kinematics.random_target(rng))
         if step == scale.target_step:
-            target, joints_target = obs.image.copy(), obs.joints.copy()
+            target, joints_target, mask = obs.image.copy(), obs.joints.copy(), emd_mask(obs)
     if target is None:
         raise ValueError(f"target_step {scale.target_step} is not within {scale.episode_steps} steps")
-    return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), rig.snapshot())
+    snap = rig.snapshot() if hasattr(rig, "snapshot") else None
+    return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), snap, mask)
 
 
 def _sim_rig(noise: str):
@@ -86,7 +98,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     others = {}
     if ablation and not replay:
         others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
-    rows, images = [], {"target": ep.image_target, "start": ep.image_t}
+    rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
     for m_i, method in enumerate(methods):
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
         p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
@@ -94,9 +106,10 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         t0 = time.perf_counter()
         if not replay:
             rig.restore(ep.snapshot)
-        robot = rig.move(p.executed_deg).image
+        obs = rig.move(p.executed_deg)
+        robot, robot_mask = obs.image, emd_mask(obs)
         exec_s = time.perf_counter() - t0
-        imgs = {"target": ep_m.image_target, "inferred": p.inferred, "robot": robot}
+        imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
             "episode": index, "method": method,
             **{f"j{k + 1}_planned": float(p.joints_deg[k]) for k in range(3)},
@@ -110,10 +123,11 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
             row[f"emd_target_robot_{scale.sim_noise}"] = row["emd_target_robot"]
         for lvl, other in others.items():
             other.restore(ep.snapshot)
-            row[f"emd_target_robot_{lvl}"] = _safe_emd(ep.image_target, other.move(p.executed_deg).image)
+            row[f"emd_target_robot_{lvl}"] = _safe_emd(ep.target_mask, emd_mask(other.move(p.executed_deg)))
         rows.append(row)
         images[f"{method}_inferred"] = p.inferred
         images[f"{method}_robot"] = robot
+        images[f"{method}_robot_mask"] = robot_mask
         if replay:
             images[f"{method}_target"] = ep_m.image_target
             images[f"{method}_start"] = ep_m.image_t
@@ -121,12 +135,13 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
 
 
 def _safe_emd(a, b) -> float:
-    """EMD in camera px^2; NaN when an image holds no cable at all (counted as a failure)."""
+    """EMD in camera px^2 (see EMD_SHAPE); NaN when an image holds no cable above the floor
+    (counted as a failure by the statistics)."""
     a = np.clip(np.asarray(a, np.float64), 0, 1)
     b = np.clip(np.asarray(b, np.float64), 0, 1)
-    if a.sum() <= 0 or b.sum() <= 0:
+    if not (a > EMD_FLOOR).any() or not (b > EMD_FLOOR).any():
         return float("nan")
-    return float(emd(a, b))
+    return float(emd(a, b, floor=EMD_FLOOR))
 
 
 # ------------------------------------------------------------------ the resumable run

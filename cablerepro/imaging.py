@@ -63,6 +63,12 @@ def to_grid(mask: np.ndarray, shape: tuple[int, int] = GRID_SHAPE) -> np.ndarray
     return (cover >= GRID_COVERAGE).astype(np.float32)
 
 
+def coverage(mask: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Share of each cell of a (coarser) grid that a camera-resolution mask covers, float32."""
+    h, w = shape
+    return cv2.resize(mask.astype(np.float32) / 255.0, (w, h), interpolation=cv2.INTER_AREA)
+
+
 @dataclass(frozen=True)
 class Processed:
     binary: np.ndarray  # camera resolution, uint8 0/255
