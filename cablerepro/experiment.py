@@ -55,7 +55,8 @@ def episode_seed(seed: int, index: int, stream: int) -> int:
 
 def emd_mask(obs) -> np.ndarray:
     """The camera mask of an observation (dilated, as the model's images) on EMD_SHAPE."""
-    return imaging.coverage(imaging.process(obs.rgb).dilated, EMD_SHAPE)
+    mask = obs.mask if obs.mask is not None else imaging.process(obs.rgb).dilated
+    return imaging.coverage(mask, EMD_SHAPE)
 
 
 def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Episode:

@@ -18,6 +18,8 @@ class Observation:
     rgb: np.ndarray  # camera frame, (CAMERA_H, CAMERA_W, 3) uint8
     image: np.ndarray  # binarised, dilated model-grid image, (GRID_H, GRID_W) float32 in {0, 1}
     joints: np.ndarray  # measured joint angles, (3,) float64, degrees
+    # the dilated camera-resolution mask, when the rig's threshold differs from the default
+    mask: np.ndarray | None = None
 
 
 class Rig(abc.ABC):

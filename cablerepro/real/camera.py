@@ -182,5 +182,6 @@ class Camera:
 
     def observe(self, joints_deg) -> Observation:
         rgb = self.rgb()
-        image = imaging.process(rgb, self.calibration.threshold).grid
-        return Observation(rgb=rgb, image=image, joints=np.asarray(joints_deg, dtype=np.float64))
+        stages = imaging.process(rgb, self.calibration.threshold)
+        return Observation(rgb=rgb, image=stages.grid, joints=np.asarray(joints_deg, dtype=np.float64),
+                           mask=stages.dilated)
