@@ -1,3 +1,5 @@
+import time
+
 """The protocol 2.0 emulator, driven by the real dynamixel_sdk through a pseudo-terminal."""
 
 from __future__ import annotations
@@ -92,6 +94,9 @@ def test_sync_write_and_sync_read(bus):
 def test_violations_are_recorded(bus):
     emu, port, ph = bus
     ph.write4ByteTxRx(port, 2, 116, 4000)  # outside the allowed 1024..3072
+    deadline = time.monotonic() + 2.0  # on a loaded machine the reply may time out first
+    while not emu.violations and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert [(r.dxl_id, r.ticks) for r in emu.violations] == [(2, 4000)]
 
 
