@@ -1,10 +1,10 @@
-import time
 
 """The protocol 2.0 emulator, driven by the real dynamixel_sdk through a pseudo-terminal."""
 
 from __future__ import annotations
 
 import random
+import time
 
 import pytest
 from dynamixel_sdk import (
