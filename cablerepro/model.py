@@ -1,0 +1,508 @@
+"""The forward model f_theta(I_t, J_t, J_t+1) -> I_t+1 (paper section II-A, Fig. 2, eq. 1).
+
+A CNN encoder turns the current image I_t into a code; fully connected layers join the
+code with both normalised joint vectors; a transposed-CNN decoder turns the result into
+the predicted image I_t+1, a 42 x 64 grid of values in [0, 1] (sigmoid).
+
+The API is split so that a planner encodes I_t once per plan and then decodes many joint
+candidates against that one code (section II-B; the MOBBO planner decodes m = 200 samples
+in each of 1000 trials):
+
+    code = model.encode(image_t)                        # (1, C)
+    images = model.decode(code, joints_t, joints_next)  # code broadcasts over the batch
+
+Decoder design, chosen for speed on a CPU.  Overlapping transposed convolutions and
+small-channel convolutions at 42 x 64 are slow on a CPU core (a three-layer 4 x 4 stride-2
+stack costs 15-30 ms for a batch of 200, against a budget of about 3 ms), so the decoder is:
+FC layers -> a coarse 6 x 8 grid of `cell_channels` features (one per 8 x 8 cell) ->
+a 1 x 1 transposed convolution (`patch_hidden` channels) -> a transposed convolution with
+kernel = stride = 8 that paints each cell's 8 x 8 patch -> crop 48 x 64 to 42 x 64 -> sigmoid.
+Both transposed convolutions are ordinary `nn.ConvTranspose2d` layers (their weights are
+what is trained and saved); the forward pass computes them as matrix products in a
+channels-last layout, which is exact (`decode(..., reference=True)` runs the modules
+themselves, and the tests check the two agree).
+
+Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
+they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pickle
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from .imaging import GRID_H, GRID_W
+from .kinematics import N_JOINTS, check_joints, normalise
+
+CHECKPOINT_FORMAT = "cablerepro.forward_model/1"
+
+
+class ModelInputError(ValueError):
+    """An image or joint vector the forward model must not be given."""
+
+
+class CheckpointError(RuntimeError):
+    """A forward-model checkpoint that is corrupt, unsafe or does not match."""
+
+
+class CheckpointNotFoundError(CheckpointError, FileNotFoundError):
+    """No checkpoint at the given path."""
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """The forward model's sizes (paper Fig. 2); flat named values with defaults."""
+
+    grid_h: int = GRID_H
+    grid_w: int = GRID_W
+    n_joints: int = N_JOINTS
+    enc_channels: tuple[int, ...] = (16, 32, 64)  # 4x4 stride-2 convolutions
+    code_size: int = 128  # C: the encoder's code of I_t
+    joint_embed: int = 128  # FC layer that lifts [J_t, J_t+1] before it meets the code
+    hidden_size: int = 256  # the FC layer that joins the code with J_t and J_t+1
+    cell_h: int = 7  # rows of the patch each coarse decoder cell paints (42 = 6 x 7)
+    cell_w: int = 8  # columns of that patch (64 = 8 x 8)
+    cell_channels: int = 16  # features per coarse cell
+    patch_hidden: int = 32  # channels of the 1x1 transposed convolution
+    init_logit: float = -4.0  # initial output bias: sigmoid(-4) = 0.018, about the cable's share
+
+    def __post_init__(self) -> None:
+        ints = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if f.name not in ("enc_channels", "init_logit")}
+        for name, v in ints.items():
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"ModelConfig.{name} must be a positive integer, got {v!r}")
+        ch = tuple(self.enc_channels)
+        if not ch or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"ModelConfig.enc_channels must be positive integers, got {ch!r}")
+        object.__setattr__(self, "enc_channels", ch)
+        if self.grid_h % self.cell_h or self.grid_w % self.cell_w:
+            raise ValueError(f"the decoder's cells ({self.cell_h} x {self.cell_w}) must tile "
+                             f"the {self.grid_h} x {self.grid_w} grid")
+
+    @property
+    def cells(self) -> tuple[int, int]:
+        """The decoder's coarse grid (rows, columns): 6 x 8 for a 42 x 64 image."""
+        return self.grid_h // self.cell_h, self.grid_w // self.cell_w
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["enc_channels"] = list(self.enc_channels)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ModelConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown ModelConfig field(s) {unknown}")
+        d = dict(d)
+        if "enc_channels" in d:
+            d["enc_channels"] = tuple(d["enc_channels"])
+        return cls(**d)
+
+    def key(self) -> str:
+        """Short hash of every field, for cache keys."""
+        import hashlib
+
+        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()[:12]
+
+
+def _conv_out(n: int, k: int = 4, s: int = 2, p: int = 1) -> int:
+    return (n + 2 * p - k) // s + 1
+
+
+class ForwardModel(nn.Module):
+    """f_theta(I_t, J_t, J_t+1) -> I_t+1 (section II-A, Fig. 2); joints normalised to [0, 1]."""
+
+    def __init__(self, config: ModelConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or ModelConfig()
+        self.config = cfg
+        layers: list[nn.Module] = []
+        c_in, h, w = 1, cfg.grid_h, cfg.grid_w
+        for c in cfg.enc_channels:
+            layers += [nn.Conv2d(c_in, c, 4, 2, 1), nn.ReLU()]
+            c_in, h, w = c, _conv_out(h), _conv_out(w)
+        if h < 1 or w < 1:
+            raise ValueError(f"too many encoder layers for a {cfg.grid_h} x {cfg.grid_w} grid")
+        self.encoder = nn.Sequential(*layers, nn.Flatten(), nn.Linear(c_in * h * w, cfg.code_size))
+        ch, cw = cfg.cells
+        # The joints are lifted by one FC layer (six inputs against a 128-wide code would
+        # otherwise start out nearly ignored); fc1 joins [code, joint features] as one linear
+        # layer kept as its two halves (W_code code + W_joints e + b), so that one code
+        # broadcasts over many candidates, followed by a LayerNorm (training is markedly
+        # faster with it).  fc2's outputs are laid out (cell row, cell column, channel),
+        # i.e. channels-last on the coarse grid.
+        self.joint_embed = nn.Linear(2 * cfg.n_joints, cfg.joint_embed)
+        self.fc1_code = nn.Linear(cfg.code_size, cfg.hidden_size)
+        self.fc1_joints = nn.Linear(cfg.joint_embed, cfg.hidden_size, bias=False)
+        self.fc1_norm = nn.LayerNorm(cfg.hidden_size)
+        self.fc2 = nn.Linear(cfg.hidden_size, ch * cw * cfg.cell_channels)
+        self.up1 = nn.ConvTranspose2d(cfg.cell_channels, cfg.patch_hidden, 1, 1)
+        cell = (cfg.cell_h, cfg.cell_w)
+        self.up2 = nn.ConvTranspose2d(cfg.patch_hidden, 1, cell, cell)
+        # Start by predicting a nearly empty image: the cable covers about 1 % of the grid,
+        # and starting at sigmoid(0) = 0.5 everywhere costs the first epochs (and kills
+        # ReLUs) just pushing the background down.
+        with torch.no_grad():
+            self.up2.bias.fill_(cfg.init_logit)
+
+    # --- encoder ---------------------------------------------------------------------
+    def encode(self, image_t: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """I_t (B, 1, H, W) in [0, 1] -> code (B, C)."""
+        if check:
+            check_image_batch(image_t, self.config)
+        return self.encoder(image_t)
+
+    # --- decoder ---------------------------------------------------------------------
+    def decode(self, code: torch.Tensor, joints_t: torch.Tensor, joints_next: torch.Tensor,
+               *, check: bool = True, reference: bool = False) -> torch.Tensor:
+        """(code, J_t, J_t+1) -> predicted I_t+1 (B, 1, H, W) in [0, 1].
+
+        Each argument may have batch size 1 or B; batch-1 arguments broadcast (a planner
+        passes one code and one J_t with B candidates for J_t+1).  Joints are normalised
+        (`kinematics.normalise`); values outside [0, 1] are allowed here because sampled
+        joints (mu + sigma^2 eps, eq. 3) may leave the range, but NaN and inf are not.
+        `reference=True` runs the transposed-convolution modules instead of the fast path.
+        """
+        cfg = self.config
+        if check:
+            check_code(code, cfg)
+            check_joint_batch(joints_t, cfg, "joints_t")
+            check_joint_batch(joints_next, cfg, "joints_next")
+        b = max(code.shape[0], joints_t.shape[0], joints_next.shape[0])
+        for name, t in (("code", code), ("joints_t", joints_t), ("joints_next", joints_next)):
+            if t.shape[0] not in (1, b):
+                raise ModelInputError(
+                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        joints = torch.cat([joints_t.expand(b, -1), joints_next.expand(b, -1)], dim=1)
+        e = F.relu(self.joint_embed(joints), inplace=True)
+        h = self.fc1_joints(e).add_(self.fc1_code(code))  # a batch-1 code broadcasts
+        h = F.relu(self.fc1_norm(h), inplace=True)
+        h = F.relu(self.fc2(h), inplace=True)
+        if reference:
+            return self._paint_reference(h, b)
+        return self._paint_fast(h, b)
+
+    def _paint_fast(self, h: torch.Tensor, b: int) -> torch.Tensor:
+        """up1 and up2 as matrix products on the channels-last coarse grid (exact)."""
+        cfg = self.config
+        ch, cw = cfg.cells
+        kh, kw = cfg.cell_h, cfg.cell_w
+        n = b * ch * cw  # one row per coarse cell
+        # ConvTranspose2d weight (in, out, kh, kw): with kernel = stride, each input pixel's
+        # output block is x @ weight.reshape(in, out * kh * kw).
+        w_up1 = self.up1.weight.view(cfg.cell_channels, cfg.patch_hidden)
+        h = torch.addmm(self.up1.bias, h.view(n, cfg.cell_channels), w_up1).relu_()
+        w_up2 = self.up2.weight.view(cfg.patch_hidden, kh * kw)
+        p = torch.addmm(self.up2.bias.expand(kh * kw), h, w_up2).sigmoid_()
+        # (b, cell row, cell col, patch row, patch col) -> (b, 1, image row, image col)
+        return p.view(b, ch, cw, kh, kw).permute(0, 1, 3, 2, 4).reshape(b, 1, cfg.grid_h,
+                                                                         cfg.grid_w)
+
+    def _paint_reference(self, h: torch.Tensor, b: int) -> torch.Tensor:
+        cfg = self.config
+        ch, cw = cfg.cells
+        x = h.view(b, ch, cw, cfg.cell_channels).permute(0, 3, 1, 2)
+        return torch.sigmoid(self.up2(F.relu(self.up1(x))))
+
+    def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
+                joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """f_theta(I_t, J_t, J_t+1) (eq. 1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
+        return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
+# --- input validation ----------------------------------------------------------------
+def check_image_batch(x: torch.Tensor, cfg: ModelConfig) -> None:
+    """Images for the model: float32 tensor (B, 1, H, W), finite, values in [0, 1]."""
+    want = f"(B, 1, {cfg.grid_h}, {cfg.grid_w})"
+    if not isinstance(x, torch.Tensor):
+        raise ModelInputError(f"image_t must be a torch.Tensor {want}, got {type(x).__name__}")
+    if x.dim() != 4 or x.shape[1:] != (1, cfg.grid_h, cfg.grid_w) or x.shape[0] < 1:
+        raise ModelInputError(f"image_t must have shape {want}, got {tuple(x.shape)}")
+    if x.dtype != torch.float32:
+        raise ModelInputError(f"image_t must be float32 with values in [0, 1], got {x.dtype}")
+    lo, hi = torch.aminmax(x)
+    if not (torch.isfinite(lo) and torch.isfinite(hi)):
+        raise ModelInputError("image_t contains NaN or inf")
+    if lo < 0 or hi > 1:
+        raise ModelInputError(
+            f"image_t values must lie in [0, 1], got [{float(lo):g}, {float(hi):g}] "
+            "(a 0/255 mask? divide by 255)")
+
+
+def check_code(code: torch.Tensor, cfg: ModelConfig) -> None:
+    if not isinstance(code, torch.Tensor) or code.dim() != 2 or code.shape[1] != cfg.code_size:
+        shape = tuple(code.shape) if isinstance(code, torch.Tensor) else type(code).__name__
+        raise ModelInputError(f"code must be a tensor (B, {cfg.code_size}), got {shape}")
+
+
+def check_joint_batch(j: torch.Tensor, cfg: ModelConfig, name: str) -> None:
+    """Normalised joints for the model: float32 tensor (B, 3), no NaN or inf."""
+    if not isinstance(j, torch.Tensor):
+        raise ModelInputError(f"{name} must be a torch.Tensor, got {type(j).__name__}")
+    if j.dim() != 2 or j.shape[1] != cfg.n_joints or j.shape[0] < 1:
+        raise ModelInputError(f"{name} must have shape (B, {cfg.n_joints}), got {tuple(j.shape)}")
+    if j.dtype != torch.float32:
+        raise ModelInputError(f"{name} must be float32 (normalised joints), got {j.dtype}")
+    if not bool(torch.isfinite(j).all()):
+        raise ModelInputError(f"{name} contains NaN or inf")
+
+
+def check_image_array(image, cfg: ModelConfig | None = None, name: str = "image_t") -> np.ndarray:
+    """One grid image as numpy: (H, W), float32/float64, values in [0, 1] -> float32."""
+    cfg = cfg or ModelConfig()
+    a = np.asarray(image)
+    if a.shape != (cfg.grid_h, cfg.grid_w):
+        raise ModelInputError(f"{name} must have shape ({cfg.grid_h}, {cfg.grid_w}), got {a.shape}")
+    if a.dtype not in (np.float32, np.float64):
+        raise ModelInputError(
+            f"{name} must be a float image with values in [0, 1] (imaging.to_grid gives "
+            f"float32), got dtype {a.dtype}")
+    if not np.all(np.isfinite(a)):
+        raise ModelInputError(f"{name} contains NaN or inf")
+    if a.min() < 0 or a.max() > 1:
+        raise ModelInputError(f"{name} values must lie in [0, 1], got [{a.min():g}, {a.max():g}]")
+    return a.astype(np.float32, copy=False)
+
+
+def model_device(model: nn.Module) -> torch.device:
+    return next(model.parameters()).device
+
+
+def predict(model: ForwardModel, image_t, joints_t_deg, joints_next_deg) -> np.ndarray:
+    """One prediction for notebooks: I_t (42, 64) in [0, 1], J_t and J_t+1 in degrees
+    (within the range of motion) -> predicted I_t+1 (42, 64) float32."""
+    img = check_image_array(image_t, model.config)
+    jt = normalise(check_joints(joints_t_deg))
+    jn = normalise(check_joints(joints_next_deg))
+    dev = model_device(model)
+    with torch.inference_mode():
+        x = torch.from_numpy(img).to(dev).view(1, 1, *img.shape)
+        a = torch.tensor(jt, dtype=torch.float32, device=dev).view(1, -1)
+        b = torch.tensor(jn, dtype=torch.float32, device=dev).view(1, -1)
+        out = model(x, a, b)
+    return out[0, 0].cpu().numpy().astype(np.float32)
+
+
+# --- description (book, Fig. 2) ------------------------------------------------------
+def _macs(module: nn.Module, inp: torch.Tensor, out: torch.Tensor) -> int:
+    """Multiply-adds per sample of one layer."""
+    if isinstance(module, nn.Linear):
+        return module.in_features * module.out_features
+    if isinstance(module, nn.Conv2d):
+        kh, kw = module.kernel_size
+        return out.shape[2] * out.shape[3] * module.out_channels * module.in_channels * kh * kw
+    if isinstance(module, nn.ConvTranspose2d):
+        kh, kw = module.kernel_size
+        return inp.shape[2] * inp.shape[3] * module.in_channels * module.out_channels * kh * kw
+    return 0
+
+
+def layer_table(model: ForwardModel) -> list[dict]:
+    """One row per layer of the real model (encoder, FC, decoder): name, type, output
+    shape for one sample, parameter count, and multiply-adds per sample."""
+    cfg = model.config
+    rows: list[dict] = []
+    hooks = []
+    for name, m in model.named_modules():
+        if m is model or isinstance(m, nn.Sequential):
+            continue
+
+        def hook(mod, args, out, name=name):
+            rows.append({
+                "part": ("encoder" if name.startswith("encoder") else
+                         "fc" if name.startswith(("fc", "joint")) else "decoder"),
+                "name": name, "type": type(mod).__name__,
+                "output_shape": tuple(out.shape[1:]),
+                "params": sum(p.numel() for p in mod.parameters(recurse=False)),
+                "macs": _macs(mod, args[0], out),
+            })
+        hooks.append(m.register_forward_hook(hook))
+    dev = model_device(model)
+    try:
+        with torch.inference_mode():
+            x = torch.zeros(1, 1, cfg.grid_h, cfg.grid_w, device=dev)
+            j = torch.full((1, cfg.n_joints), 0.5, device=dev)
+            out = model.decode(model.encode(x), j, j, reference=True)
+    finally:
+        for hk in hooks:
+            hk.remove()
+    rows.append({"part": "decoder", "name": "sigmoid", "type": "",
+                 "output_shape": tuple(out.shape[1:]), "params": 0, "macs": 0})
+    return rows
+
+
+def layer_summary(model: ForwardModel) -> str:
+    """A text table of `layer_table` with totals, for the book's Fig. 2 page."""
+    rows = layer_table(model)
+    lines = [f"{'layer':<16}{'type':<18}{'output':<18}{'params':>10}{'MACs':>12}"]
+    for r in rows:
+        shape = "x".join(map(str, r["output_shape"]))
+        lines.append(f"{r['name']:<16}{r['type']:<18}{shape:<18}{r['params']:>10,}{r['macs']:>12,}")
+    for part in ("encoder", "fc", "decoder"):
+        sel = [r for r in rows if r["part"] == part]
+        lines.append(f"{'total ' + part:<52}{sum(r['params'] for r in sel):>10,}"
+                     f"{sum(r['macs'] for r in sel):>12,}")
+    lines.append(f"{'total':<52}{sum(r['params'] for r in rows):>10,}"
+                 f"{sum(r['macs'] for r in rows):>12,}")
+    return "\n".join(lines)
+
+
+def count_parameters(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def keep_freed_memory() -> bool:
+    """Ask glibc to keep freed memory instead of handing it back to the OS at once.
+
+    The decoder's intermediates are a few MB per call; by default glibc returns them to
+    the OS and every call pays ~1000 page faults (about 1.5 ms of a ~2 ms decode on this
+    machine).  Planners that call `decode` in a loop should call this once.  Process-wide;
+    returns False (and does nothing) where the C library is not glibc.
+    """
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    ok = mallopt(m_mmap_threshold, 32 << 20) == 1  # blocks below 32 MB come from the heap
+    ok &= mallopt(m_trim_threshold, 256 << 20) == 1  # keep up to 256 MB of freed heap
+    return bool(ok)
+
+
+def time_decoder(model: ForwardModel, batch: int = 200, repeats: int = 200,
+                 threads: int | None = 1) -> float:
+    """Median seconds of one `decode` of `batch` samples against one broadcast code, on
+    CPU in inference mode (the MOBBO planner's inner loop, eq. 3).  Calls
+    `keep_freed_memory()`, as a planner should."""
+    keep_freed_memory()
+    prev = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        cfg = model.config
+        dev = model_device(model)
+        g = torch.Generator().manual_seed(0)
+        with torch.inference_mode():
+            code = model.encode(torch.zeros(1, 1, cfg.grid_h, cfg.grid_w, device=dev))
+            code = code.expand(batch, -1)  # one code broadcast over the batch
+            jt = torch.full((batch, cfg.n_joints), 0.5, device=dev)
+            jn = torch.rand(batch, cfg.n_joints, generator=g).to(dev)
+            for _ in range(20):
+                model.decode(code, jt, jn)
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                model.decode(code, jt, jn)
+                if dev.type == "cuda":
+                    torch.cuda.synchronize()
+                times.append(time.perf_counter() - t0)
+        return float(np.median(times))
+    finally:
+        torch.set_num_threads(prev)
+
+
+# --- checkpoints -----------------------------------------------------------------------
+def save_checkpoint(model: ForwardModel, path: str | Path, *, scale: dict | None = None,
+                    data_key: str | None = None, history: list | None = None,
+                    extra: dict | None = None) -> Path:
+    """Write weights and the configuration that made them, atomically (temp + rename).
+    Everything but the tensors is a JSON string, so `torch.load(weights_only=True)` reads it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {
+        "format": CHECKPOINT_FORMAT,
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "model_config": json.dumps(model.config.to_dict(), sort_keys=True),
+        "scale": json.dumps(scale, sort_keys=True, default=str),
+        "data_key": data_key or "",
+        "history": json.dumps(history or []),
+        "extra": json.dumps(extra or {}, sort_keys=True, default=str),
+        "torch_version": str(torch.__version__),
+    }
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    try:
+        torch.save(blob, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = None,
+                    expect_data_key: str | None = None,
+                    device: str | torch.device | None = None) -> tuple[ForwardModel, dict]:
+    """Read a checkpoint written by `save_checkpoint` -> (model in eval mode, meta).
+
+    meta holds model_config (ModelConfig), scale (dict), data_key, history (list of
+    per-epoch dicts), extra and torch_version.  Raises `CheckpointNotFoundError` for a
+    missing file and `CheckpointError`, naming the problem, for a corrupt or unsafe file
+    or one whose model configuration or data key differs from the expected one.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointNotFoundError(
+            f"no forward-model checkpoint at {path}; train one with "
+            f"`cablerepro train --data DATASET --out {path}`")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(
+            f"{path} holds objects that are not plain tensors or values; refusing to unpickle "
+            f"them (weights_only=True): {str(e).splitlines()[0]}") from e
+    except Exception as e:  # noqa: BLE001 - torch raises many kinds for a damaged file
+        raise CheckpointError(f"{path} is corrupt or not a checkpoint: "
+                              f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                              ) from e
+    if not isinstance(blob, dict) or blob.get("format") != CHECKPOINT_FORMAT:
+        got = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        raise CheckpointError(f"{path} is not a forward-model checkpoint "
+                              f"(format {got!r}, expected {CHECKPOINT_FORMAT!r})")
+    try:
+        cfg = ModelConfig.from_dict(json.loads(blob["model_config"]))
+        meta = {
+            "model_config": cfg,
+            "scale": json.loads(blob["scale"]),
+            "data_key": blob["data_key"] or None,
+            "history": json.loads(blob["history"]),
+            "extra": json.loads(blob["extra"]),
+            "torch_version": blob["torch_version"],
+        }
+        state = blob["state_dict"]
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path} has a damaged header: {type(e).__name__}: {e}") from e
+    if expect_model_config is not None and cfg != expect_model_config:
+        a, b = cfg.to_dict(), expect_model_config.to_dict()
+        diff = [f"{k}: checkpoint {a[k]!r} != expected {b[k]!r}" for k in a if a[k] != b[k]]
+        raise CheckpointError(f"{path} was made with another model configuration ("
+                              + "; ".join(diff) + ")")
+    if expect_data_key is not None and meta["data_key"] != expect_data_key:
+        raise CheckpointError(f"{path} was trained on other data: data key "
+                              f"{meta['data_key']!r} != expected {expect_data_key!r}")
+    model = ForwardModel(cfg)
+    try:
+        model.load_state_dict(state, strict=True)
+    except (RuntimeError, TypeError) as e:
+        raise CheckpointError(f"{path}: weights do not fit its model configuration: {e}") from e
+    if device is not None:
+        model.to(device)
+    model.eval()
+    return model, meta

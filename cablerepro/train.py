@@ -1,0 +1,324 @@
+"""Training the forward model by MSE (paper section II-A, eq. 1).
+
+    theta* = argmin_theta 1/(2n) sum_i (I^i_t+1 - f_theta(I^i_t, J^i_t, J^i_t+1))^2
+
+Adam with the batch size, learning rate, epoch limit and patience of the scale; the
+validation pairs are the last `scale.n_val_pairs` of the dataset.  Training stops when the
+validation loss has not improved for `patience` epochs and keeps the best weights.  The
+checkpoint holds the train and validation loss of every epoch, the model configuration,
+the scale, and a hash of the data it was trained on.
+
+    cablerepro train --data PATH --out PATH [--scale quick|full] [--device cpu|cuda] [--seed S]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from . import paths
+from .config import Scale, get_scale
+from .model import ForwardModel, ModelConfig, count_parameters, save_checkpoint, time_decoder
+
+MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
+# Measured joints may pass +-90 deg by the servo's error, so by a little [0, 1].
+JOINT_TOLERANCE = 0.02  # normalised (3.6 deg)
+EVAL_BATCH = 1024
+DATA_FIELDS = ("n_chains", "frames_per_chain", "n_val_pairs", "sim_noise")
+TRAIN_FIELDS = ("epochs", "batch_size", "lr", "patience")
+
+
+class PairsLike(Protocol):
+    """What training reads from `dataset.Pairs`: float32 arrays, joints normalised."""
+
+    image_t: np.ndarray  # (n, H, W) in {0, 1}
+    joints_t: np.ndarray  # (n, 3) in [0, 1]
+    joints_next: np.ndarray  # (n, 3) in [0, 1]
+    image_next: np.ndarray  # (n, H, W) in {0, 1}
+
+
+def check_pairs(pairs: PairsLike, cfg: ModelConfig, name: str = "pairs") -> int:
+    """Validate training pairs; returns their number.  Joints must be normalised."""
+    try:
+        arrays = {k: getattr(pairs, k) for k in ("image_t", "joints_t", "joints_next",
+                                                  "image_next")}
+    except AttributeError as e:
+        raise ValueError(f"{name} lacks a field: {e}") from e
+    n = len(arrays["image_t"])
+    if n < 1:
+        raise ValueError(f"{name} is empty")
+    for k, a in arrays.items():
+        want = (n, cfg.grid_h, cfg.grid_w) if k.startswith("image") else (n, cfg.n_joints)
+        if not isinstance(a, np.ndarray) or a.shape != want:
+            got = a.shape if isinstance(a, np.ndarray) else type(a).__name__
+            raise ValueError(f"{name}.{k} must be an array of shape {want}, got {got}")
+        if a.dtype != np.float32:
+            raise ValueError(f"{name}.{k} must be float32, got {a.dtype}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name}.{k} contains NaN or inf")
+        tol = 0.0 if k.startswith("image") else JOINT_TOLERANCE
+        if a.min() < -tol or a.max() > 1 + tol:
+            what = "images" if k.startswith("image") else "normalised joints"
+            raise ValueError(f"{name}.{k}: {what} must lie in [0, 1]"
+                             + (f" (+-{tol:g})" if tol else "")
+                             + f", got [{a.min():g}, {a.max():g}]")
+    return n
+
+
+def pairs_key(train: PairsLike, val: PairsLike) -> str:
+    """SHA-256 (16 hex digits) of the training and validation arrays: the data key a
+    checkpoint is checked against (`load_checkpoint(..., expect_data_key=...)`)."""
+    h = hashlib.sha256()
+    for part in (train, val):
+        for k in ("image_t", "joints_t", "joints_next", "image_next"):
+            a = np.ascontiguousarray(getattr(part, k))
+            h.update(f"{k}{a.shape}{a.dtype}".encode())
+            h.update(a.data)
+    return h.hexdigest()[:16]
+
+
+def dataset_key(data_path: str | Path, scale: Scale) -> str:
+    """The data key of the dataset at `data_path`, split as `train` splits it."""
+    from .dataset import load_dataset
+
+    train, val = load_dataset(data_path, scale=scale).split(scale.n_val_pairs)
+    return pairs_key(train, val)
+
+
+def model_key(scale: Scale, seed: int = 0, model_config: ModelConfig | None = None) -> str:
+    """Hash of everything a trained model depends on: data and training fields of the
+    scale, the model configuration and the seed."""
+    cfg = model_config or ModelConfig()
+    blob = json.dumps({"data": scale.key(*DATA_FIELDS), "train": scale.key(*TRAIN_FIELDS),
+                       "model": cfg.to_dict(), "seed": seed}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def default_model_path(scale: Scale, seed: int = 0,
+                       model_config: ModelConfig | None = None) -> Path:
+    """Where the model for this configuration lives: data/cache/model-<scale>-<key>.pt."""
+    return paths.cache_dir() / f"model-{scale.name}-{model_key(scale, seed, model_config)}.pt"
+
+
+def resolve_device(device: str | torch.device | None) -> torch.device:
+    """None or 'auto' -> cuda when available, else cpu; a clear error for missing CUDA."""
+    if device is None or device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    dev = torch.device(device)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("device 'cuda' was asked for but torch sees no CUDA device")
+    return dev
+
+
+def _tensors(p: PairsLike, device: torch.device) -> tuple[torch.Tensor, ...]:
+    img_t = torch.from_numpy(np.ascontiguousarray(p.image_t)).unsqueeze(1).to(device)
+    img_n = torch.from_numpy(np.ascontiguousarray(p.image_next)).unsqueeze(1).to(device)
+    jt = torch.from_numpy(np.ascontiguousarray(p.joints_t)).to(device)
+    jn = torch.from_numpy(np.ascontiguousarray(p.joints_next)).to(device)
+    return img_t, jt, jn, img_n
+
+
+def evaluate(model: ForwardModel, data: tuple[torch.Tensor, ...]) -> float:
+    """Mean squared error per pixel (eq. 1 up to the factor 1/2) over all pairs."""
+    img_t, jt, jn, img_n = data
+    total = 0.0
+    model.eval()
+    with torch.inference_mode():
+        for i in range(0, len(img_t), EVAL_BATCH):
+            s = slice(i, i + EVAL_BATCH)
+            pred = model(img_t[s], jt[s], jn[s], check=False)
+            total += float(F.mse_loss(pred, img_n[s], reduction="sum"))
+    return total / img_n.numel()
+
+
+def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
+        model_config: ModelConfig | None = None, device: str | torch.device | None = None,
+        progress: bool = True, seed: int = 0,
+        threads: int | None = None) -> tuple[ForwardModel, dict]:
+    """Train a fresh model (eq. 1) -> (model with the best weights, record).
+
+    record: history (per epoch: epoch, train_loss, val_loss, seconds), best_epoch,
+    best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed.
+    Deterministic for a seed on CPU with a fixed thread count.
+    """
+    from tqdm.auto import tqdm
+
+    cfg = model_config or ModelConfig()
+    n_train = check_pairs(train_pairs, cfg, "train")
+    check_pairs(val_pairs, cfg, "val")
+    dev = resolve_device(device)
+    prev_threads = torch.get_num_threads()
+    torch.set_flush_denormal(True)  # denormal floats make CPU arithmetic many times slower
+    if dev.type == "cpu":
+        torch.set_num_threads(threads or os.cpu_count() or 1)
+    try:
+        torch.manual_seed(seed)
+        model = ForwardModel(cfg).to(dev)
+        opt = torch.optim.Adam(model.parameters(), lr=scale.lr)
+        gen = torch.Generator().manual_seed(seed)
+        train_t, val_t = _tensors(train_pairs, dev), _tensors(val_pairs, dev)
+        history: list[dict] = []
+        best, best_epoch, best_state, bad = float("inf"), 0, None, 0
+        stopped = "max_epochs"
+        t_start = time.perf_counter()
+        bar = tqdm(range(1, scale.epochs + 1), desc=f"train ({scale.name}, {dev.type})",
+                   unit="epoch", disable=not progress, file=sys.stderr)
+        for epoch in bar:
+            t0 = time.perf_counter()
+            model.train()
+            order = torch.randperm(n_train, generator=gen).to(dev)
+            total = 0.0
+            for i in range(0, n_train, scale.batch_size):
+                idx = order[i:i + scale.batch_size]
+                img_t, jt, jn, img_n = (t[idx] for t in train_t)
+                loss = F.mse_loss(model(img_t, jt, jn, check=False), img_n)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+            train_loss = total / n_train
+            val_loss = evaluate(model, val_t)
+            history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss,
+                            "seconds": time.perf_counter() - t0})
+            if val_loss < best * (1 - MIN_REL_IMPROVEMENT):
+                best, best_epoch, bad = val_loss, epoch, 0
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            else:
+                bad += 1
+            bar.set_postfix(train=f"{train_loss:.5f}", val=f"{val_loss:.5f}",
+                            best=f"{best:.5f}@{best_epoch}")
+            if bad >= scale.patience:
+                stopped = "plateau"
+                break
+        bar.close()
+        assert best_state is not None
+        model.load_state_dict(best_state)
+        model.eval()
+        record = {
+            "history": history, "best_epoch": best_epoch, "best_val_loss": best,
+            "stopped": stopped, "seconds": time.perf_counter() - t_start,
+            "device": str(dev), "threads": torch.get_num_threads(), "seed": seed,
+            "n_train": n_train, "n_val": len(val_pairs.image_t),
+        }
+        return model, record
+    finally:
+        torch.set_num_threads(prev_threads)
+
+
+def train_on_pairs(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale,
+                   out_path: str | Path, *, model_config: ModelConfig | None = None,
+                   device: str | torch.device | None = None, progress: bool = True,
+                   seed: int = 0, data_info: dict | None = None) -> Path:
+    """`fit` and save the checkpoint (weights, configuration, data key, history)."""
+    model, record = fit(train_pairs, val_pairs, scale, model_config=model_config,
+                        device=device, progress=progress, seed=seed)
+    extra = {k: v for k, v in record.items() if k != "history"}
+    extra["data"] = data_info or {}
+    return save_checkpoint(model, out_path, scale=scale.to_dict(),
+                           data_key=pairs_key(train_pairs, val_pairs),
+                           history=record["history"], extra=extra)
+
+
+def train(scale: Scale, data_path: str | Path, out_path: str | Path,
+          device: str | torch.device | None = None, progress: bool = True, seed: int = 0,
+          model_config: ModelConfig | None = None) -> Path:
+    """Train the forward model on the dataset at `data_path` and write the checkpoint to
+    `out_path` (section II-A).  Device: cuda when available unless `device` says otherwise."""
+    from .dataset import load_dataset
+
+    data_path = Path(data_path)
+    if not data_path.exists():
+        raise FileNotFoundError(f"no dataset at {data_path}; make one with "
+                                f"`cablerepro collect --scale {scale.name}`")
+    ds = load_dataset(data_path, scale=scale)
+    train_pairs, val_pairs = ds.split(scale.n_val_pairs)
+    meta = getattr(ds, "meta", None) or {}
+    info = {"path": str(data_path), "seed": meta.get("seed"), "rig": meta.get("rig"),
+            "collection": meta.get("collection"),
+            "manifest_sha256": hashlib.sha256(json.dumps(meta, sort_keys=True, default=str)
+                                              .encode()).hexdigest()[:16]}
+    return train_on_pairs(train_pairs, val_pairs, scale, out_path, model_config=model_config,
+                          device=device, progress=progress, seed=seed, data_info=info)
+
+
+# --- command line ------------------------------------------------------------------------
+def _default_data_path(scale: Scale, seed: int) -> Path | None:
+    try:
+        from .dataset import default_path
+    except ImportError:
+        return None
+    return Path(default_path(scale, seed))
+
+
+def _train_cli(args) -> int:
+    scale = get_scale(args.scale)
+    data = Path(args.data) if args.data else _default_data_path(scale, args.seed)
+    if data is None:
+        print("give the dataset with --data PATH", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else default_model_path(scale, args.seed)
+    try:
+        path = train(scale, data, out, device=args.device, progress=not args.quiet,
+                     seed=args.seed)
+    except FileNotFoundError as e:
+        print(e, file=sys.stderr)
+        return 1
+    print(path)
+    return 0
+
+
+def add_cli(sub) -> None:
+    p = sub.add_parser("train", help="train the forward model on a dataset (section II-A)")
+    p.add_argument("--data", default=None, help="dataset path (default: the scale's dataset)")
+    p.add_argument("--out", default=None,
+                   help="checkpoint path (default: data/cache/model-<scale>-<key>.pt)")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    p.add_argument("--device", default=None, choices=("cpu", "cuda"),
+                   help="default: cuda when available, else cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train_cli)
+
+
+def benchmark(args) -> int:
+    """`cablerepro bench train`: time to a validation-loss plateau (the paper: about 5 min
+    on a V100; the target here: under 10 min on 2 CPU cores), and the decoder's time for
+    one MOBBO batch of m = 200 samples on one thread."""
+    scale = get_scale(getattr(args, "scale", None) or "full")
+    seed = 0
+    data = Path(args.data) if getattr(args, "data", None) else _default_data_path(scale, seed)
+    if data is None or not data.exists():
+        where = f" at {data}" if data is not None else ""
+        print(f"no dataset{where}; make it with `cablerepro collect --scale {scale.name}` "
+              f"(then pass it with --data PATH)", file=sys.stderr)
+        return 1
+    from .dataset import load_dataset
+
+    ds = load_dataset(data, scale=scale)
+    train_pairs, val_pairs = ds.split(scale.n_val_pairs)
+    model, rec = fit(train_pairs, val_pairs, scale, device="cpu", progress=True, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:  # the save is part of what training costs
+        save_checkpoint(model, Path(tmp) / "model.pt", scale=scale.to_dict(),
+                        history=rec["history"])
+    dec = time_decoder(model, batch=scale.m_samples, threads=1)
+    print(f"scale            {scale.name}: {rec['n_train']} training, {rec['n_val']} "
+          f"validation pairs")
+    print(f"model            {count_parameters(model):,} parameters")
+    print(f"device           cpu, {rec['threads']} threads")
+    print(f"training time    {rec['seconds']:.1f} s to {rec['stopped']} "
+          f"({len(rec['history'])} epochs, best at epoch {rec['best_epoch']}; "
+          f"paper: ~300 s on a V100; target < 600 s)")
+    print(f"best val loss    {rec['best_val_loss']:.6f} (MSE per pixel)")
+    print(f"decoder          {dec * 1e3:.2f} ms per batch of {scale.m_samples} "
+          f"(1 thread, inference mode; target well under 3 ms)")
+    return 0
