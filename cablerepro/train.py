@@ -243,7 +243,7 @@ def train(scale: Scale, data_path: str | Path, out_path: str | Path,
     ds = load_dataset(data_path, scale=scale)
     train_pairs, val_pairs = ds.split(scale.n_val_pairs)
     meta = getattr(ds, "meta", None) or {}
-    info = {"path": str(data_path), "seed": meta.get("seed"), "rig": meta.get("rig"),
+    info = {"path": str(data_path.resolve()), "seed": meta.get("seed"), "rig": meta.get("rig"),
             "collection": meta.get("collection"),
             "manifest_sha256": hashlib.sha256(json.dumps(meta, sort_keys=True, default=str)
                                               .encode()).hexdigest()[:16]}

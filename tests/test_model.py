@@ -260,11 +260,17 @@ def test_training_reduces_validation_loss_and_keeps_the_best(data):
     assert all(e["train_loss"] > 0 and e["seconds"] > 0 for e in h)
 
 
-def test_early_stopping_on_a_plateau(data):
+def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
+    from cablerepro.train import _tensors, evaluate
+
     tr, va = data
-    scale = QUICK.replace(epochs=30, batch_size=64, patience=1, lr=1e-9)  # nothing improves
-    _, rec = fit(tr, va, scale, device="cpu", progress=False, seed=0)
-    assert rec["stopped"] == "plateau" and len(rec["history"]) == 2 and rec["best_epoch"] == 1
+    scale = QUICK.replace(epochs=30, batch_size=64, patience=2, lr=1e-5)  # barely moves
+    model, rec = fit(tr, va, scale, device="cpu", progress=False, seed=0)
+    h = rec["history"]
+    assert rec["stopped"] == "plateau" and len(h) == rec["best_epoch"] + 2 < 30
+    assert h[-1]["val_loss"] != h[rec["best_epoch"] - 1]["val_loss"]
+    # the model returned is the best epoch's, not the last one's
+    assert evaluate(model, _tensors(va, torch.device("cpu"))) == rec["best_val_loss"]
 
 
 def test_training_is_deterministic_for_a_seed(data):
