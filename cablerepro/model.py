@@ -14,13 +14,17 @@ in each of 1000 trials):
 Decoder design, chosen for speed on a CPU.  Overlapping transposed convolutions and
 small-channel convolutions at 42 x 64 are slow on a CPU core (a three-layer 4 x 4 stride-2
 stack costs 15-30 ms for a batch of 200, against a budget of about 3 ms), so the decoder is:
-FC layers -> a coarse 6 x 8 grid of `cell_channels` features (one per 8 x 8 cell) ->
+FC layers -> a coarse 6 x 8 grid of `cell_channels` features (one per 7 x 8 px cell) ->
 a 1 x 1 transposed convolution (`patch_hidden` channels) -> a transposed convolution with
-kernel = stride = 8 that paints each cell's 8 x 8 patch -> crop 48 x 64 to 42 x 64 -> sigmoid.
+kernel = stride = (7, 8) that paints each cell's 7 x 8 patch of the 42 x 64 image -> sigmoid.
 Both transposed convolutions are ordinary `nn.ConvTranspose2d` layers (their weights are
 what is trained and saved); the forward pass computes them as matrix products in a
 channels-last layout, which is exact (`decode(..., reference=True)` runs the modules
-themselves, and the tests check the two agree).
+themselves, and the tests check the two agree).  In a 20-epoch comparison on the
+full-scale simulated pairs, this decoder's best validation MSE was 0.0091 against 0.0088
+for a conventional 4 x 4 stride-2 transposed-CNN decoder (predicting the mean image: 0.0106),
+at a tenth of the decoding time.  A planner that decodes in a loop should
+call `keep_freed_memory()` once (see there).
 
 Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
 they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.

@@ -403,3 +403,21 @@ def test_synthetic_data_is_not_trivial(data):
     t0 = time.perf_counter()
     assert pairs_key(*data) == pairs_key(*data)
     assert time.perf_counter() - t0 < 1
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error without CUDA")
+def test_asking_for_cuda_without_it_is_a_clear_error(data):
+    with pytest.raises(RuntimeError, match="no CUDA device"):
+        fit(*data, TINY, device="cuda", progress=False)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_training_and_loading_on_cuda(data, tmp_path):
+    tr, va = data
+    path = train_on_pairs(tr, va, TINY.replace(epochs=1), tmp_path / "m.pt", device="cuda",
+                          progress=False)
+    model, meta = load_checkpoint(path, device="cuda")
+    assert meta["extra"]["device"].startswith("cuda")
+    img, jt, jn = (t.cuda() for t in batch(2))
+    with torch.inference_mode():
+        assert model(img, jt, jn).device.type == "cuda"
