@@ -130,6 +130,8 @@ def _conv_out(n: int, k: int = 4, s: int = 2, p: int = 1) -> int:
 class ForwardModel(nn.Module):
     """f_theta(I_t, J_t, J_t+1) -> I_t+1 (section II-A, Fig. 2); joints normalised to [0, 1]."""
 
+    decode_broadcasts = True  # `decode` accepts a batch-1 code and J_t with B candidates
+
     def __init__(self, config: ModelConfig | None = None) -> None:
         super().__init__()
         cfg = config or ModelConfig()
