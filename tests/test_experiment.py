@@ -1,0 +1,116 @@
+"""The robot-experiment protocol (section V-D) and the keyed result cache."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from cablerepro import paths, results
+from cablerepro.config import QUICK
+from cablerepro.experiment import (
+    ABLATION_LEVELS,
+    TABLE_METHODS,
+    evaluate,
+    load_evaluation,
+    make_episode,
+    run_episode,
+)
+from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
+from cablerepro.sim import SimRig, sim_config
+
+TINY = QUICK.replace(n_trials=8, grad_steps=5, n_episodes=2, m_samples=16)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("model") / "model.pt"
+    save_checkpoint(ForwardModel(ModelConfig()), path, scale=TINY.to_dict())
+    return path
+
+
+def test_episode_is_reproducible_and_target_precedes_start():
+    a = make_episode(SimRig(config=sim_config("default")), TINY, 3)
+    b = make_episode(SimRig(config=sim_config("default")), TINY, 3)
+    assert np.array_equal(a.image_target, b.image_target) and np.array_equal(a.image_t, b.image_t)
+    assert not np.array_equal(a.image_target, a.image_t)  # three more steps moved the cable
+    c = make_episode(SimRig(config=sim_config("default")), TINY, 4)
+    assert not np.array_equal(a.image_t, c.image_t)
+
+
+def test_every_method_executes_from_the_identical_state(checkpoint):
+    from cablerepro.model import load_checkpoint
+
+    net, _ = load_checkpoint(checkpoint)
+    res = run_episode(net, TINY, 0)
+    rows = {r["method"]: r for r in res["rows"]}
+    assert set(rows) == set(TABLE_METHODS)
+    # the same command executed from the restored snapshot gives the same robot image
+    rig = SimRig(config=sim_config("default"))
+    ep = make_episode(rig, TINY, 0)
+    for m in TABLE_METHODS:
+        rig.restore(ep.snapshot)
+        j = [rows[m][f"j{k}"] for k in (1, 2, 3)]
+        assert np.array_equal(rig.move(j).image, res["images"][f"{m}_robot"])
+    for r in res["rows"]:
+        assert all(abs(r[f"j{k}"]) <= 90 for k in (1, 2, 3))
+        for lvl in ABLATION_LEVELS:
+            assert f"emd_target_robot_{lvl}" in r
+        assert r["emd_target_robot_default"] == r["emd_target_robot"]
+
+
+def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint, tmp_path):
+    full = evaluate(TINY, checkpoint, tmp_path / "a", workers=1, progress=False)
+    df_a, img_a, _ = load_evaluation(full, TINY.n_episodes)
+    assert len(df_a) == TINY.n_episodes * len(TABLE_METHODS)
+    out = tmp_path / "b"
+    evaluate(TINY.replace(n_episodes=1), checkpoint, out / "x", workers=1, progress=False)
+    # an interrupted run: episode 0 written, episode 1 missing; a leftover temp file
+    (out / "x" / "config.json").unlink()
+    (out / "x").rename(out / "y")
+    (out / "y" / ".episode-0001.tmp.npz").write_bytes(b"partial")
+    evaluate(TINY, checkpoint, out / "y", workers=1, progress=False)
+    df_b, img_b, _ = load_evaluation(out / "y", TINY.n_episodes)
+    cols = [c for c in df_a.columns if not c.endswith("_s")]  # timings differ
+    assert df_a[cols].equals(df_b[cols])
+    assert all(np.array_equal(img_a[k], img_b[k]) for k in img_a)
+
+
+def test_evaluate_refuses_a_folder_of_another_configuration(checkpoint, tmp_path):
+    evaluate(TINY.replace(n_episodes=1), checkpoint, tmp_path, workers=1, progress=False)
+    with pytest.raises(ValueError, match="another configuration"):
+        evaluate(TINY.replace(n_episodes=1, n_trials=9), checkpoint, tmp_path, workers=1,
+                 progress=False)
+
+
+def test_damaged_episode_file_is_named(checkpoint, tmp_path):
+    evaluate(TINY.replace(n_episodes=1), checkpoint, tmp_path, workers=1, progress=False)
+    f = tmp_path / "episode-0000.npz"
+    f.write_bytes(f.read_bytes()[:100])
+    with pytest.raises(ValueError, match="episode-0000.npz is damaged"):
+        load_evaluation(tmp_path)
+
+
+def test_artifact_computes_once_and_checks_committed_hashes(tmp_path, monkeypatch):
+    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")
+    calls = []
+
+    def compute(work):
+        calls.append(work)
+        work.write_text("42")
+
+    p1 = results.artifact("thing", TINY, "k1", compute, suffix=".txt")
+    p2 = results.artifact("thing", TINY, "k1", compute, suffix=".txt")
+    assert p1 == p2 and len(calls) == 1 and p1.read_text() == "42"
+    # computing into the results folder records it in the manifest with its hash
+    p3 = results.artifact("thing", TINY, "k2", compute, suffix=".txt", into=paths.RESULTS)
+    entry = results.read_manifest()[p3.name]
+    assert entry["sha256"] == results.sha256(p3) and entry["config"]["n_trials"] == TINY.n_trials
+    assert results.artifact("thing", TINY, "k2", compute, suffix=".txt") == p3
+    p3.write_text("43")  # a corrupted committed result is refused, never silently used
+    with pytest.raises(results.ResultError, match="SHA-256"):
+        results.artifact("thing", TINY, "k2", compute, suffix=".txt")
+    m = json.loads((paths.RESULTS / "manifest.json").read_text())
+    assert set(m) == {p3.name}
