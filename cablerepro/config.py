@@ -84,12 +84,16 @@ QUICK = Scale(
     fig5_trials=40,
 )
 
-# The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).
+# The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).  Fig. 5's
+# BBO budget is not stated in the paper: 300 trials per run keeps its 4 x 200 runs to
+# minutes on two cores (the robot experiment keeps the paper's 1000).
 FULL = Scale(
     name="full",
     n_chains=2,
     frames_per_chain=6001,
     n_val_pairs=2000,
+    fig5_starts=4,
+    fig5_trials=300,
 )
 
 SCALES = {"quick": QUICK, "full": FULL}

@@ -172,10 +172,11 @@ _MODEL = None
 def _init_worker(model_path: str, threads: int) -> None:
     import torch
 
-    from .model import load_checkpoint
+    from .model import keep_freed_memory, load_checkpoint
 
     global _MODEL
     torch.set_num_threads(threads)
+    keep_freed_memory()  # the decoder's batches otherwise pay page faults on every call
     _MODEL, _ = load_checkpoint(model_path)
     _MODEL.eval()
 
