@@ -55,3 +55,30 @@ def test_collect_resume_on_emulated_rig(tmp_path):
     for image, joints in zip(ds.images, ds.joints, strict=True):
         # the frame was rendered from the positions the servos reported: they agree
         assert int((image != expected_grid(joints)).sum()) <= 3
+
+
+def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
+    """`evaluate` with a rig that has no snapshot: every method gets the episode's six steps
+    again before its plan is executed; nothing outside the range of motion reaches a servo."""
+    import torch
+
+    from cablerepro.experiment import TABLE_METHODS, evaluate, load_evaluation
+    from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
+    from cablerepro.real import make_rig
+
+    torch.manual_seed(0)
+    ckpt = save_checkpoint(ForwardModel(ModelConfig()), tmp_path / "model.pt")
+    scale = QUICK.replace(n_episodes=1, n_trials=4, grad_steps=3, m_samples=8)
+    with EmulatedSetup(tmp_path) as setup:
+        options = setup.rig_options()
+        with make_rig(setup.calibration_path, **options) as rig:
+            evaluate(scale, ckpt, tmp_path / "eval", rig=rig, progress=False)
+        assert setup.emulator.violations == []
+        n_goals = len(setup.emulator.goal_log)
+    df, images, _ = load_evaluation(tmp_path / "eval", 1)
+    assert df.method.tolist() == list(TABLE_METHODS)
+    # each method replayed the 6 steps and then executed its plan: 3 x 7 moves at least
+    assert n_goals >= 3 * len(TABLE_METHODS) * (scale.episode_steps + 1)
+    for m in TABLE_METHODS:
+        assert images[f"{m}_target"].shape == (1, 42, 64)
+        assert np.isfinite(df.loc[df.method == m, "emd_target_robot"]).all()
