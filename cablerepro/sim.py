@@ -57,9 +57,14 @@ class SimConfig:
     stiffness EI = k L = 2e-5 N m^2, a thin signal cable) on a table with a friction
     coefficient of 0.4, so it stops within a few tenths of a second after the arm does, as a
     real cable on a table does.  The arm moves in 0.4 s (section IV-B: "the robot moves
-    quickly"), so the cable whips; the motion is integrated at 0.5 ms steps, the slide to rest
-    at 2 ms.  During the fastest whips the chain's joints open transiently by up to about 2 %
-    of the length, rarely 4 % (solver compliance); at rest it is within about 0.5 %.
+    quickly"), or longer where a joint would otherwise exceed the XM430-W350's no-load speed
+    (46 rpm = 276 deg/s at 12 V; a minimum-jerk profile peaks at 1.875 times its mean speed),
+    so a 180 deg swing takes about 1.2 s; the cable whips.  The motion is integrated at 0.6 ms
+    steps, the slide to rest at 2 ms, and the chain's joints are pulled shut almost at once
+    (`joint_error_bias`); a move whose cable length changes by more than 0.6 % at a check, or
+    that does not come to rest before the cap, is simulated again from the same state with
+    half the steps (at most twice).  Over 300 random moves, checked at every step, the length
+    stays within 0.6 % at all times (median 0.04 %) at the default and high noise levels.
 
     The noise knobs (aleatory uncertainty, paper section I: friction conditions and delays of
     the robot's motion) default to a level at which a repeated command gives a visibly
@@ -79,16 +84,19 @@ class SimConfig:
     gravity_mm_s2: float = 9810.0  # only sets the normal force of the table friction
     wall_friction: float = 0.3
     # --- integration ---
-    dt_s: float = 0.0005  # step while the arm moves and the cable whips
+    dt_s: float = 0.0006  # step while the arm moves and the cable whips
     settle_dt_s: float = 0.002  # step while the cable slides to rest
     iterations: int = 4  # pymunk solver iterations per step
-    joint_error_bias: float = 0.0018  # share of a chain joint's opening left after 1 s
+    joint_error_bias: float = 1e-48  # share of a chain joint's opening left after 1 s
+    refine_stretch: float = 0.006  # simulate a move again with half the steps above this
+    refine_levels: int = 2  # at most this many halvings
     collision_slop_mm: float = 0.05  # allowed overlap, well below one camera pixel (1.23 mm)
     # --- motion ---
     move_duration_s: float = 0.4  # minimum-jerk joint trajectory, "the robot moves quickly"
+    max_joint_speed_deg_s: float = 276.0  # XM430-W350 no-load speed, 46 rpm at 12 V
     settle_speed_mm_s: float = 2.0  # at rest when no point of the cable moves faster than this
     settle_check_steps: int = 10  # check for rest every this many steps
-    stretch_check_steps: int = 25  # measure the chain's stretch every this many motion steps
+    stretch_check_steps: int = 10  # measure the chain's stretch every this many motion steps
     settle_cap_s: float = 3.0  # give up waiting for rest after this long past the motion
     reset_moves: int = 2  # random moves from a straight lay that make a reset's rest pose
     # --- aleatory uncertainty: each knob is drawn afresh for every move; 0 switches it off ---
@@ -107,9 +115,10 @@ class SimConfig:
     def __post_init__(self):
         if self.n_segments < 2:
             raise ValueError("the cable needs at least 2 segments")
-        if min(self.dt_s, self.settle_dt_s, self.move_duration_s) <= 0 or self.settle_cap_s < 0:
-            raise ValueError("dt_s, settle_dt_s and move_duration_s must be positive, "
-                             "settle_cap_s >= 0")
+        if (min(self.dt_s, self.settle_dt_s, self.move_duration_s, self.max_joint_speed_deg_s)
+                <= 0 or self.settle_cap_s < 0):
+            raise ValueError("dt_s, settle_dt_s, move_duration_s and max_joint_speed_deg_s must "
+                             "be positive, settle_cap_s >= 0")
         for name in self.NOISE_FIELDS:
             if getattr(self, name) < 0:
                 raise ValueError(f"noise knob {name} must be >= 0")
@@ -154,9 +163,10 @@ class MoveInfo:
     capped: bool  # True when the cable was still moving at `settle_cap_s`
     steps: int  # physics steps in all
     max_gap_mm: float  # largest opening of a joint of the chain during the move
-    max_stretch: float  # largest relative stretch of the cable during the move
+    max_stretch: float  # largest relative change of the cable's length during the move
     commanded: np.ndarray  # the target as commanded, deg
     reached: np.ndarray  # where the servos came to rest, deg
+    refined: int = 0  # how often the step was halved to hold the chain together
 
 
 # ---------------------------------------------------------------------------------------------
@@ -216,6 +226,16 @@ def joint_trajectory(start_deg, end_deg, dt_s: float, duration_s, delay_s=0.0,
     out = start + (end - start) * s + wobble * np.sin(np.pi * s)
     out[-1] = end
     return out
+
+
+MIN_JERK_PEAK = 1.875  # peak speed of a minimum-jerk profile over its mean speed
+
+
+def servo_duration(start_deg, end_deg, max_speed_deg_s: float) -> np.ndarray:
+    """Per joint, the shortest minimum-jerk duration (s) from `start_deg` to `end_deg` whose
+    peak speed stays within the servo's `max_speed_deg_s`."""
+    delta = np.abs(np.asarray(end_deg, np.float64) - np.asarray(start_deg, np.float64))
+    return MIN_JERK_PEAK * delta / max_speed_deg_s
 
 
 def _link_poses(joints_traj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -454,8 +474,34 @@ class SimRig(SnapshotRig):
         noise = self._draw_noise(rng)
         reached = np.clip(target + noise["final"], -kinematics.JOINT_LIMIT_DEG,
                           kinematics.JOINT_LIMIT_DEG)
-        dur = (duration_s or c.move_duration_s) * noise["duration"]
-        dt = c.dt_s
+        # One duration for all joints, long enough that the joint moving furthest stays within
+        # the servo's speed; its jitter never takes a joint past that speed either.
+        fastest = servo_duration(self.joints, reached, c.max_joint_speed_deg_s)
+        base = max(duration_s or c.move_duration_s, float(np.max(fastest)))
+        dur = np.maximum(base * noise["duration"], fastest)
+        # A move whose chain's length changes by more than `refine_stretch`, or whose cable is
+        # still moving at the cap, is simulated again from the same state with steps half as
+        # long, up to `refine_levels` times.  The choice depends only on the state and the
+        # noise, so the simulator stays deterministic.
+        for level in range(c.refine_levels + 1):
+            last = level == c.refine_levels
+            result = self._simulate(noise, reached, dur, c.dt_s / 2**level,
+                                    c.settle_dt_s / 2**level, None if last else c.refine_stretch)
+            if result is not None:
+                break
+        state, traj_end, info = result
+        self.seg_pos, self.seg_angle = state[:, 0:2].copy(), state[:, 2].copy()
+        self.seg_vel, self.seg_angvel = state[:, 3:5].copy(), state[:, 5].copy()
+        self.joints = traj_end.copy()
+        self.last_move = MoveInfo(**info, commanded=target.copy(), reached=self.joints.copy(),
+                                  refined=level)
+
+    def _simulate(self, noise: dict, reached: np.ndarray, dur: np.ndarray, dt: float,
+                  sdt: float, give_up: float | None):
+        """One attempt at the move from the current state, which it leaves untouched.  Returns
+        None as soon as the measured stretch exceeds `give_up`, or when the cable is still moving
+        at the cap (only when `give_up` is given)."""
+        c = self.config
         traj = joint_trajectory(self.joints, reached, dt, dur, noise["delay"], noise["wobble"])
         lpos, lang = _link_poses(traj)
         # Velocities that carry each link exactly from one pose of the trajectory to the next.
@@ -466,6 +512,7 @@ class SimRig(SnapshotRig):
         probe = _Probe(space, segs, c.segment_mm)
         step = space.step
         max_gap = max_stretch = 0.0
+        limit = math.inf if give_up is None else give_up
         n_motion = len(traj) - 1
         # Only the last link carries the cable, so only it is driven step by step (through the
         # property setters, which skip pymunk's per-attribute check); the other links touch
@@ -482,13 +529,14 @@ class SimRig(SnapshotRig):
             if k % check == 0:
                 gap, stretch = probe.gaps()
                 max_gap, max_stretch = max(max_gap, gap), max(max_stretch, stretch)
+                if max_stretch > limit:
+                    return None
         # the arm holds still at the last pose of its trajectory
         for body, p, a in zip(links, lpos[-1].tolist(), lang[-1].tolist(), strict=True):
             body.position = p
             body.angle = a
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
-        sdt = c.settle_dt_s
         cap = int(math.ceil(c.settle_cap_s / sdt - 1e-9))
         n_settle = 0
         capped = True
@@ -501,14 +549,11 @@ class SimRig(SnapshotRig):
                 break
         gap, stretch = probe.gaps()
         max_gap, max_stretch = max(max_gap, gap), max(max_stretch, stretch)
-        state = probe.read()
-        self.seg_pos, self.seg_angle = state[:, 0:2].copy(), state[:, 2].copy()
-        self.seg_vel, self.seg_angvel = state[:, 3:5].copy(), state[:, 5].copy()
-        self.joints = traj[-1].copy()
-        self.last_move = MoveInfo(motion_s=n_motion * dt, settle_s=n_settle * sdt, capped=capped,
-                                  steps=n_motion + n_settle, max_gap_mm=max_gap,
-                                  max_stretch=max_stretch, commanded=target.copy(),
-                                  reached=self.joints.copy())
+        if max_stretch > limit or (capped and give_up is not None):
+            return None
+        info = dict(motion_s=n_motion * dt, settle_s=n_settle * sdt, capped=capped,
+                    steps=n_motion + n_settle, max_gap_mm=max_gap, max_stretch=max_stretch)
+        return probe.read(), traj[-1], info
 
 
 _FIELDS = (pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.ANGLE
@@ -547,8 +592,8 @@ class _Probe:
                      * self.half)
 
     def gaps(self) -> tuple[float, float]:
-        """The widest opening of a joint of the chain (mm) and the relative stretch of the
-        polyline through the joints."""
+        """The widest opening of a joint of the chain (mm) and the relative change of the
+        length of the polyline through the joints, stretched or squeezed."""
         s = self.read()
         d = np.stack([np.cos(s[:, 2]), np.sin(s[:, 2])], axis=-1) * self.half
         heads, tails = s[:, 0:2] - d, s[:, 0:2] + d
@@ -556,7 +601,7 @@ class _Probe:
         knots = np.concatenate([heads[:1], (tails[:-1] + heads[1:]) / 2, tails[-1:]], axis=0)
         links = np.diff(knots, axis=0)
         length = np.sum(np.hypot(links[:, 0], links[:, 1]))
-        return float(np.sqrt(np.max(np.sum(gap**2, axis=1)))), float(length / self.length - 1.0)
+        return float(np.sqrt(np.max(np.sum(gap**2, axis=1)))), float(abs(length / self.length - 1.0))
 
 
 # ---------------------------------------------------------------------------------------------

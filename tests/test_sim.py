@@ -20,7 +20,7 @@ from cablerepro.sim import (
     sim_config,
 )
 
-# Big fast moves: every joint swings by 100-150 deg in 0.4 s.
+# Big fast moves: every joint swings by 100-150 deg as fast as the servos go.
 FAST_MOVES = [(60.0, -50.0, 40.0), (-70.0, 60.0, -80.0), (80.0, 20.0, 70.0), (-40.0, -80.0, 10.0)]
 
 
@@ -85,14 +85,26 @@ def test_render_threshold_keeps_only_the_cable():
     assert mask[: v - 5].max() == 0 and mask[v + 5:].max() == 0
 
 
-def test_length_preserved_through_fast_moves(zero_rig):
-    for target in FAST_MOVES:
-        zero_rig.move(target)
-        info = zero_rig.last_move
-        assert abs(zero_rig.cable_length() / 250.0 - 1.0) < 0.01
-        assert info.max_stretch < 0.03  # transient opening of the chain during the whip
-        assert info.max_gap_mm < 0.3 * zero_rig.config.segment_mm
-        assert np.allclose(info.reached, target)
+@pytest.mark.parametrize("level", ["default", "high"])
+def test_length_preserved_through_fast_moves(level):
+    """Within 1 % at every check during the motion and the slide to rest, over many large fast
+    moves at the servo's speed, and within 1 % at rest."""
+    rig = SimRig(sim_config(level, stretch_check_steps=5), seed=21)
+    rng = np.random.default_rng(21)
+    targets = FAST_MOVES + [kinematics.random_target(rng) for _ in range(16)]
+    limit = rig.config.max_joint_speed_deg_s
+    for target in targets:
+        start = rig.joints.copy()
+        rig.move(target)
+        info = rig.last_move
+        assert info.max_stretch <= 0.01
+        assert abs(rig.cable_length() / 250.0 - 1.0) <= 0.01
+        assert info.max_gap_mm < 0.1 * rig.config.segment_mm
+        assert not info.capped
+        # no joint is faster than the servo allows
+        assert info.motion_s >= 1.875 * np.abs(info.reached - start).max() / limit - 0.01
+        if level == "default":
+            assert np.allclose(info.reached, target, atol=1.0)
 
 
 def test_comes_to_rest_before_the_cap(noisy_rig):
