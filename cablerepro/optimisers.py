@@ -590,17 +590,14 @@ def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndar
 
 
 def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
-    """The trained model at `path` or at train.default_model_path(scale) when one exists,
-    else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
+    """The trained model at `path` or the one the book uses for `scale` when it has been
+    made, else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
     from .model import ForwardModel, load_checkpoint
 
     if path is None:
-        try:
-            from .train import default_model_path
-        except ImportError:
-            default_model_path = None
-        if default_model_path is not None:
-            path = str(default_model_path(scale))
+        from . import pipeline
+
+        path = str(pipeline.existing_model(scale))
     if path is not None and Path(path).is_file():
         model, _ = load_checkpoint(path, device="cpu")
         return model, f"trained checkpoint {path}"

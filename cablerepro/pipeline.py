@@ -7,8 +7,10 @@ artifact of `cablerepro.results` keyed by exactly the configuration values it de
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,22 @@ FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig5_runs", "fig5_
 FIG6_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
 
 
+@cache
+def _sim_key() -> str:
+    """Hash of the simulator's configuration at every uncertainty level: a changed simulator
+    makes new data, so nothing computed with the old one is reused."""
+    from .sim import NOISE_LEVELS, sim_config
+
+    blob = json.dumps({lvl: sim_config(lvl).to_dict() for lvl in NOISE_LEVELS}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:8]
+
+
+def key(scale: Scale, fields: tuple[str, ...]) -> str:
+    """The cache key of an artifact: the named Scale fields and the simulator's configuration."""
+    return f"{scale.key(*fields)}-{_sim_key()}"
+
+
 def dataset(scale: Scale, into: Path | None = None) -> Path:
     """The collected dataset of section IV-B (never committed: it regenerates in minutes)."""
     from .dataset import collect
@@ -32,7 +50,7 @@ def dataset(scale: Scale, into: Path | None = None) -> Path:
     def compute(work: Path) -> None:
         collect(scale, scale.seed, work, rig="sim")
 
-    return results.artifact("dataset", scale, scale.key(*DATA_FIELDS), compute, into=None)
+    return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute, into=None)
 
 
 def model(scale: Scale, into: Path | None = None) -> Path:
@@ -42,12 +60,19 @@ def model(scale: Scale, into: Path | None = None) -> Path:
     def compute(work: Path) -> None:
         train(scale, dataset(scale), work, seed=scale.seed)
 
-    return results.artifact("model", scale, scale.key(*MODEL_FIELDS), compute, suffix=".pt",
+    return results.artifact("model", scale, key(scale, MODEL_FIELDS), compute, suffix=".pt",
                             into=into)
 
 
+def existing_model(scale: Scale) -> Path:
+    """Where the model for `scale` is (committed or cached), without training one."""
+    name = results.artifact_name("model", scale, key(scale, MODEL_FIELDS), ".pt")
+    committed = paths.RESULTS / name
+    return committed if committed.exists() else paths.cache_dir() / name
+
+
 def evaluation_work_path(scale: Scale) -> Path:
-    name = results.artifact_name("evaluation", scale, scale.key(*EVAL_FIELDS))
+    name = results.artifact_name("evaluation", scale, key(scale, EVAL_FIELDS))
     return paths.cache_dir() / (name + ".partial")
 
 
@@ -60,7 +85,7 @@ def evaluation(scale: Scale, into: Path | None = None, workers: int | None = Non
     def compute(work: Path) -> None:
         evaluate(scale, ckpt, work, workers=workers)
 
-    return results.artifact("evaluation", scale, scale.key(*EVAL_FIELDS), compute, into=into)
+    return results.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
 
 
 def load_model(scale: Scale):
@@ -129,7 +154,7 @@ def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
         arrays, meta = fig4_arrays(net, scale, n_cases)
         _save_npz(work, arrays, meta)
 
-    return results.artifact("fig4", scale, scale.key(*FIG4_FIELDS) + f"-{n_cases}", compute,
+    return results.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
                             suffix=".npz", into=into)
 
 
@@ -193,7 +218,7 @@ def fig5(scale: Scale, into: Path | None = None) -> Path:
         arrays, meta = fig5_arrays(scale)
         _save_npz(work, arrays, meta)
 
-    return results.artifact("fig5", scale, scale.key(*FIG5_FIELDS), compute, suffix=".npz",
+    return results.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
@@ -210,7 +235,7 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
         _save_npz(work, arrays, {"optuna": study.user_attrs, "n_trials": len(study.trials)})
 
-    return results.artifact("fig6", scale, scale.key(*FIG6_FIELDS), compute, suffix=".npz",
+    return results.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
