@@ -1,0 +1,37 @@
+"""Properties of the planners on the trained full-scale model that the book reads."""
+
+import numpy as np
+import pytest
+
+from cablerepro import paths, results
+from cablerepro.config import FULL
+from cablerepro.experiment import make_episode
+from cablerepro.model import load_checkpoint
+from cablerepro.optimisers import g1, plan
+from cablerepro.sim import SimRig, sim_config
+
+
+@pytest.fixture(scope="module")
+def trained():
+    names = [n for n, e in results.read_manifest().items()
+             if e["kind"] == "model" and e["scale"] == "full"]
+    assert names, "no committed full-scale model in data/results (make reproduce)"
+    net, meta = load_checkpoint(paths.RESULTS / names[0])
+    return net, meta
+
+
+def test_training_improved_the_validation_loss(trained):
+    _, meta = trained
+    val = [h["val_loss"] for h in meta["history"]]
+    assert min(val) < val[0]
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_g1_grows_with_sigma2_for_a_fixed_mu(trained, index):
+    net, _ = trained
+    ep = make_episode(SimRig(config=sim_config("default")), FULL, 50_000 + index)
+    mu = plan("bbo", net, ep.image_t, ep.joints_t, ep.image_target, FULL, seed=index,
+              n_trials=150).joints_deg
+    values = [g1(net, ep.image_t, ep.joints_t, ep.image_target, mu, s2, m=200, seed=0)
+              for s2 in (0.0, 0.05, 0.2, 0.5)]
+    assert np.all(np.diff(values) > 0), values
