@@ -194,7 +194,7 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     real arm from `cablerepro.real.make_rig`) they run one after another on that rig."""
     import multiprocessing as mp
 
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -151,7 +151,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
     best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed.
     Deterministic for a seed on CPU with a fixed thread count.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     cfg = model_config or ModelConfig()
     n_train = check_pairs(train_pairs, cfg, "train")
