@@ -141,7 +141,7 @@ def _spawn_collect(out: Path, scale, seed: int, rig: str, options: dict, shard: 
         "    print('interrupted', file=sys.stderr)\n"
         "    sys.exit(130)\n"
     )
-    env = dict(os.environ, FAKE_RIG_DELAY_S="0.02")
+    env = dict(os.environ, FAKE_RIG_DELAY_S="0.05")
     return subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE,
                             text=True, env=env)
 

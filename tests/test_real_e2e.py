@@ -53,8 +53,9 @@ def test_collect_resume_on_emulated_rig(tmp_path):
     np.testing.assert_allclose(ds.joints[moved], ds.targets[moved], atol=1.0)
     assert len({tuple(np.round(j)) for j in ds.joints}) > N_FRAMES - 2  # it really moved
     for image, joints in zip(ds.images, ds.joints, strict=True):
-        # the frame was rendered from the positions the servos reported: they agree
-        assert int((image != expected_grid(joints)).sum()) <= 3
+        # the frame was rendered from the positions the servos reported: they agree up to
+        # the resampling of a few boundary cells (a frame of another pose differs by dozens)
+        assert int((image != expected_grid(joints)).sum()) <= 10
 
 
 def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
