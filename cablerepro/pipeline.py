@@ -43,14 +43,15 @@ def key(scale: Scale, fields: tuple[str, ...]) -> str:
     return f"{scale.key(*fields)}-{_sim_key()}"
 
 
-def dataset(scale: Scale, into: Path | None = None) -> Path:
-    """The collected dataset of section IV-B (never committed: it regenerates in minutes)."""
+def dataset(scale: Scale) -> Path:
+    """The collected dataset of section IV-B, in the cache (never committed: it regenerates
+    in minutes)."""
     from .dataset import collect
 
     def compute(work: Path) -> None:
         collect(scale, scale.seed, work, rig="sim")
 
-    return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute, into=None)
+    return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
 
 
 def model(scale: Scale, into: Path | None = None) -> Path:
