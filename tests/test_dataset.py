@@ -129,7 +129,9 @@ def fake_ref(tmp_path_factory) -> Path:
 def _spawn_collect(out: Path, scale, seed: int, rig: str, options: dict, shard: int,
                    workers: int) -> subprocess.Popen:
     code = (
-        "import sys\n"
+        "import signal, sys\n"
+        # a job started in the background inherits SIGINT ignored; Ctrl-C in a terminal is not
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         f"sys.path.insert(0, {str(TESTS)!r})\n"
         "from cablerepro.config import Scale\n"
         "from cablerepro.dataset import collect\n"
