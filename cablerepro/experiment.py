@@ -320,3 +320,30 @@ def benchmark(args) -> int:
     print(f"projected {scale.n_episodes} episodes: {dt / n * scale.n_episodes / 60:.1f} min "
           "(target: under 60 min)")
     return 0
+
+
+def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8,
+                    seed: int = 0) -> float:
+    """The MSE no forward model can beat on the simulator at uncertainty level `noise`: for
+    `n_states` random (state, command) pairs the command is executed `repeats` times from the
+    same state with fresh noise, and the best prediction, the per-pixel mean of the outcomes,
+    misses them by the per-pixel variance (unbiased over the repeats), averaged."""
+    from .sim import SimRig, sim_config
+
+    if n_states < 1 or repeats < 2:
+        raise ValueError("noise_floor_mse needs n_states >= 1 and repeats >= 2")
+    rig = SimRig(config=sim_config(noise))
+    rng = np.random.default_rng(episode_seed(seed, 0, 7))
+    floors = []
+    for k in range(n_states):
+        rig.reset(seed=episode_seed(seed, k, 8))
+        for _ in range(2):
+            rig.move(kinematics.random_target(rng))
+        snap, command = rig.snapshot(), kinematics.random_target(rng)
+        outcomes = []
+        for _ in range(repeats):
+            rig.restore(snap, stream=False)  # the same state, the rig's noise runs on
+            outcomes.append(rig.move(command).image)
+        p = np.mean(outcomes, axis=0)
+        floors.append(float(np.mean(p * (1 - p))) * repeats / (repeats - 1))
+    return float(np.mean(floors))

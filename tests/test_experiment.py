@@ -114,3 +114,10 @@ def test_artifact_computes_once_and_checks_committed_hashes(tmp_path, monkeypatc
         results.artifact("thing", TINY, "k2", compute, suffix=".txt")
     m = json.loads((paths.RESULTS / "manifest.json").read_text())
     assert set(m) == {p3.name}
+
+
+def test_noise_floor_is_zero_without_noise_and_positive_with_it():
+    from cablerepro.experiment import noise_floor_mse
+
+    assert noise_floor_mse("zero", n_states=2, repeats=3) == 0.0
+    assert noise_floor_mse("default", n_states=3, repeats=4) > 0.0
