@@ -4,9 +4,9 @@ chapters:
   - file: book/simulator
   - file: book/notebooks/fig1_rig_and_images
   - file: book/notebooks/fig2_forward_model
-  - file: book/notebooks/fig4_gradient_vs_bbo
-  - file: book/notebooks/fig5_ik_and_solutions
-  - file: book/notebooks/fig6_pareto_front
-  - file: book/notebooks/fig7_table1_robot_experiment
+  - file: book/notebooks/fig3_gradient_vs_bbo
+  - file: book/notebooks/fig4_ik_and_solutions
+  - file: book/notebooks/fig5_pareto_front
+  - file: book/notebooks/fig6_table1_robot_experiment
   - file: book/notebooks/beyond_the_paper
   - file: book/real_rig

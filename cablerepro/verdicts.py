@@ -1,7 +1,7 @@
 """The paper's own numbers and claims, and verdicts on them decided from our numbers.
 
 Each figure and table of the book stands beside the paper.  This module holds the paper's side
-as data (Table I typed from the paper, the captions of Figs. 1-7, the claims of section V) and
+as data (Table I typed from the paper, the captions of Figs. 1-6 (numbered as in the paper's source), the claims of section V) and
 the rule that turns our measurements into a verdict on a claim:
 
 - a claim says that a statistic (a mean EMD, a success rate, a spread, ...) of A is larger or
@@ -64,15 +64,15 @@ PAPER_CAPTIONS = {
              "step t and step t+1, respectively. (b) Probabilistic graphical model representing "
              "the dependency between the joint angle J_t and the image I_t."),
     "fig2": "Proposed method and details of the network model",
-    "fig4": ("Comparison of inferred image I_inferred with optimized joint angle J*_{t+1} using "
+    "fig3": ("Comparison of inferred image I_inferred with optimized joint angle J*_{t+1} using "
              "gradient-based methods, distance transform, and BBO. Note that because of the "
              "uncertainty in the cable's behavior, inferred image I_inferred of the cable will "
              "be blurry."),
-    "fig5": ("Plots of approximate solution of IK and optimized joint angles J*_{t+1} using "
+    "fig4": ("Plots of approximate solution of IK and optimized joint angles J*_{t+1} using "
              "gradient method and BBO when the target images I_target are the same, but image "
              "I_t and joint J_t are different."),
-    "fig6": "Plots of Pareto solution with multi-objective black-box optimization",
-    "fig7": "Example of cost value by EMD",
+    "fig5": "Plots of Pareto solution with multi-objective black-box optimization",
+    "fig6": "Example of cost value by EMD",
     "table1": ("The cost is calculated using EMD among the target image I_target, the inferred "
                "image I_inferred, and the images obtained by the robot's motion I_robot. And the "
                "percentage of the EMD cost below the thresholds."),
@@ -246,7 +246,7 @@ def spread(x: np.ndarray, axis: int = 0) -> np.ndarray:
 
 def spearman(x: np.ndarray, axis: int = 0) -> np.ndarray:
     """Spearman rank correlation of the two columns of x (n, 2), reducing `axis` (the n
-    points); for Fig. 6's 'g1 grows with sigma^2 along the Pareto front'."""
+    points); for Fig. 5's 'g1 grows with sigma^2 along the Pareto front'."""
     x = np.asarray(x, np.float64)
     x = np.moveaxis(x, axis, -2)
     r = np.argsort(np.argsort(x, axis=-2), axis=-2).astype(np.float64)

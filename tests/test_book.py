@@ -19,8 +19,8 @@ TOC_NOTEBOOKS = [f for f in bookbuild.toc_files(ROOT) if f.startswith("book/note
 
 def test_toc_lists_every_paper_item():
     names = {Path(f).name for f in TOC_NOTEBOOKS}
-    for stem in ("fig1_rig_and_images", "fig2_forward_model", "fig4_gradient_vs_bbo",
-                 "fig5_ik_and_solutions", "fig6_pareto_front", "fig7_table1_robot_experiment",
+    for stem in ("fig1_rig_and_images", "fig2_forward_model", "fig3_gradient_vs_bbo",
+                 "fig4_ik_and_solutions", "fig5_pareto_front", "fig6_table1_robot_experiment",
                  "beyond_the_paper"):
         assert stem in names
     assert "book/real_rig" in bookbuild.toc_files(ROOT)
