@@ -8,6 +8,8 @@ in degrees, each relative to the previous link, positive counter-clockwise.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 LINK_LENGTHS_MM = (80.0, 70.0, 70.0)  # 220 mm in all, as in the paper
@@ -21,21 +23,82 @@ class JointTargetError(ValueError):
     """A joint target that must never reach the arm: wrong shape, not finite, out of range."""
 
 
-def check_joints(joints_deg, *, limit: float = JOINT_LIMIT_DEG, workspace: bool = False) -> np.ndarray:
-    """Validate a joint target and return it as a float64 array of shape (3,).
+UNITS = ("deg", "normalised")  # degrees in [-90, 90], or (deg + 90) / 180 in [0, 1]
 
-    Raises `JointTargetError` naming the problem when the target has the wrong shape, is
+
+def _short_repr(x, n: int = 60) -> str:
+    """repr(x) cut to `n` characters; never raises (a huge int has no repr in Python 3.11+)."""
+    try:
+        r = repr(x)
+    except Exception:  # noqa: BLE001 - e.g. ValueError: exceeds the limit for integer digits
+        return f"<{type(x).__name__}>"
+    return r if len(r) <= n else r[:n - 3] + "..."
+
+
+def _real_scalar(x, k: int) -> float:
+    """One joint value as a float: a real number (int, float, Fraction, numpy real scalar),
+    never a bool, complex, string, timedelta or anything nested."""
+    if isinstance(x, np.ndarray) and x.ndim == 0:
+        x = x[()]
+    if isinstance(x, np.generic):
+        ok = x.dtype.kind in "iuf"
+    else:
+        ok = isinstance(x, numbers.Real) and not isinstance(x, bool)
+    if not ok:
+        raise JointTargetError(f"joint {k + 1} of the target is {_short_repr(x)} ({type(x).__name__}), "
+                               "not a real number")
+    try:
+        return float(x)
+    except (OverflowError, TypeError, ValueError) as e:
+        raise JointTargetError(f"joint {k + 1} of the target ({type(x).__name__}) cannot be "
+                               f"represented as a float: {e}") from e
+
+
+def _real_vector(joints) -> np.ndarray:
+    """The target as float64, accepting only real numbers: a list/tuple of them, or a numpy
+    (or array-like) array of an integer or floating dtype."""
+    if isinstance(joints, (str, bytes, bytearray)) or joints is None:
+        raise JointTargetError(f"joint target {_short_repr(joints)} is not numeric: "
+                               f"give {N_JOINTS} real numbers")
+    if isinstance(joints, (list, tuple)) and not any(
+            isinstance(x, (list, tuple)) or (isinstance(x, np.ndarray) and x.ndim) for x in joints):
+        return np.array([_real_scalar(x, k) for k, x in enumerate(joints)], dtype=np.float64)
+    try:
+        a = np.asarray(joints)
+    except Exception as e:  # noqa: BLE001 - any failure to convert is a bad target
+        raise JointTargetError(f"joint target {_short_repr(joints)} is not numeric: {e}") from e
+    if a.dtype.kind == "O" and a.ndim == 1:
+        return np.array([_real_scalar(x, k) for k, x in enumerate(a.tolist())], dtype=np.float64)
+    if a.dtype.kind not in "iuf":
+        raise JointTargetError(f"joint target of dtype {a.dtype} is not real numbers "
+                               "(bool, complex, time, string and object arrays are refused)")
+    with np.errstate(over="ignore"):
+        return a.astype(np.float64)  # float128 beyond float64 becomes inf: refused below
+
+
+def check_joints(joints_deg, *, limit: float = JOINT_LIMIT_DEG, workspace: bool = False,
+                 unit: str = "deg") -> np.ndarray:
+    """Validate a joint target and return it in degrees as a float64 array of shape (3,).
+
+    Only real numbers are accepted (ints, floats, Fractions, numpy integer or floating
+    arrays); bools, complex numbers, strings, timedeltas, nested lists and numbers too large
+    for a float are refused.  `unit` says what the numbers are: "deg" (degrees) or
+    "normalised" ([0, 1], `normalise`), which is converted to degrees.  Raises
+    `JointTargetError` naming the problem when the target has the wrong type or shape, is
     NaN or infinite, lies outside [-limit, limit] deg, or (with `workspace=True`) puts the
     end-effector outside the workspace.  Never clips.
     """
-    try:
-        j = np.asarray(joints_deg, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise JointTargetError(f"joint target {joints_deg!r} is not numeric") from e
+    if not isinstance(unit, str) or unit not in UNITS:
+        raise JointTargetError(f"unit must be one of {UNITS}, got {_short_repr(unit)}")
+    j = _real_vector(joints_deg)
     if j.shape != (N_JOINTS,):
         raise JointTargetError(f"joint target must have shape ({N_JOINTS},), got {j.shape}")
     if not np.all(np.isfinite(j)):
         raise JointTargetError(f"joint target {j.tolist()} is not finite")
+    if unit == "normalised":
+        if np.any((j < 0) | (j > 1)):
+            raise JointTargetError(f"normalised joint target {j.tolist()} is outside [0, 1]")
+        j = denormalise(j)
     bad = np.abs(j) > limit
     if np.any(bad):
         idx = [int(i) + 1 for i in np.flatnonzero(bad)]
