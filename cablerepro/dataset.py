@@ -444,7 +444,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
             if k >= task.frames:
                 break
             target = random_target(target_rng(task.seed, task.chain, k - 1))
-            buf.add(k, rig.move(target), target, k < task.rgb_frames)
+            buf.add(k, rig.move(target, unit="deg"), target, k < task.rgb_frames)
             report("frame")
             k += 1
     finally:

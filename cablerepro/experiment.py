@@ -67,7 +67,7 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
     target = joints_target = None
     obs = rig.observe()
     for step in range(1, scale.episode_steps + 1):
-        obs = rig.move(kinematics.random_target(rng))
+        obs = rig.move(kinematics.random_target(rng), unit="deg")
         if step == scale.target_step:
             target, joints_target, mask = obs.image.copy(), obs.joints.copy(), emd_mask(obs)
     if target is None:
@@ -107,7 +107,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         t0 = time.perf_counter()
         if not replay:
             rig.restore(ep.snapshot)
-        obs = rig.move(p.executed_deg)
+        obs = rig.move(p.executed_deg, unit="deg")
         robot, robot_mask = obs.image, emd_mask(obs)
         exec_s = time.perf_counter() - t0
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}

@@ -34,10 +34,12 @@ class Rig(abc.ABC):
         """Capture the current frame and joints without moving."""
 
     @abc.abstractmethod
-    def move(self, target_deg) -> Observation:
-        """Validate `target_deg` (shape (3,), finite, within [-90, 90] deg; see
+    def move(self, target, *, unit: str | None = "deg") -> Observation:
+        """Validate `target` (real numbers, shape (3,), finite, within [-90, 90] deg; see
         `kinematics.check_joints`), move fast to it, wait until arm and cable are at rest,
-        and observe.  An invalid target raises before anything moves."""
+        and observe.  An invalid target raises before anything moves.  `unit` names what
+        the numbers are: "deg" or "normalised" ([0, 1], `kinematics.normalise`).  The
+        simulator takes degrees when it is left out; the real rig requires it."""
 
     @abc.abstractmethod
     def close(self) -> None:

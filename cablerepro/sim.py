@@ -362,13 +362,13 @@ class SimRig(SnapshotRig):
 
     # --- motion ----------------------------------------------------------------------------
 
-    def move(self, target_deg, duration_s: float | None = None) -> Observation:
+    def move(self, target_deg, duration_s: float | None = None, *, unit: str = "deg") -> Observation:
         """Validate `target_deg` (kinematics.check_joints: shape (3,), finite, within [-90, 90]
         deg) before anything moves, move the arm along a fast smooth trajectory (the config's
         `move_duration_s`, or `duration_s`, e.g. 5 s for a slow move), simulate until the cable is
         at rest (or `settle_cap_s` has passed) and observe (section IV-B).  `last_move` tells
-        how long it took to settle."""
-        target = kinematics.check_joints(target_deg)
+        how long it took to settle.  `unit="normalised"` takes [0, 1] joints instead."""
+        target = kinematics.check_joints(target_deg, unit=unit)
         if duration_s is not None:
             duration_s = float(duration_s)
             if not (math.isfinite(duration_s) and duration_s > 0):
