@@ -13,6 +13,7 @@ COMMAND_MODULES = (
     "cablerepro.experiment",  # evaluate
     "cablerepro.bench",  # bench sim | train | mobbo | evaluate
     "cablerepro.real.calibrate",  # calibrate
+    "cablerepro.real.armcli",  # arm check-direction | reboot
     "cablerepro.results",  # reproduce
 )
 

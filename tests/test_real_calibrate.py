@@ -81,3 +81,22 @@ def test_bad_input_is_reported(tmp_path, frame_png, capsys):
                 "--zeros", "read"]) == 1
     assert "cannot open port" in capsys.readouterr().err
     assert not out.exists()  # nothing half-written
+
+
+def test_unplugged_adapter_is_an_error_not_a_traceback(tmp_path, monkeypatch, capsys):
+    from cablerepro.real.dynamixel import ArmDriver
+
+    with BusEmulator((1, 2, 3)) as emu:
+        connect = ArmDriver.connect
+
+        def connect_then_unplug(self):
+            connect(self)
+            emu.unplug()  # the adapter is pulled out right after the servos answered
+
+        monkeypatch.setattr(ArmDriver, "connect", connect_then_unplug)
+        out = tmp_path / "cal.json"
+        assert run(["--out", str(out), "--no-camera", "--port", emu.port, "--zeros", "read"]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and f"I/O error on port {emu.port}" in err
+        assert "Traceback" not in err
+        assert not out.exists()

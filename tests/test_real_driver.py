@@ -51,7 +51,7 @@ def test_units_and_direction(arm):
 
 def test_move_reaches_the_goal(emu, arm):
     target = np.array([30.0, -20.0, 10.0])
-    reached = arm.move_to(target, timeout_s=3.0)
+    reached = arm.move_to(target, unit="deg", timeout_s=3.0)
     np.testing.assert_allclose(reached, target, atol=arm.tolerance_ticks * T.DEG_PER_TICK)
     assert [r.ticks for r in emu.goal_log[-3:]] == arm.deg_to_ticks(target).tolist()
     np.testing.assert_allclose(arm.present_deg(), reached)
@@ -62,7 +62,7 @@ def test_move_reaches_the_goal(emu, arm):
 def test_driver_refuses_unsafe_goals_before_sending(emu, arm, bad):
     before = len(emu.packets)
     with pytest.raises(JointTargetError):
-        arm.move_to(bad)
+        arm.move_to(bad, unit="deg")
     assert len(emu.packets) == before
     with pytest.raises(UnsafeTargetError):
         arm.check_ticks(np.array([2048, 2100, 3100]))  # joint 3 beyond +90 deg
@@ -73,7 +73,7 @@ def test_lost_and_corrupt_packets_are_retried(emu, arm):
     emu.inject("corrupt", count=1)
     assert arm.read(2, "operating_mode") == 3
     emu.inject("drop", count=1, ids=[3])  # the sync write to servo 3 is lost: sent again
-    arm.move_to([10.0, 10.0, 10.0], timeout_s=3.0)
+    arm.move_to([10.0, 10.0, 10.0], unit="deg", timeout_s=3.0)
     assert emu.servos[3].get("goal_position") == 2000 + round(10 / T.DEG_PER_TICK)
 
 
@@ -90,12 +90,12 @@ def test_persistent_timeout_names_the_servo(emu, arm):
 def test_hardware_error_is_named(emu, arm):
     emu.set_hardware_error(3, 0x20)  # overload: torque off, alert bit on every reply
     with pytest.raises(DynamixelError, match=r"servo ID 3: .*overload error"):
-        arm.move_to([0.0, 0.0, 5.0], timeout_s=2.0)
+        arm.move_to([0.0, 0.0, 5.0], unit="deg", timeout_s=2.0)
 
 
 def test_transient_alert_is_retried(emu, arm):
     emu.inject("alert", count=1, ids=[1])
-    arm.move_to([5.0, 0.0, 0.0], timeout_s=2.0)
+    arm.move_to([5.0, 0.0, 0.0], unit="deg", timeout_s=2.0)
 
 
 def test_status_error_is_named(emu, arm):
@@ -112,7 +112,7 @@ def test_motion_timeout_names_the_servo(emu):
     a.open()
     try:
         with pytest.raises(DynamixelError, match=r"servo ID 1: did not reach goal"):
-            a.move_to([60.0, 0.0, 0.0], timeout_s=0.2)
+            a.move_to([60.0, 0.0, 0.0], unit="deg", timeout_s=0.2)
     finally:
         a.close()
         slow.stop()

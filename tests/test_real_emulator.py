@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import random
+import termios
 import time
 
 import pytest
@@ -142,3 +143,23 @@ def test_the_sdk_port_handler_opens_the_pty_by_path():
         results = [ph.ping(port, 1)[1] for _ in range(5)]
         assert COMM_SUCCESS in results  # the SDK's own 34 ms timeout may be missed when busy
         port.closePort()
+
+
+def test_dead_servo_unplugged_adapter_and_reboot(bus):
+    emu, port, ph = bus
+    emu.kill(2)
+    assert ph.ping(port, 2)[1] == COMM_RX_TIMEOUT
+    assert ph.ping(port, 1)[1] == COMM_SUCCESS
+    emu.revive(2)
+    assert ph.ping(port, 2)[1] == COMM_SUCCESS
+    # a reboot answers, clears the hardware error, resets RAM and is silent a while
+    ph.write4ByteTxRx(port, 3, 112, 123)
+    emu.set_hardware_error(3, 0x20)
+    assert ph.reboot(port, 3)[0] == COMM_SUCCESS  # the reply still carries the alert bit
+    assert ph.ping(port, 3)[1] == COMM_RX_TIMEOUT  # still booting (reboot_s)
+    time.sleep(emu.reboot_s + 0.02)
+    assert ph.read1ByteTxRx(port, 3, 70) == (0, COMM_SUCCESS, 0)
+    assert ph.read4ByteTxRx(port, 3, 112)[0] == 0  # profile velocity back at its default
+    emu.unplug()
+    with pytest.raises(termios.error):
+        port.clearPort()  # the SDK's own calls fail with EIO, like a pulled-out adapter

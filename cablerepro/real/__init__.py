@@ -2,7 +2,9 @@
 
 `make_rig(calibration_path, port=..., baud=..., ids=...)` returns an opened `RealRig`
 (a `cablerepro.rig.Rig`); `cablerepro collect --rig real` and `cablerepro evaluate
---rig real` call it.  See book/real_rig.md for wiring, calibration and the safety checks.
+--rig real` call it.  `make_rig(..., arm_only=True)` opens the arm without a camera (the
+calibration steps: `cablerepro arm check-direction`, `cablerepro arm reboot`).
+See book/real_rig.md for wiring, calibration and the safety checks.
 """
 
 from __future__ import annotations
@@ -11,13 +13,13 @@ from collections.abc import Sequence
 
 from .calibration import Calibration, CalibrationError
 from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
-from .dynamixel import ArmDriver, DynamixelError
+from .dynamixel import ArmDriver, DynamixelError, EepromLockedError, PortError
 from .rig import RealRig, RigFaultError
 
 __all__ = [
     "ArmDriver", "Calibration", "CalibrationError", "Camera", "CameraError", "DynamixelError",
-    "FrameSource", "RealRig", "RealSenseSource", "RigFaultError", "SensorSource", "make_rig",
-    "parse_ids",
+    "EepromLockedError", "FrameSource", "PortError", "RealRig", "RealSenseSource",
+    "RigFaultError", "SensorSource", "make_arm", "make_rig", "parse_ids",
 ]
 
 
@@ -40,7 +42,8 @@ def make_rig(calibration_path, *, port: str | None = None, baud: int | str | Non
              tolerance_deg: float = 1.0, profile_velocity: int = 200,
              profile_acceleration: int = 100, retries: int = 3,
              home_deg: Sequence[float] = (0.0, 0.0, 0.0), write_limits: bool = True,
-             latency_ms: float = 16.0, handle_signals: bool = True) -> RealRig:
+             latency_ms: float = 16.0, handle_signals: bool = True,
+             arm_only: bool = False) -> RealRig:
     """Open the real rig from a calibration file (see `cablerepro calibrate`).
 
     port/baud/ids: the U2D2 (or other USB serial adapter) device, its baud rate and the
@@ -50,29 +53,48 @@ def make_rig(calibration_path, *, port: str | None = None, baud: int | str | Non
     (tests pass a software sensor); otherwise serial/width/height/fps pick the RealSense
     stream, whose size must match the calibration's frame size.  The rest tune the motion
     (servo profile units, tolerance, timeouts), the settle wait and the cadence.
+    arm_only: no camera at all (nothing camera-related is opened or checked); the rig's
+    `move_joints` works, `move`/`observe` refuse.
     """
     cal = Calibration.load(calibration_path)
-    port = cal.bus.port if port is None else port
-    baud = cal.bus.baud if baud is None else baud
-    ids_t = cal.bus.ids if ids is None else parse_ids(ids)
-    if len(ids_t) != len(cal.arm.zero_ticks):
-        raise CalibrationError(f"{len(ids_t)} servo IDs {ids_t} but the calibration has "
-                               f"{len(cal.arm.zero_ticks)} joints")
+    arm = make_arm(cal, port=port, baud=baud, ids=ids, profile_velocity=profile_velocity,
+                   profile_acceleration=profile_acceleration, tolerance_deg=tolerance_deg,
+                   retries=retries, write_limits=write_limits, latency_ms=latency_ms)
+    if arm_only:
+        rig = RealRig(arm, None, settle_s=float(settle_s), cadence_s=float(cadence_s),
+                      motion_timeout_s=float(motion_timeout_s), home_deg=home_deg,
+                      handle_signals=handle_signals)
+        return rig.open()
     if camera is None:
         w, h = cal.camera.frame_size
         if (int(width), int(height)) != (w, h):
             width, height = w, h  # the calibration fixes the stream size
         camera = RealSenseSource(serial=serial, width=int(width), height=int(height), fps=int(fps))
-    arm = ArmDriver(port, int(baud), ids_t, zero_ticks=cal.arm.zero_ticks,
-                    direction=cal.arm.direction,
-                    profile_velocity=int(profile_velocity),
-                    profile_acceleration=int(profile_acceleration),
-                    tolerance_ticks=max(1, round(float(tolerance_deg) / (360 / 4096))),
-                    retries=int(retries), write_limits=write_limits,
-                    latency_ms=float(latency_ms))
     cam = Camera(camera, cal.camera, warmup=int(warmup_frames), retries=int(camera_retries),
                  timeout_ms=int(camera_timeout_ms))
     rig = RealRig(arm, cam, settle_s=float(settle_s), cadence_s=float(cadence_s),
                   motion_timeout_s=float(motion_timeout_s), home_deg=home_deg,
                   handle_signals=handle_signals)
     return rig.open()
+
+
+def make_arm(calibration, *, port: str | None = None, baud: int | str | None = None,
+             ids: str | Sequence[int] | None = None, profile_velocity: int = 200,
+             profile_acceleration: int = 100, tolerance_deg: float = 1.0, retries: int = 3,
+             write_limits: bool = True, latency_ms: float = 16.0) -> ArmDriver:
+    """An `ArmDriver` (not yet opened) from a calibration (a `Calibration` or its file);
+    port/baud/ids default to the file's bus settings."""
+    cal = calibration if isinstance(calibration, Calibration) else Calibration.load(calibration)
+    port = cal.bus.port if port is None else port
+    baud = cal.bus.baud if baud is None else baud
+    ids_t = cal.bus.ids if ids is None else parse_ids(ids)
+    if len(ids_t) != len(cal.arm.zero_ticks):
+        raise CalibrationError(f"{len(ids_t)} servo IDs {ids_t} but the calibration has "
+                               f"{len(cal.arm.zero_ticks)} joints")
+    return ArmDriver(port, int(baud), ids_t, zero_ticks=cal.arm.zero_ticks,
+                     direction=cal.arm.direction,
+                     profile_velocity=int(profile_velocity),
+                     profile_acceleration=int(profile_acceleration),
+                     tolerance_ticks=max(1, round(float(tolerance_deg) / (360 / 4096))),
+                     retries=int(retries), write_limits=write_limits,
+                     latency_ms=float(latency_ms))

@@ -56,7 +56,10 @@ def read_zero_ticks(port: str, baud: int, ids: tuple[int, ...]) -> tuple[int, ..
                     write_limits=False)
     drv.connect()
     try:
-        drv.torque_off_best_effort()
+        faults = drv.torque_off_best_effort()
+        if faults:
+            raise DynamixelError(drv.holding[0], "cannot switch torque off to read the zeros: "
+                                 + "; ".join(faults))
         return tuple(int(drv.read(i, "present_position")) for i in ids)
     finally:
         drv.close()

@@ -5,16 +5,25 @@ one sync write and reads them back with present positions by one sync read.  Deg
 converted to ticks with the per-joint zero and direction of the calibration, and every tick
 value is range-checked again here before it is sent, whatever the caller checked before.
 
-Timeouts, corrupt status packets and status packets with an error byte (hardware alert,
-data limit, ...) are retried `retries` times; then `DynamixelError` names the servo ID and
-the fault.
+Timeouts, corrupt status packets and transient alerts are retried `retries` times; then
+`DynamixelError` names the servo ID and the fault.  Faults that a retry cannot cure are
+raised at once: a refusal by the servo (access, data range or data limit error), a hardware
+error latched in Hardware Error Status (the message says to reboot the servo, `reboot()`),
+and an I/O error of the port itself (`PortError`, an unplugged adapter).  The driver is safe
+on its own: after any fault in one of its public operations it switches torque off on every
+servo it can reach and reports, in the error and in the log, the servos it could not reach
+(which may still hold torque).  Goals are validated (`kinematics.check_joints`) before any
+packet, and EEPROM writes with torque on are refused (`EepromLockedError`) without a packet.
 """
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import math
+import termios
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,22 +35,65 @@ from dynamixel_sdk import (
     PortHandler,
 )
 
-from ..kinematics import JOINT_LIMIT_DEG, JointTargetError
+from ..kinematics import JOINT_LIMIT_DEG, JointTargetError, check_joints
 from . import tables as T
+
+log = logging.getLogger("cablerepro.real")
 
 DEFAULT_PORT = "/dev/ttyUSB0"
 DEFAULT_BAUD = 57600
 DEFAULT_IDS = (1, 2, 3)
 
 
+REBOOT_ADVICE = ("the servo keeps torque off until it is rebooted: remove the cause (load, "
+                 "heat, supply), then run `cablerepro arm reboot --calibration FILE` (or call "
+                 "ArmDriver.reboot() / RealRig.reboot()) and reset the rig")
+
+# Status error numbers a retry cannot change: the servo refused the instruction.
+_FINAL_ERRORS = {2, 4, 5, 6, 7}
+
+
 class DynamixelError(RuntimeError):
-    """A servo that keeps failing: `dxl_id` and `fault` say which and how."""
+    """A servo that keeps failing: `dxl_id` and `fault` say which and how.
+
+    After the driver's torque-off that follows a fault, `torque_faults` lists the servos
+    whose torque-off failed and `holding` their IDs (they may still hold torque); both are
+    also in the message."""
 
     def __init__(self, dxl_id: int | None, fault: str) -> None:
         self.dxl_id = dxl_id
         self.fault = fault
+        self.torque_faults: list[str] | None = None  # None: no torque-off was attempted yet
+        self.holding: tuple[int, ...] = ()
         who = f"servo ID {dxl_id}" if dxl_id is not None else "Dynamixel bus"
         super().__init__(f"{who}: {fault}")
+
+    def add_torque_report(self, faults: list[str], holding: tuple[int, ...]) -> None:
+        """Record the torque-off that followed this fault (and say so in the message)."""
+        self.torque_faults, self.holding = list(faults), tuple(holding)
+        self.args = (f"{self.args[0]}; {torque_report(faults, holding)}",)
+
+
+class PortError(DynamixelError):
+    """An I/O error of the serial port itself (the adapter was unplugged, ...)."""
+
+    def __init__(self, port: str, what: str, error: BaseException) -> None:
+        self.port_name = port
+        super().__init__(None, f"I/O error on port {port} during {what}: {error!r}; is the "
+                               "USB adapter still plugged in?")
+
+
+class EepromLockedError(DynamixelError):
+    """An EEPROM write refused before sending: the servo locks EEPROM while torque is on."""
+
+
+def torque_report(faults: list[str], holding: tuple[int, ...]) -> str:
+    """One sentence on the torque-off after a fault."""
+    if not holding:
+        return "torque is off on every servo"
+    who = ", ".join(f"servo ID {i}" for i in holding)
+    return (f"torque off FAILED for {who}, which may still hold torque "
+            f"({'; '.join(faults)}): remove power from the arm if it does")
 
 
 class UnsafeTargetError(JointTargetError):
@@ -128,14 +180,17 @@ class ArmDriver:
         self.ph = PacketHandler(2.0)
         self._goal: np.ndarray | None = None
         self.torque_on = False
+        self.holding: tuple[int, ...] = ()  # servos whose last torque-off failed
+        self._depth = 0  # nesting of public operations (only the outermost one cleans up)
 
     # --- units ----------------------------------------------------------------
-    def deg_to_ticks(self, joints_deg) -> np.ndarray:
-        """Degrees to goal ticks, refusing anything non-finite or outside the range of
-        motion (the second line of defence after `kinematics.check_joints`)."""
-        j = np.asarray(joints_deg, dtype=np.float64)
-        if j.shape != (len(self.ids),) or not np.all(np.isfinite(j)):
-            raise UnsafeTargetError(f"goal {j.tolist()} deg is not {len(self.ids)} finite numbers")
+    def deg_to_ticks(self, joints_deg, unit: str = "deg") -> np.ndarray:
+        """Joint angles (`unit` "deg" or "normalised") to goal ticks, refusing anything that
+        is not real numbers of the right shape, non-finite or outside the range of motion
+        (`kinematics.check_joints`), then checking the ticks again."""
+        j = check_joints(joints_deg, limit=self.limit_deg, unit=unit)
+        if j.shape != (len(self.ids),):
+            raise UnsafeTargetError(f"goal {j.tolist()} deg is not {len(self.ids)} numbers")
         ticks = self.zero + self.direction * np.rint(j / T.DEG_PER_TICK).astype(np.int64)
         self.check_ticks(ticks)
         return ticks
@@ -154,6 +209,45 @@ class ArmDriver:
                 f"goal {int(t[i])} ticks for servo ID {self.ids[i]} is outside its range "
                 f"{int(self.min_ticks[i])}..{int(self.max_ticks[i])}; nothing was sent")
 
+    # --- fail-safe ----------------------------------------------------------------
+    @contextlib.contextmanager
+    def _failsafe(self) -> Iterator[None]:
+        """Around every public operation: on a fault (Ctrl-C included) switch torque off on
+        every servo, log and report which could not be reached, and re-raise.  A refusal
+        before any packet (a bad target, a locked EEPROM) changes nothing."""
+        self._depth += 1
+        try:
+            yield
+        except (JointTargetError, EepromLockedError):
+            raise
+        except BaseException as e:
+            if self._depth == 1 and self.port is not None:
+                self._after_fault(e)
+            raise
+        finally:
+            self._depth -= 1
+
+    def _after_fault(self, e: BaseException) -> None:
+        if isinstance(e, DynamixelError) and e.torque_faults is not None:
+            return
+        faults = self.torque_off_best_effort()
+        report = torque_report(faults, self.holding)
+        (log.error if self.holding else log.warning)("%s: %s; %s", self.port_name, e, report)
+        if isinstance(e, DynamixelError):
+            e.add_torque_report(faults, self.holding)
+        else:
+            e.torque_faults, e.holding = faults, self.holding  # type: ignore[attr-defined]
+            e.add_note(report)
+
+    def _io(self, what: str, fn: Callable, *args):
+        """One SDK call; an I/O error of the port becomes a `PortError` naming the port."""
+        try:
+            return fn(*args)
+        except DynamixelError:
+            raise
+        except (OSError, termios.error) as e:  # pyserial's SerialException is an OSError
+            raise PortError(self.port_name, what, e) from e
+
     # --- connection -------------------------------------------------------------
     def open(self) -> None:
         """Open the port, check every servo answers as an XM430, and configure it:
@@ -171,11 +265,15 @@ class ArmDriver:
         try:
             if not self.port.openPort():
                 raise DynamixelError(None, f"cannot open port {self.port_name}")
-        except OSError as e:  # pyserial's SerialException is an OSError
+        except (OSError, termios.error) as e:  # pyserial's SerialException is an OSError
+            self.port = None
             raise DynamixelError(None, f"cannot open port {self.port_name}: {e}") from e
-        if not self.port.setBaudRate(self.baud):
-            raise DynamixelError(None, f"cannot set baud rate {self.baud} on {self.port_name}")
+        except DynamixelError:
+            self.port = None
+            raise
         try:
+            if not self._io("set baud rate", self.port.setBaudRate, self.baud):
+                raise DynamixelError(None, f"cannot set baud rate {self.baud} on {self.port_name}")
             for i in self.ids:
                 model = self.ping(i)
                 if model != T.MODEL_NUMBER_XM430_W350:
@@ -186,48 +284,64 @@ class ArmDriver:
             raise
 
     def configure(self) -> None:
-        """Position mode, position limits and profile; then torque on."""
-        self.set_torque(False)
-        for k, i in enumerate(self.ids):
-            if self.read(i, "operating_mode") != T.OPERATING_MODE_POSITION:
-                self.write(i, "operating_mode", T.OPERATING_MODE_POSITION)
-            if self.write_limits:  # EEPROM: only written when it differs
-                lo, hi = sorted((int(self.min_ticks[k]), int(self.max_ticks[k])))
-                if self.read(i, "min_position_limit") != lo:
-                    self.write(i, "min_position_limit", lo)
-                if self.read(i, "max_position_limit") != hi:
-                    self.write(i, "max_position_limit", hi)
-            self.write(i, "profile_acceleration", self.profile_acceleration)
-            self.write(i, "profile_velocity", self.profile_velocity)
-        self.set_torque(True)
+        """Position mode, position limits and profile; then torque on.  A servo with a
+        latched hardware error is refused with the advice to reboot it."""
+        with self._failsafe():
+            self.set_torque(False)
+            for k, i in enumerate(self.ids):
+                if self.read(i, "operating_mode") != T.OPERATING_MODE_POSITION:
+                    self.write(i, "operating_mode", T.OPERATING_MODE_POSITION)
+                if self.write_limits:  # EEPROM: only written when it differs
+                    lo, hi = sorted((int(self.min_ticks[k]), int(self.max_ticks[k])))
+                    if self.read(i, "min_position_limit") != lo:
+                        self.write(i, "min_position_limit", lo)
+                    if self.read(i, "max_position_limit") != hi:
+                        self.write(i, "max_position_limit", hi)
+                self.write(i, "profile_acceleration", self.profile_acceleration)
+                self.write(i, "profile_velocity", self.profile_velocity)
+            self.set_torque(True)
 
     def close(self) -> None:
-        """Torque off (every servo, best effort) and close the port.  Idempotent."""
+        """Torque off (every servo, best effort) and close the port.  Idempotent.  A servo
+        whose torque-off failed is logged (`holding` keeps its ID)."""
         if self.port is None:
             return
         self.port.is_using = False  # an interrupted transfer may have left it set
         try:
-            self.torque_off_best_effort()
+            faults = self.torque_off_best_effort()
+            if faults:
+                log.error("%s: closing: %s", self.port_name, torque_report(faults, self.holding))
         finally:
             try:
                 self.port.closePort()
-            except Exception:
+            except Exception:  # noqa: BLE001 - the port may be gone already
                 pass
             self.port = None
 
     def torque_off_best_effort(self) -> list[str]:
-        """Switch torque off on every servo, trying each a few times; returns the faults
-        of servos that could not be reached (never raises)."""
-        faults = []
+        """Switch torque off on every servo, trying each a few times (not at all once the
+        port itself has failed); returns the faults of servos that could not be reached
+        (never raises) and keeps their IDs in `holding`."""
+        faults: list[str] = []
+        holding: list[int] = []
         if self.port is None:
             return faults
-        self.port.is_using = False
+        port_dead = False
         for i in self.ids:
+            self.port.is_using = False
+            if port_dead:
+                faults.append(f"servo ID {i}: not tried, the port is gone")
+                holding.append(i)
+                continue
             try:
-                self.write(i, "torque_enable", 0, ignore_alert=True)
+                self._write_field(i, "torque_enable", 0, ignore_alert=True)
             except Exception as e:  # noqa: BLE001 - best effort, reported to the caller
-                faults.append(f"servo ID {i}: {e}")
+                faults.append(f"servo ID {i}: {e.fault}" if isinstance(e, DynamixelError)
+                              else f"servo ID {i}: {e}")
+                holding.append(i)
+                port_dead = isinstance(e, PortError)
         self.torque_on = False
+        self.holding = tuple(holding)
         return faults
 
     # --- single-servo transfers ---------------------------------------------------
@@ -236,22 +350,28 @@ class ArmDriver:
             raise DynamixelError(None, "port is not open")
         return self.port
 
-    def _fault(self, dxl_id: int, result: int, error: int) -> str:
-        """Describe a failed transfer; for an alert, read which hardware error it is."""
+    def _fault(self, dxl_id: int, result: int, error: int) -> tuple[str, bool]:
+        """Describe a failed transfer and whether retrying is pointless; for an alert, read
+        which hardware error it is (a latched one needs a reboot)."""
         if result != COMM_SUCCESS:
-            return self.ph.getTxRxResult(result).strip()
+            return self.ph.getTxRxResult(result).strip(), False
         text = T.describe_status_error(error)
+        final = (error & 0x7F) in _FINAL_ERRORS
         if error & T.STATUS_ALERT:
             bits = self._hardware_error(dxl_id)
+            if bits:
+                return f"{text}: {T.describe_hardware_error(bits)}; {REBOOT_ADVICE}", True
             if bits is not None:
-                text += f": {T.describe_hardware_error(bits)}"
-        return text
+                text += ": hardware error status 0x00 (transient)"
+        return text, final
 
     def _hardware_error(self, dxl_id: int) -> int | None:
         port = self._require_port()
         f = T.XM430["hardware_error_status"]
         for _ in range(2):
-            value, result, _ = self.ph.read1ByteTxRx(port, dxl_id, f.address)
+            port.is_using = False
+            value, result, _ = self._io("read hardware error status", self.ph.read1ByteTxRx,
+                                        port, dxl_id, f.address)
             if result == COMM_SUCCESS:
                 return int(value)
         return None
@@ -260,12 +380,15 @@ class ArmDriver:
                ignore_alert: bool = False):
         faults = []
         for _ in range(self.retries + 1):
-            value, result, error = attempt()
+            value, result, error = self._io(what, attempt)
             if ignore_alert:
                 error &= ~T.STATUS_ALERT
             if result == COMM_SUCCESS and error == 0:
                 return value
-            faults.append(self._fault(dxl_id, result, error))
+            text, final = self._fault(dxl_id, result, error)
+            faults.append(text)
+            if final:
+                raise DynamixelError(dxl_id, f"{what} refused: {text}")
             self._recover()
         raise DynamixelError(dxl_id, f"{what} failed {len(faults)} times: {faults[-1]}")
 
@@ -273,33 +396,49 @@ class ArmDriver:
         time.sleep(0.002)
         port = self._require_port()
         port.is_using = False
-        port.clearPort()
+        self._io("clear port", port.clearPort)
 
     def ping(self, dxl_id: int) -> int:
-        """Model number of `dxl_id`."""
-        port = self._require_port()
-        return int(self._retry(dxl_id, "ping", lambda: self.ph.ping(port, dxl_id)))
+        """Model number of `dxl_id` (an alert bit does not fail a ping)."""
+        with self._failsafe():
+            port = self._require_port()
+            return int(self._retry(dxl_id, "ping", lambda: self.ph.ping(port, dxl_id),
+                                   ignore_alert=True))
 
-    def read(self, dxl_id: int, name: str) -> int:
+    def read(self, dxl_id: int, name: str, ignore_alert: bool = False) -> int:
         """Read one control-table field."""
-        port = self._require_port()
         f = T.XM430[name]
+        with self._failsafe():
+            port = self._require_port()
 
-        def attempt():
-            data, result, error = self.ph.readTxRx(port, dxl_id, f.address, f.size)
-            value = _from_le(data, f.signed) if result == COMM_SUCCESS else None
-            return value, result, error
+            def attempt():
+                data, result, error = self.ph.readTxRx(port, dxl_id, f.address, f.size)
+                value = _from_le(data, f.signed) if result == COMM_SUCCESS else None
+                return value, result, error
 
-        return int(self._retry(dxl_id, f"read {name}", attempt))
+            return int(self._retry(dxl_id, f"read {name}", attempt, ignore_alert=ignore_alert))
 
     def write(self, dxl_id: int, name: str, value: int, ignore_alert: bool = False) -> None:
-        """Write one control-table field (goal positions go through `move_to` only)."""
+        """Write one control-table field (goal positions go through `move_to` only).  An
+        EEPROM field (address < 64) is refused with `EepromLockedError`, before any write,
+        while torque is on: the servo would refuse it."""
         if name == "goal_position":
             raise ValueError("goal positions are sent by move_to, which range-checks them")
-        port = self._require_port()
         f = T.XM430[name]
         if "W" not in f.access:
             raise ValueError(f"{name} is read-only")
+        with self._failsafe():
+            if f.address < T.EEPROM_END:
+                on = self.torque_on or self.read(dxl_id, "torque_enable", ignore_alert=True)
+                if on:
+                    raise EepromLockedError(dxl_id, f"{name} is in EEPROM, which the servo "
+                                            "locks while torque is on; nothing was sent: "
+                                            "switch torque off first (set_torque(False))")
+            self._write_field(dxl_id, name, value, ignore_alert=ignore_alert)
+
+    def _write_field(self, dxl_id: int, name: str, value: int, ignore_alert: bool = False) -> None:
+        port = self._require_port()
+        f = T.XM430[name]
         data = _le(value, f.size)
 
         def attempt():
@@ -309,9 +448,47 @@ class ArmDriver:
         self._retry(dxl_id, f"write {name}={value}", attempt, ignore_alert=ignore_alert)
 
     def set_torque(self, on: bool) -> None:
-        for i in self.ids:
-            self.write(i, "torque_enable", int(on))
-        self.torque_on = on
+        with self._failsafe():
+            if on:
+                self.torque_on = True  # before the first write: a fault then switches all off
+            for i in self.ids:
+                self._write_field(i, "torque_enable", int(on), ignore_alert=not on)
+            self.torque_on = on
+
+    def hardware_errors(self) -> dict[int, int]:
+        """Hardware Error Status of every servo (0: none); see `tables.describe_hardware_error`."""
+        return {i: self.read(i, "hardware_error_status", ignore_alert=True) for i in self.ids}
+
+    def reboot(self, ids: Sequence[int] | None = None, timeout_s: float = 3.0) -> None:
+        """Protocol 2.0 Reboot of `ids` (default: every servo): the only way to clear a
+        latched hardware error (overload, overheating, ...) short of a power cycle.  Waits
+        until each servo answers again; torque is off afterwards and the RAM settings
+        (profile, ...) are back at their defaults, so `configure()` (or `RealRig.reset()`)
+        must follow.  Raises `DynamixelError` if a servo does not come back or still
+        reports a hardware error."""
+        ids = self.ids if ids is None else tuple(int(i) for i in ids)
+        with self._failsafe():
+            port = self._require_port()
+            for i in ids:
+                self._retry(i, "reboot", lambda i=i: (None, *self.ph.reboot(port, i)),
+                            ignore_alert=True)
+            self.torque_on = False
+            for i in ids:
+                deadline = time.monotonic() + timeout_s
+                while True:
+                    port.is_using = False
+                    _, result, _ = self._io("ping", self.ph.ping, port, i)
+                    if result == COMM_SUCCESS:
+                        break
+                    if time.monotonic() > deadline:
+                        raise DynamixelError(i, f"did not answer within {timeout_s:g} s of a reboot")
+                    time.sleep(0.02)
+                bits = self.read(i, "hardware_error_status", ignore_alert=True)
+                if bits:
+                    raise DynamixelError(i, f"still reports {T.describe_hardware_error(bits)} "
+                                            "after a reboot: the cause persists (check load, "
+                                            "temperature and supply voltage)")
+            self._goal = None
 
     # --- group transfers ------------------------------------------------------------
     def _sync_write_goal(self, ticks: np.ndarray) -> None:
@@ -322,13 +499,17 @@ class ArmDriver:
         for i, t in zip(self.ids, ticks, strict=True):
             group.addParam(i, _le(int(t), f.size))
         for _ in range(self.retries + 1):
-            if group.txPacket() == COMM_SUCCESS:
+            if self._io("sync write of goal positions", group.txPacket) == COMM_SUCCESS:
                 return
             self._recover()
         raise DynamixelError(None, f"sync write of goal positions to {self.ids} failed")
 
     def poll(self) -> dict[int, ServoState]:
         """One sync read of Goal Position .. Present Position for every servo."""
+        with self._failsafe():
+            return self._poll()
+
+    def _poll(self) -> dict[int, ServoState]:
         port = self._require_port()
         group = GroupSyncRead(port, self.ph, T.POLL_START, T.POLL_LENGTH)
         for i in self.ids:
@@ -339,16 +520,23 @@ class ArmDriver:
         last: tuple[int, str] = (self.ids[0], "")
         for _ in range(self.retries + 1):
             out: dict[int, ServoState] = {}
-            if group.txPacket() != COMM_SUCCESS:
+            port.is_using = False
+            if self._io("sync read", group.txPacket) != COMM_SUCCESS:
                 last = (self.ids[0], "cannot send the sync read")
                 self._recover()
                 continue
             for i in self.ids:
                 # readRx, not GroupSyncRead.rxPacket, so that the error byte is kept
-                data, result, error = self.ph.readRx(port, i, T.POLL_LENGTH)
+                data, result, error = self._io("sync read", self.ph.readRx, port, i, T.POLL_LENGTH)
                 if result != COMM_SUCCESS or error != 0 or len(data) != T.POLL_LENGTH:
-                    last = (i, self._fault(i, result, error) if result != COMM_SUCCESS or error
-                            else "short status packet")
+                    if result != COMM_SUCCESS or error:
+                        text, final = self._fault(i, result, error)
+                        if final:
+                            port.is_using = False
+                            raise DynamixelError(i, f"sync read refused: {text}")
+                    else:
+                        text = "short status packet"
+                    last = (i, text)
                     break
                 out[i] = ServoState(goal=_from_le(data[g:g + 4], True), moving=bool(data[m]),
                                     present=_from_le(data[p:p + 4], True))
@@ -367,19 +555,28 @@ class ArmDriver:
         return self.ticks_to_deg(self.present_ticks())
 
     # --- motion ---------------------------------------------------------------------
-    def move_to(self, joints_deg, timeout_s: float = 5.0) -> np.ndarray:
+    def move_to(self, joints, *, unit: str | None = None, timeout_s: float = 5.0) -> np.ndarray:
         """Send the goal (sync write), then wait until every servo has stopped within
-        `tolerance_ticks` of it.  A goal that did not arrive (lost packet) is sent again,
+        `tolerance_ticks` of it.  `unit` ("deg" or "normalised") must be given: the numbers
+        alone cannot tell degrees from normalised joints.  The goal is validated before any
+        packet (`JointTargetError`).  A goal that did not arrive (lost packet) is sent again,
         a bounded number of times.  Returns the present position (deg)."""
-        ticks = self.deg_to_ticks(joints_deg)
+        if unit is None:
+            raise JointTargetError("say which unit the target is in: move_to(joints, unit='deg') "
+                                   "or unit='normalised'")
+        ticks = self.deg_to_ticks(joints, unit=unit)
         if not self.torque_on:
             raise DynamixelError(None, "torque is off; reset the rig before moving")
+        with self._failsafe():
+            return self._move(ticks, float(timeout_s))
+
+    def _move(self, ticks: np.ndarray, timeout_s: float) -> np.ndarray:
         self._sync_write_goal(ticks)
         self._goal = ticks
         resends = 0
         deadline = time.monotonic() + timeout_s
         while True:
-            state = self.poll()
+            state = self._poll()
             goals = np.array([state[i].goal for i in self.ids])
             present = np.array([state[i].present for i in self.ids])
             if np.any(goals != ticks):

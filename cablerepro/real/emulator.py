@@ -5,7 +5,10 @@ in a thread; the real `dynamixel_sdk.PortHandler` opens the slave's path (`emu.p
 if it were a USB serial adapter.  Supported: ping, read, write, sync read, sync write,
 reboot; the Dynamixel CRC-16 and byte stuffing both ways; status error bytes (CRC, access,
 data limit, alert).  Faults can be injected: dropped instruction packets, corrupted status
-packets, status error numbers and hardware error flags.
+packets, status error numbers, hardware error flags (latched until a reboot), a dead servo
+that answers nothing (`kill`) and a vanished adapter (`unplug`: the pty's master side closes,
+so the port's file descriptor fails with EIO, as when a USB adapter is pulled out).  A reboot
+clears the hardware error, resets the RAM area and keeps the servo silent for `reboot_s`.
 
 Every goal position that arrives is recorded in `goal_log`; one outside `allowed` ticks (the
 range of motion the test considers safe) also lands in `violations`, which tests assert
@@ -134,7 +137,7 @@ class BusEmulator:
     def __init__(self, ids: Iterable[int] = (1, 2, 3), *,
                  allowed: tuple[int, int] | dict[int, tuple[int, int]] = (1024, 3072),
                  instant: bool = False, speed_scale: float = 1.0,
-                 start_ticks: dict[int, int] | None = None) -> None:
+                 start_ticks: dict[int, int] | None = None, reboot_s: float = 0.05) -> None:
         self.servos = {i: Servo(i) for i in ids}
         for i, t in (start_ticks or {}).items():
             self.servos[i].position = float(t)
@@ -147,6 +150,9 @@ class BusEmulator:
         self.violations: list[GoalRecord] = []
         self.packets: list[tuple[int, int]] = []  # (id, instruction) of every valid packet
         self._faults: list[dict] = []
+        self._offline: dict[int, float] = {}  # servo ID -> silent until (monotonic time)
+        self.reboot_s = float(reboot_s)
+        self.unplugged = False
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._master, self._slave = os.openpty()
@@ -169,7 +175,9 @@ class BusEmulator:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=2)
+        if hasattr(self, "_switch"):
             sys.setswitchinterval(self._switch)
+            del self._switch
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
@@ -206,6 +214,31 @@ class BusEmulator:
             s.set("hardware_error_status", bits)
             if bits & s.get("shutdown"):
                 s.set("torque_enable", 0)
+
+    def kill(self, dxl_id: int) -> None:
+        """A dead servo (cable cut, burnt out): it executes and answers nothing from now on."""
+        with self._lock:
+            self._offline[dxl_id] = float("inf")
+
+    def revive(self, dxl_id: int) -> None:
+        with self._lock:
+            self._offline.pop(dxl_id, None)
+
+    def unplug(self) -> None:
+        """The adapter vanishes: close the pty's master side and stop serving; every read,
+        write and flush on the port then fails with an I/O error (EIO)."""
+        self.unplugged = True
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2)
+        try:
+            os.close(self._master)
+        except OSError:
+            pass
+
+    def _silent(self, dxl_id: int) -> bool:
+        until = self._offline.get(dxl_id)
+        return until is not None and time.monotonic() < until
 
     def clear_faults(self) -> None:
         with self._lock:
@@ -314,11 +347,11 @@ class BusEmulator:
     def _handle(self, dxl_id: int, inst: int, params: bytes, crc_ok: bool) -> None:
         now = time.monotonic()
         if dxl_id == BROADCAST_ID:
-            targets = list(self.servos.values())
-        elif dxl_id in self.servos:
+            targets = [s for i, s in self.servos.items() if not self._silent(i)]
+        elif dxl_id in self.servos and not self._silent(dxl_id):
             targets = [self.servos[dxl_id]]
         else:
-            return  # not on this bus
+            return  # not on this bus, dead or rebooting
         for s in targets:
             self._advance(s, now)
         if not crc_ok:
@@ -356,11 +389,23 @@ class BusEmulator:
             err = self._write(s, addr, params[2:], via="write")
             self._reply(s, error=err)
         elif inst == INST_REBOOT:
-            s.set("hardware_error_status", 0)
-            s.set("torque_enable", 0)
-            self._reply(s)
+            self._reply(s)  # the status packet goes out first, then the servo restarts
+            self._reboot(s)
         else:
             self._reply(s, error=2)
+
+    def _reboot(self, s: Servo) -> None:
+        """Restart: hardware error cleared, RAM back to its initial values (torque off,
+        goal where the horn is), silent for `reboot_s`."""
+        present = int(round(s.position))
+        for name, f in T.XM430.items():
+            if f.address >= T.EEPROM_END:
+                s.set(name, f.initial)
+        s.set("present_position", present)
+        s.set("goal_position", present)
+        s.set("hardware_error_status", 0)
+        if self.reboot_s > 0:
+            self._offline[s.dxl_id] = time.monotonic() + self.reboot_s
 
     def _peek_fault(self, dxl_id: int) -> dict | None:
         for f in self._faults:
@@ -404,7 +449,7 @@ class BusEmulator:
         for k in range(0, len(rest) - n, n + 1):
             sid, data = rest[k], rest[k + 1:k + 1 + n]
             s = self.servos.get(sid)
-            if s is None:
+            if s is None or self._silent(sid):
                 continue
             fault = self._peek_fault(sid)
             if fault is not None and fault["kind"] == "drop":
@@ -417,7 +462,7 @@ class BusEmulator:
         n = params[2] | (params[3] << 8)
         for sid in params[4:]:
             s = self.servos.get(sid)
-            if s is None:
+            if s is None or self._silent(sid):
                 continue
             fault = self._peek_fault(sid)
             if fault is not None and fault["kind"] in ("drop", "status_error"):

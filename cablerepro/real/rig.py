@@ -1,7 +1,9 @@
 """`RealRig`: the Dynamixel arm and the RealSense camera behind the `Rig` interface.
 
-Safety: `move` validates the target with `kinematics.check_joints(..., workspace=True)`
-before any packet is sent (the driver checks the ticks again).  Torque goes off on
+Safety: `move(target, unit="deg")` (or unit="normalised") validates the target with
+`kinematics.check_joints(..., workspace=True)` before any packet is sent (the driver checks
+it and the ticks again); the unit must be named, so normalised joints cannot reach the arm
+as degrees.  Torque goes off on
 `close()`, on any exception while the rig works (the exception is then re-raised) and on
 Ctrl-C; SIGTERM and SIGHUP are turned into KeyboardInterrupt while the rig is open, so a
 `kill` also switches torque off.  A process that exits without closing still switches
@@ -19,14 +21,21 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from ..kinematics import check_joints
+from ..kinematics import JointTargetError, check_joints
 from ..rig import Observation, Rig
 from .camera import Camera
-from .dynamixel import ArmDriver
+from .dynamixel import ArmDriver, DynamixelError, log, torque_report
 
 
 class RigFaultError(RuntimeError):
     """The rig stopped (torque off) after a fault; `reset()` re-arms it."""
+
+
+def _check_unit(unit: str | None) -> str:
+    if unit is None:
+        raise JointTargetError("say which unit the target is in: move(target, unit='deg') "
+                               "for degrees or unit='normalised' for [0, 1] joints")
+    return unit
 
 
 def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -53,15 +62,16 @@ def _signals_held() -> Iterator[None]:
 class RealRig(Rig):
     """The paper's rig.  Moves are fast (the servo profile), then the rig waits until the
     servos report the goal reached, waits `settle_s` for the cable, and observes no sooner
-    than `cadence_s` after the command started (1 s: the paper's 1 Hz)."""
+    than `cadence_s` after the command started (1 s: the paper's 1 Hz).  With `camera=None`
+    the rig is arm-only (calibration steps): `move_joints` works, `move`/`observe` refuse."""
 
-    def __init__(self, arm: ArmDriver, camera: Camera, *, settle_s: float = 0.5,
+    def __init__(self, arm: ArmDriver, camera: Camera | None, *, settle_s: float = 0.5,
                  cadence_s: float = 1.0, motion_timeout_s: float = 5.0,
                  home_deg: Sequence[float] = (0.0, 0.0, 0.0), handle_signals: bool = True) -> None:
         self.arm, self.camera = arm, camera
         self.settle_s, self.cadence_s = float(settle_s), float(cadence_s)
         self.motion_timeout_s = float(motion_timeout_s)
-        self.home_deg = check_joints(home_deg, workspace=True)
+        self.home_deg = check_joints(home_deg, workspace=True, unit="deg")
         self.handle_signals = handle_signals
         self._old_handlers: dict[int, object] = {}
         self._open = False
@@ -75,7 +85,8 @@ class RealRig(Rig):
         self._open = True
         try:
             self.arm.open()
-            self.camera.start()
+            if self.camera is not None:
+                self.camera.start()
         except BaseException:
             self.close()
             raise
@@ -91,7 +102,8 @@ class RealRig(Rig):
                 self.arm.close()
         finally:
             try:
-                self.camera.stop()
+                if self.camera is not None:
+                    self.camera.stop()
             finally:
                 self._restore_signals()
                 atexit.unregister(self.close)
@@ -115,39 +127,85 @@ class RealRig(Rig):
             raise RigFaultError("the rig is closed")
         try:
             yield
-        except BaseException:
+        except BaseException as e:
             self._faulted = True
-            with _signals_held():
-                self.arm.torque_off_best_effort()
+            if getattr(e, "torque_faults", None) is None:  # the driver did not switch off yet
+                with _signals_held():
+                    faults = self.arm.torque_off_best_effort()
+                report = torque_report(faults, self.arm.holding)
+                (log.error if self.arm.holding else log.warning)("rig fault: %s; %s", e, report)
+                if isinstance(e, DynamixelError):
+                    e.add_torque_report(faults, self.arm.holding)
+                else:
+                    with contextlib.suppress(AttributeError, TypeError):
+                        e.torque_faults, e.holding = faults, self.arm.holding
+                    e.add_note(report)
             raise
+
+    def _need_camera(self) -> Camera:
+        if self.camera is None:
+            raise RigFaultError("this rig was opened arm-only (make_rig(..., arm_only=True)): "
+                                "it has no camera to observe with; use move_joints()")
+        return self.camera
 
     # --- Rig interface ----------------------------------------------------------------
     def reset(self, seed: int | None = None) -> Observation:
         """Re-arm after a fault (torque on) and move to `home_deg`.  The real rig cannot be
-        seeded; `seed` is accepted for the interface and ignored."""
+        seeded; `seed` is accepted for the interface and ignored.  After a hardware error
+        (overload, overheating) the servo must be rebooted first: `reboot()`."""
         del seed
+        self._need_camera()
+        self.rearm()
+        return self.move(self.home_deg, unit="deg")
+
+    def rearm(self) -> None:
+        """Torque on again after a fault (the servos are configured again)."""
         with self._guard():
             if self._faulted or not self.arm.torque_on:
                 self.arm.configure()
                 self._faulted = False
-        return self.move(self.home_deg)
+
+    def reboot(self, ids: Sequence[int] | None = None) -> None:
+        """Reboot the servos (protocol 2.0 Reboot; default all) to clear a latched hardware
+        error; torque stays off until `reset()`.  Remove the cause first."""
+        if not self._open:
+            raise RigFaultError("the rig is closed")
+        self._faulted = True  # whatever happens, reset() configures again
+        with _signals_held():
+            self.arm.reboot(ids)
 
     def observe(self) -> Observation:
+        camera = self._need_camera()
         with self._guard():
             joints = self.arm.present_deg()
-            return self.camera.observe(joints)
+            return camera.observe(joints)
 
-    def move(self, target_deg) -> Observation:
-        target = check_joints(target_deg, workspace=True)  # refused before any packet
+    def move(self, target, *, unit: str | None = None) -> Observation:
+        """Validate, move, wait for the arm and the cable, observe.  `unit` is required:
+        "deg" (degrees, the rig interface's unit) or "normalised" ([0, 1] joints); a target
+        without it, or of any type but real numbers, raises `JointTargetError` before any
+        packet."""
+        target_deg = check_joints(target, workspace=True, unit=_check_unit(unit))
+        camera = self._need_camera()
+        self._move(target_deg)
+        with self._guard():
+            return camera.observe(self.arm.present_deg())
+
+    def move_joints(self, target, *, unit: str | None = None) -> np.ndarray:
+        """The arm part of `move` (no camera): validate, move, wait `settle_s`; returns the
+        measured joint angles (deg)."""
+        target_deg = check_joints(target, workspace=True, unit=_check_unit(unit))
+        self._move(target_deg)
+        return self.joints
+
+    def _move(self, target_deg: np.ndarray) -> None:
         if self._faulted:
             raise RigFaultError("the rig stopped after a fault; call reset() first")
         with self._guard():
             start = time.monotonic()
-            self.arm.move_to(target, timeout_s=self.motion_timeout_s)
+            self.arm.move_to(target_deg, unit="deg", timeout_s=self.motion_timeout_s)
             wait = max(self.settle_s, self.cadence_s - (time.monotonic() - start))
             time.sleep(wait)
-            joints = self.arm.present_deg()
-            return self.camera.observe(joints)
 
     @property
     def joints(self) -> np.ndarray:
