@@ -45,8 +45,8 @@ def _real_scalar(x, k: int) -> float:
     else:
         ok = isinstance(x, numbers.Real) and not isinstance(x, bool)
     if not ok:
-        raise JointTargetError(f"joint {k + 1} of the target is {_short_repr(x)} ({type(x).__name__}), "
-                               "not a real number")
+        raise JointTargetError(f"joint target is not numeric: joint {k + 1} is {_short_repr(x)} "
+                               f"({type(x).__name__}), not a real number")
     try:
         return float(x)
     except (OverflowError, TypeError, ValueError) as e:
