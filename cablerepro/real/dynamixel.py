@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import termios
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -39,6 +38,13 @@ from ..kinematics import JOINT_LIMIT_DEG, JointTargetError, check_joints
 from . import tables as T
 
 log = logging.getLogger("cablerepro.real")
+
+try:  # pyserial's POSIX backend lets termios.error (not an OSError) out of a flush
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
+except ImportError:  # not POSIX
+    _PORT_ERRORS = (OSError,)
 
 DEFAULT_PORT = "/dev/ttyUSB0"
 DEFAULT_BAUD = 57600
@@ -245,7 +251,7 @@ class ArmDriver:
             return fn(*args)
         except DynamixelError:
             raise
-        except (OSError, termios.error) as e:  # pyserial's SerialException is an OSError
+        except _PORT_ERRORS as e:  # pyserial's SerialException is an OSError
             raise PortError(self.port_name, what, e) from e
 
     # --- connection -------------------------------------------------------------
@@ -265,7 +271,7 @@ class ArmDriver:
         try:
             if not self.port.openPort():
                 raise DynamixelError(None, f"cannot open port {self.port_name}")
-        except (OSError, termios.error) as e:  # pyserial's SerialException is an OSError
+        except _PORT_ERRORS as e:  # pyserial's SerialException is an OSError
             self.port = None
             raise DynamixelError(None, f"cannot open port {self.port_name}: {e}") from e
         except DynamixelError:
