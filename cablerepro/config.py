@@ -38,6 +38,9 @@ class Scale:
     n_episodes: int = 150
     episode_steps: int = 6  # random steps before planning
     target_step: int = 3  # the image after this step is I_target
+    oracle_trials: int = 100  # TPE trials of the oracle that searches the simulator itself
+    model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
+    seed_episodes: int = 50  # episodes evaluated with each further training seed
     # --- figures ---
     fig5_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 5
     fig5_starts: int = 3  # different (I_t, J_t) with the same target
@@ -79,6 +82,9 @@ QUICK = Scale(
     m_samples=200,
     grad_steps=60,
     n_episodes=4,
+    oracle_trials=8,
+    model_seeds=(0, 1),
+    seed_episodes=2,
     fig5_runs=6,
     fig5_starts=2,
     fig5_trials=40,

@@ -1,31 +1,25 @@
-"""Earth Mover's Distance between cable images (paper section V-D; REPRODUCTION.md section 5).
+"""Earth Mover's Distance between cable images (paper section V-D; book/specification.md, "EMD").
 
 Exact optimal transport with POT (`ot.emd2`) between the cable pixels of two images.  Each
 image is a distribution: mass = pixel intensity, normalised to 1 on each side (a binary image
-is uniform over its cable pixels).  The ground cost is POT's default `ot.dist`, the
-squared Euclidean distance between pixel centres, so the EMD is W2^2; `metric="euclidean"`
-gives W1 instead.
+is uniform over its cable pixels).  The ground cost is POT's `ot.dist`: the squared Euclidean
+distance between pixel centres (W2^2, POT's default) or the Euclidean distance (W1).
 
-Units.  The paper reports EMD in pixels of its camera image.  With `units="camera"` (the
-default) the cost is expressed in pixels of the 640-px-wide camera view of the workspace
-(1.227 mm/px): an image of width W is on a grid of 640 / W camera px per cell (10 for the
-64 x 42 model grid), so W2^2 computed on the grid is multiplied by (640 / W)^2 and W1 by
-640 / W.  Then 125 and 175 mean an RMS cable shift of about 11-13 camera px (14-16 mm).
-`units="grid"` returns the value in cells of the image's own grid.
+The evaluation (`emd_table`) brings both images to ONE common grid first, the model's
+64 x 42 grid (`to_common_grid`): a camera mask goes through `imaging.to_grid`, the function
+that made the training images, so the same cable state scores 0 whichever resolution it was
+drawn at; a model output is on that grid already.  Cells of a model output at or below
+`FLOOR` (0.1) carry no mass: a sigmoid is never exactly 0, and adding 0.005 to every cell of
+a cable image would otherwise move the EMD by thousands of mm^2.  Values are in table units:
+W2^2 in mm^2 (its square root is the RMS cable shift in mm) and W1 in mm, with cell centres
+on the 785 x 515 mm table (12.27 mm a cell along both axes).  On this grid a cable's
+position is known to about half a cell (6 mm), so W2^2 below about 40 mm^2 is within the
+grid's rounding.
 
-Resolution matters near the paper's thresholds.  On the 64 x 42 grid a cell is 10 camera
-px, so W2 is only known to within about half a cell (measured: |W2(64 x 42) - W2(128 x 84)|
-<= 5.1 camera px for the same cable pair rendered on both grids, tests/test_emd.py), and
-W2^2 = 125-175 px^2 is W2 = 11-13 px, about one cell: small EMDs come out biased upwards on
-the coarse grid (e.g. 148 vs 97 vs 44 px^2 for one slightly shifted cable on 64 x 42,
-128 x 84 and 320 x 210).  Images on finer grids can be passed as they are (the camera
-mapping handles mixed grids), at a cost of about 2 ms (128 x 84) to 50 ms (320 x 210) a pair.
+The paper gives its EMD in pixels of an image whose size it does not state; the book fits
+that size (`cablerepro.units`).  `units="camera"` (px of a 640-px-wide view) and
+`units="grid"` (cells of the images' own grid) remain for other uses.
 
-Model outputs.  With mass = intensity, the faint haze of a sigmoid output counts: adding
-0.005 to every cell of a cable image gives an EMD of about 4,000 px^2 against the clean image
-(0.02: about 10,800), far above the thresholds.  `floor` drops pixels at or below an
-intensity before the masses are normalised.
-"""
 
 from __future__ import annotations
 
@@ -34,12 +28,19 @@ from typing import Literal
 import numpy as np
 import ot
 
-from .imaging import CAMERA_H, CAMERA_W
+from . import imaging
+from .imaging import CAMERA_H, CAMERA_W, GRID_SHAPE
+from .kinematics import WORKSPACE_MM
 
 Metric = Literal["sqeuclidean", "euclidean"]
-Units = Literal["camera", "grid"]
+Units = Literal["camera", "grid", "mm"]
 METRICS = ("sqeuclidean", "euclidean")
-UNITS = ("camera", "grid")
+UNITS = ("camera", "grid", "mm")
+#: The two costs the evaluation reports, by their short names: W2^2 (squared Euclidean ground
+#: cost, mm^2; its square root is the RMS cable shift in mm) and W1 (Euclidean, mm).
+COSTS = {"w2": "sqeuclidean", "w1": "euclidean"}
+#: Below this intensity a model output's cell carries no mass (a sigmoid is never exactly 0).
+FLOOR = 0.1
 
 
 class EMDInputError(ValueError):
@@ -84,6 +85,9 @@ def scale_factor(width: int, metric: Metric = "sqeuclidean", units: Units = "cam
     _check_options(metric, units)
     if units == "grid":
         return 1.0
+    if units == "mm":
+        mm_per_cell = WORKSPACE_MM[0] / width
+        return mm_per_cell**2 if metric == "sqeuclidean" else mm_per_cell
     px_per_cell = CAMERA_W / width
     return px_per_cell**2 if metric == "sqeuclidean" else px_per_cell
 
@@ -131,6 +135,8 @@ def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera",
     ignores it.
     """
     _check_options(metric, units)
+    if units == "mm":
+        return emd_mm(a, b, metric, floor)
     if units == "grid":
         a = check_image(a, "first image")
         b = check_image(b, "second image")
@@ -149,3 +155,67 @@ def emd_many(pairs, metric: Metric = "sqeuclidean", units: Units = "camera",
              floor: float = 0.0) -> np.ndarray:
     """EMD of each (a, b) pair, as an array."""
     return np.array([emd(a, b, metric, units, floor) for a, b in pairs], dtype=np.float64)
+
+
+# ----------------------------------------------------------------------- one common grid
+
+
+def to_common_grid(img, name: str = "image", shape: tuple[int, int] = GRID_SHAPE) -> np.ndarray:
+    """Bring one image to the common grid of every EMD of the evaluation: the model's grid.
+
+    - a camera-resolution mask (uint8 0/255, the rig's dilated cable mask, any size larger than
+      the grid with the camera's aspect) goes through `imaging.to_grid`, the very function that
+      made the training images, so the same cable state gives the same grid image whether it
+      was drawn on the camera or on the model grid;
+    - an image already on the grid (a binary grid image, or a model output in [0, 1]) is kept.
+    """
+    a = np.asarray(img)
+    if a.ndim == 3 and a.shape[0] == 1:
+        a = a[0]
+    if a.ndim != 2:
+        raise EMDInputError(f"{name} must be a 2-D image, got shape {a.shape}")
+    if a.shape == tuple(shape):
+        if a.dtype.kind not in "biuf" or not np.all(np.isfinite(a)) or np.any(a < 0):
+            raise EMDInputError(f"{name} must be a finite, non-negative numeric image")
+        return a.astype(np.float64)
+    if a.dtype != np.uint8:
+        raise EMDInputError(f"{name} of shape {a.shape} is not on the {shape[1]} x {shape[0]} grid; "
+                            "only a uint8 camera mask (0/255) is brought to it")
+    if abs(a.shape[0] / a.shape[1] - shape[0] / shape[1]) > 0.02 or a.shape[1] < shape[1]:
+        raise EMDInputError(f"{name} of shape {a.shape} does not cover the workspace at the "
+                            f"grid's aspect {shape[1]} x {shape[0]}")
+    return imaging.to_grid(a, shape).astype(np.float64)
+
+
+def emd_mm(a, b, metric: Metric = "sqeuclidean", floor: float = 0.0) -> float:
+    """EMD in table units between two images on ONE grid (shape must match): W2^2 in mm^2
+    for "sqeuclidean", W1 in mm for "euclidean".  Cell centres are placed on the 785 x 515 mm
+    table (12.27 mm a cell on the 64 x 42 grid, the same along both axes)."""
+    a = check_image(a, "first image")
+    b = check_image(b, "second image")
+    if a.shape != b.shape:
+        raise EMDInputError(f"both images must be on one grid, got {a.shape} and {b.shape}: "
+                            "bring them to it with emd.to_common_grid first")
+    h, w = a.shape
+    xa, wa = signature(a, "first image", floor)
+    xb, wb = signature(b, "second image", floor)
+    cell = np.array([WORKSPACE_MM[0] / w, WORKSPACE_MM[1] / h])
+    return emd_points((xa + 0.5) * cell, wa, (xb + 0.5) * cell, wb, metric)
+
+
+def emd_table(a, b, floor: float = FLOOR) -> dict[str, float]:
+    """Both costs of section V-D between two images brought to the common grid:
+    {"w2": W2^2 in mm^2, "w1": W1 in mm}; NaN for both when either image has no cable above
+    `floor` (the EMD is undefined; the statistics count it as a miss).  Masses: a binary
+    mask's mass is uniform over its cable cells; a model output's is its intensity above the
+    floor; each side normalised to 1."""
+    ga = np.clip(to_common_grid(a, "first image"), 0, 1)
+    gb = np.clip(to_common_grid(b, "second image"), 0, 1)
+    if not (ga > floor).any() or not (gb > floor).any():
+        return {"w2": float("nan"), "w1": float("nan")}
+    xa, wa = signature(ga, "first image", floor)
+    xb, wb = signature(gb, "second image", floor)
+    h, w = ga.shape
+    cell = np.array([WORKSPACE_MM[0] / w, WORKSPACE_MM[1] / h])
+    xa, xb = (xa + 0.5) * cell, (xb + 0.5) * cell
+    return {k: emd_points(xa, wa, xb, wb, m) for k, m in COSTS.items()}

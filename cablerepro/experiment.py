@@ -23,17 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import imaging, kinematics
+from . import emd as emd_mod
+from . import imaging, kinematics, oracle
 from .config import Scale
-from .emd import emd
 
 TABLE_METHODS = ("gradient", "bbo", "ours")
-# The EMD of section V-D is computed between camera masks on a 160 x 105 grid (4 camera px a
-# cell), where the rig's images are known that finely, and the model's 64 x 42 output; cells
-# below EMD_FLOOR (a 10 % share of cable) carry no mass, so a model output's faint haze does not.
-EMD_SHAPE = (105, 160)
-EMD_FLOOR = 0.1
+# Every EMD of the evaluation is computed on ONE common grid, the model's 64 x 42 grid: the
+# rig's images come to it through `imaging.to_grid` (as the training images did), the model's
+# output is on it already, with cells at or below EMD_FLOOR carrying no mass.  Both costs are
+# recorded, in table units: W2^2 in mm^2 (`emd_<pair>_w2`) and W1 in mm (`emd_<pair>_w1`).
+EMD_FLOOR = emd_mod.FLOOR
 EMD_PAIRS = (("target", "inferred"), ("target", "robot"), ("robot", "inferred"))
+EMD_COSTS = tuple(emd_mod.COSTS)  # ("w2", "w1")
 ABLATION_LEVELS = ("zero", "default", "high")
 
 
@@ -45,7 +46,7 @@ class Episode:
     image_t: np.ndarray
     joints_t: np.ndarray
     snapshot: dict | None
-    target_mask: np.ndarray  # I_target as a camera mask on EMD_SHAPE, for the EMD
+    target_mask: np.ndarray  # I_target on the common EMD grid (see emd_mask)
 
 
 def episode_seed(seed: int, index: int, stream: int) -> int:
@@ -54,9 +55,17 @@ def episode_seed(seed: int, index: int, stream: int) -> int:
 
 
 def emd_mask(obs) -> np.ndarray:
-    """The camera mask of an observation (dilated, as the model's images) on EMD_SHAPE."""
+    """An observation on the common EMD grid: its dilated camera mask (the rig's own, when it
+    has a calibrated threshold) through `imaging.to_grid`, the function that made the model's
+    training images; for the simulator this is `obs.image` exactly."""
     mask = obs.mask if obs.mask is not None else imaging.process(obs.rgb).dilated
-    return imaging.coverage(mask, EMD_SHAPE)
+    return imaging.to_grid(mask)
+
+
+def random_command(scale: Scale, index: int, seed: int | None = None) -> np.ndarray:
+    """The seeded random command of episode `index` (the ``random`` floor)."""
+    seed = scale.seed if seed is None else seed
+    return kinematics.random_target(np.random.default_rng(episode_seed(seed, index, 20)))
 
 
 def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Episode:
@@ -82,67 +91,114 @@ def _sim_rig(noise: str):
     return SimRig(config=sim_config(noise))
 
 
+def _emd_columns(images: dict, prefix: str = "emd") -> dict:
+    """The three pairs of section V-D, both costs: {"emd_target_robot_w2": ..., ...}."""
+    out = {}
+    for a, b in EMD_PAIRS:
+        if images.get(a) is None or images.get(b) is None:
+            vals = {c: float("nan") for c in EMD_COSTS}
+        else:
+            vals = emd_mod.emd_table(images[a], images[b], EMD_FLOOR)
+        for c in EMD_COSTS:
+            out[f"{prefix}_{a}_{b}_{c}"] = vals[c]
+    return out
+
+
 def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
-                ablation: bool = True, rig=None) -> dict:
+                ablation: bool = True, rig=None, *, model_label: str = "main",
+                model_seed: int | None = None, references: bool = True) -> dict:
     """Plan with every method on one episode and execute each plan.
 
     On the simulator (or any `SnapshotRig`) every method's J* is executed from the restored
     snapshot of the same episode.  A rig that cannot be restored (the real arm) replays the
     episode's six random steps before each method instead: the same commands, though not
-    the identical physical state, as in the paper's own experiment."""
+    the identical physical state, as in the paper's own experiment.
+
+    Rows carry `model` (`model_label`) and `model_seed` (the forward model's training seed).
+    With `references`, the episode also records the floors and the ceiling of
+    `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
+    rig that cannot restore its state."""
     from .optimisers import plan
     from .rig import SnapshotRig
 
     rig = rig if rig is not None else _sim_rig(scale.sim_noise)
     replay = not isinstance(rig, SnapshotRig)
+    model_seed = scale.seed if model_seed is None else int(model_seed)
     ep = make_episode(rig, scale, index)
     others = {}
     if ablation and not replay:
         others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
     rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
+    arrays: dict[str, np.ndarray] = {}
+
+    def execute(ep_m: Episode, joints) -> tuple:
+        t0 = time.perf_counter()
+        if not replay:
+            rig.restore(ep.snapshot)
+        obs = rig.move(joints)
+        return obs, emd_mask(obs), time.perf_counter() - t0
+
+    def ablate(row: dict, joints) -> None:
+        if not replay:
+            row[f"emd_target_robot_{scale.sim_noise}_w2"] = row["emd_target_robot_w2"]
+        for lvl, other in others.items():
+            other.restore(ep.snapshot)
+            obs = other.move(joints)
+            row[f"emd_target_robot_{lvl}_w2"] = emd_mod.emd_table(ep.target_mask, emd_mask(obs),
+                                                                  EMD_FLOOR)["w2"]
+
     for m_i, method in enumerate(methods):
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
         p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
                  seed=episode_seed(scale.seed, index, 10 + m_i))
-        t0 = time.perf_counter()
-        if not replay:
-            rig.restore(ep.snapshot)
-        obs = rig.move(p.executed_deg)
-        robot, robot_mask = obs.image, emd_mask(obs)
-        exec_s = time.perf_counter() - t0
+        obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
-            "episode": index, "method": method,
+            "episode": index, "method": method, "model": model_label, "model_seed": model_seed,
             **{f"j{k + 1}_planned": float(p.joints_deg[k]) for k in range(3)},
             **{f"j{k + 1}": float(p.executed_deg[k]) for k in range(3)},
             "clipped": bool(p.clipped), "sigma2": p.sigma2, "plan_mse": float(p.mse),
-            "plan_s": float(p.seconds), "exec_s": exec_s,
+            "plan_s": float(p.seconds), "exec_s": exec_s, **_emd_columns(imgs),
         }
-        for a, b in EMD_PAIRS:
-            row[f"emd_{a}_{b}"] = _safe_emd(imgs[a], imgs[b])
-        if not replay:
-            row[f"emd_target_robot_{scale.sim_noise}"] = row["emd_target_robot"]
-        for lvl, other in others.items():
-            other.restore(ep.snapshot)
-            row[f"emd_target_robot_{lvl}"] = _safe_emd(ep.target_mask, emd_mask(other.move(p.executed_deg)))
+        ablate(row, p.executed_deg)
         rows.append(row)
         images[f"{method}_inferred"] = p.inferred
-        images[f"{method}_robot"] = robot
-        images[f"{method}_robot_mask"] = robot_mask
+        images[f"{method}_robot"] = robot_mask  # on the common grid, as the EMD saw it
         if replay:
             images[f"{method}_target"] = ep_m.image_target
             images[f"{method}_start"] = ep_m.image_t
-    return {"rows": rows, "images": images, "joints_t": ep.joints_t, "joints_target": ep.joints_target}
-
-
-def _safe_emd(a, b) -> float:
-    """EMD in camera px^2 (see EMD_SHAPE); NaN when an image holds no cable above the floor
-    (counted as a failure by the statistics)."""
-    a = np.clip(np.asarray(a, np.float64), 0, 1)
-    b = np.clip(np.asarray(b, np.float64), 0, 1)
-    if not (a > EMD_FLOOR).any() or not (b > EMD_FLOOR).any():
-        return float("nan")
-    return float(emd(a, b, floor=EMD_FLOOR))
+    if references:
+        refs: dict[str, np.ndarray | None] = {
+            "random": random_command(scale, index), "target_joints": ep.joints_target}
+        oracle_s = float("nan")
+        if not replay:
+            t0 = time.perf_counter()
+            o = oracle.oracle_plan(rig, ep.snapshot, ep.target_mask, scale,
+                                   seed=episode_seed(scale.seed, index, 30))
+            oracle_s = time.perf_counter() - t0
+            refs["oracle"] = o.joints_deg
+            arrays["oracle_costs"] = o.costs
+        for method in ("nothing", *refs):
+            if method == "nothing":  # I_robot is I_t itself
+                robot, joints, exec_s = np.asarray(ep.image_t, np.float64), ep.joints_t, 0.0
+                robot_img = ep.image_t
+            else:
+                joints = np.asarray(refs[method], np.float64)
+                if replay:
+                    make_episode(rig, scale, index)
+                obs, robot, exec_s = execute(ep, joints)
+                robot_img = obs.image
+            row = {"episode": index, "method": method, "model": "none", "model_seed": -1,
+                   **{f"j{k + 1}": float(joints[k]) for k in range(3)},
+                   "clipped": False, "plan_s": oracle_s if method == "oracle" else 0.0,
+                   "exec_s": exec_s,
+                   **_emd_columns({"target": ep.target_mask, "inferred": None, "robot": robot})}
+            if method != "nothing":
+                ablate(row, joints)
+            rows.append(row)
+            images[f"{method}_robot"] = robot_img
+    return {"rows": rows, "images": images, "joints_t": ep.joints_t,
+            "joints_target": ep.joints_target, "arrays": arrays}
 
 
 # ------------------------------------------------------------------ the resumable run
@@ -157,6 +213,8 @@ def _write_episode(folder: Path, index: int, result: dict) -> None:
               for k, v in result["images"].items()}
     arrays["joints_t"] = np.asarray(result["joints_t"], np.float64)
     arrays["joints_target"] = np.asarray(result["joints_target"], np.float64)
+    for k, v in result.get("arrays", {}).items():
+        arrays[f"arr_{k}"] = np.asarray(v, np.float64)
     arrays["rows"] = np.frombuffer(json.dumps(result["rows"]).encode(), np.uint8)
     tmp = folder / f".episode-{index:04d}.tmp.npz"
     with open(tmp, "wb") as fh:
@@ -182,24 +240,36 @@ def _init_worker(model_path: str, threads: int) -> None:
 
 
 def _worker(job) -> tuple[int, dict]:
-    scale, index, methods = job
-    return index, run_episode(_MODEL, scale, index, methods)
+    scale, index, methods, options = job
+    return index, run_episode(_MODEL, scale, index, methods, **options)
 
 
 def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
-             methods=TABLE_METHODS, progress: bool = True, rig=None) -> Path:
+             methods=TABLE_METHODS, progress: bool = True, rig=None, model_label: str = "main",
+             model_seed: int | None = None, references: bool = True, ablation: bool = True,
+             n_episodes: int | None = None) -> Path:
     """Run (or continue) the robot experiment into folder `out`; one file per episode.
 
     Simulated episodes run in `workers` processes (default: all cores); with `rig` (e.g. the
-    real arm from `cablerepro.real.make_rig`) they run one after another on that rig."""
+    real arm from `cablerepro.real.make_rig`) they run one after another on that rig.
+    `model_label`/`model_seed` name the forward model in every row; `references` adds the
+    floors and the oracle (`run_episode`); `n_episodes` runs the first n episodes of the scale
+    (the same episodes, e.g. for a further training seed on fewer episodes)."""
     import multiprocessing as mp
 
     from tqdm import tqdm
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    n_episodes = scale.n_episodes if n_episodes is None else int(n_episodes)
+    if not 1 <= n_episodes <= scale.n_episodes:
+        raise ValueError(f"n_episodes must be in [1, {scale.n_episodes}], got {n_episodes}")
+    model_seed = scale.seed if model_seed is None else int(model_seed)
+    options = {"model_label": model_label, "model_seed": model_seed, "references": references,
+               "ablation": ablation}
     config = {"scale": scale.to_dict(), "model": str(Path(model_path).name), "methods": list(methods),
-              "rig": "sim" if rig is None else type(rig).__name__}
+              "rig": "sim" if rig is None else type(rig).__name__, "n_episodes": n_episodes,
+              **options}
     cfg_file = out / "config.json"
     if cfg_file.exists():
         old = json.loads(cfg_file.read_text())
@@ -208,15 +278,15 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
                              "use another folder or remove it")
     else:
         cfg_file.write_text(json.dumps(config, indent=1))
-    todo = [i for i in range(scale.n_episodes) if not _episode_file(out, i).exists()]
+    todo = [i for i in range(n_episodes) if not _episode_file(out, i).exists()]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
-    bar = tqdm(total=scale.n_episodes, initial=scale.n_episodes - len(todo), desc="episodes",
+    bar = tqdm(total=n_episodes, initial=n_episodes - len(todo), desc="episodes",
                disable=not progress)
-    jobs = [(scale, i, tuple(methods)) for i in todo]
+    jobs = [(scale, i, tuple(methods), options) for i in todo]
     if rig is not None:
         _init_worker(str(model_path), max(1, os.cpu_count() or 1))
-        for _, i, _m in jobs:
-            _write_episode(out, i, run_episode(_MODEL, scale, i, methods, rig=rig))
+        for _, i, _m, _o in jobs:
+            _write_episode(out, i, run_episode(_MODEL, scale, i, methods, rig=rig, **options))
             bar.update()
     elif workers == 1:
         _init_worker(str(model_path), max(1, os.cpu_count() or 1))
@@ -235,7 +305,9 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
 
 
 def load_evaluation(folder: str | Path, n_episodes: int | None = None):
-    """(rows as a pandas DataFrame, images {name: (n_episodes, 42, 64) float32}, joints)."""
+    """(rows as a pandas DataFrame, images {name: (n_episodes, 42, 64) float32}, arrays): the
+    arrays are joints_t and joints_target (n_episodes, 3) and, when the episodes hold the
+    oracle, oracle_costs (n_episodes, trials): every trial's cost, in order."""
     import pandas as pd
 
     folder = Path(folder)
@@ -253,8 +325,11 @@ def load_evaluation(folder: str | Path, n_episodes: int | None = None):
                 for k in z.files:
                     if k.startswith("img_"):
                         images.setdefault(k[4:], []).append(z[k].astype(np.float32) / 255.0)
-                for k in joints:
+                for k in ("joints_t", "joints_target"):
                     joints[k].append(z[k])
+                for k in z.files:
+                    if k.startswith("arr_"):
+                        joints.setdefault(k[4:], []).append(z[k])
         except Exception as e:  # noqa: BLE001 - any failure here means a damaged file
             raise ValueError(f"{f} is damaged ({e}); delete it and run again to redo that episode") from e
     return (pd.DataFrame(rows), {k: np.stack(v) for k, v in images.items()},

@@ -22,7 +22,10 @@ DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
-EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step")
+EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
+#: A further training seed is evaluated without the floors, the oracle and the ablation, on
+#: the first `seed_episodes` episodes.
+SEED_EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "seed_episodes")
 FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig5_runs", "fig5_starts", "fig5_trials")
 FIG6_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
 
@@ -54,15 +57,23 @@ def dataset(scale: Scale) -> Path:
     return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
 
 
-def model(scale: Scale, into: Path | None = None) -> Path:
-    """The trained forward model (section III-C), as a checkpoint file."""
+def _seed_suffix(scale: Scale, train_seed: int | None) -> str:
+    return "" if train_seed is None or int(train_seed) == scale.seed else f"-s{int(train_seed)}"
+
+
+def model(scale: Scale, into: Path | None = None, train_seed: int | None = None) -> Path:
+    """The trained forward model (section III-C), as a checkpoint file.  `train_seed` trains
+    on the same dataset with another seed (weights, batches, augmentation); by default the
+    scale's seed."""
     from .train import train
 
-    def compute(work: Path) -> None:
-        train(scale, dataset(scale), work, seed=scale.seed)
+    seed = scale.seed if train_seed is None else int(train_seed)
 
-    return results.artifact("model", scale, key(scale, MODEL_FIELDS), compute, suffix=".pt",
-                            into=into)
+    def compute(work: Path) -> None:
+        train(scale, dataset(scale), work, seed=seed)
+
+    return results.artifact("model", scale, key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed),
+                            compute, suffix=".pt", into=into)
 
 
 def existing_model(scale: Scale) -> Path:
@@ -78,7 +89,9 @@ def evaluation_work_path(scale: Scale) -> Path:
 
 
 def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None) -> Path:
-    """The robot experiment of section V-D: one file per episode (resumable)."""
+    """The robot experiment of section V-D with the book's forward model: every method on
+    every episode, with the floors, the oracle and the ablation (one file per episode,
+    resumable)."""
     from .experiment import evaluate
 
     ckpt = model(scale, into=into)
@@ -87,6 +100,46 @@ def evaluation(scale: Scale, into: Path | None = None, workers: int | None = Non
         evaluate(scale, ckpt, work, workers=workers)
 
     return results.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
+
+
+def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
+                    workers: int | None = None) -> Path:
+    """The robot experiment with the model trained with `train_seed` (same dataset, same
+    episodes, same planner seeds), on the first `scale.seed_episodes` episodes, planners only."""
+    from .experiment import evaluate
+
+    if int(train_seed) == scale.seed:
+        raise ValueError("the scale's own seed is the main evaluation: use evaluation(scale)")
+    ckpt = model(scale, into=into, train_seed=train_seed)
+
+    def compute(work: Path) -> None:
+        evaluate(scale, ckpt, work, workers=workers, model_seed=int(train_seed), references=False,
+                 ablation=False, n_episodes=min(scale.seed_episodes, scale.n_episodes))
+
+    return results.artifact("evaluation", scale, key(scale, SEED_EVAL_FIELDS) +
+                            _seed_suffix(scale, train_seed), compute, into=into)
+
+
+def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
+    """Every evaluation folder of the headline: the main one, then one per further seed of
+    `scale.model_seeds`."""
+    out = [evaluation(scale, into=into, workers=workers)]
+    out += [seed_evaluation(scale, s, into=into, workers=workers)
+            for s in scale.model_seeds if int(s) != scale.seed]
+    return out
+
+
+def evaluation_frame(scale: Scale, into: Path | None = None):
+    """All rows of `evaluations(scale)` as one DataFrame (columns `model`, `model_seed`
+    tell the runs apart), with the main run's images and arrays: (df, images, arrays)."""
+    import pandas as pd
+
+    from .experiment import load_evaluation
+
+    folders = evaluations(scale, into=into)
+    df, images, arrays = load_evaluation(folders[0])
+    frames = [df] + [load_evaluation(f)[0] for f in folders[1:]]
+    return pd.concat(frames, ignore_index=True), images, arrays
 
 
 def load_model(scale: Scale):
@@ -243,8 +296,10 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
 def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
     """Compute every result the book reads; with `into=data/results` also commit-ready,
     listed in the manifest, and stale committed results of this scale removed."""
-    produced = [model(scale, into=into), evaluation(scale, into=into), fig4(scale, into=into),
-                fig5(scale, into=into), fig6(scale, into=into)]
+    produced = [model(scale, into=into)]
+    produced += [model(scale, into=into, train_seed=s) for s in scale.model_seeds if int(s) != scale.seed]
+    produced += [*evaluations(scale, into=into), fig4(scale, into=into), fig5(scale, into=into),
+                 fig6(scale, into=into)]
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
         keep = {p.name for p in produced}
         keep |= {n for n, e in results.read_manifest().items() if e["scale"] != scale.name}

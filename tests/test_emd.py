@@ -146,7 +146,7 @@ def test_bad_inputs_get_clear_errors():
     with pytest.raises(ValueError, match="metric"):
         E.emd(a, a, metric="cityblock")
     with pytest.raises(ValueError, match="units"):
-        E.emd(a, a, units="mm")
+        E.emd(a, a, units="inch")
 
 
 # ----------------------------------------------------------------------------- statistics

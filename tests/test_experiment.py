@@ -8,8 +8,10 @@ import torch
 
 from cablerepro import paths, results
 from cablerepro.config import QUICK
+from cablerepro.emd import emd_table
 from cablerepro.experiment import (
     ABLATION_LEVELS,
+    EMD_FLOOR,
     TABLE_METHODS,
     evaluate,
     load_evaluation,
@@ -17,9 +19,10 @@ from cablerepro.experiment import (
     run_episode,
 )
 from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
+from cablerepro.oracle import REFERENCE_METHODS
 from cablerepro.sim import SimRig, sim_config
 
-TINY = QUICK.replace(n_trials=8, grad_steps=5, n_episodes=2, m_samples=16)
+TINY = QUICK.replace(n_trials=8, grad_steps=5, n_episodes=2, m_samples=16, oracle_trials=6)
 
 
 @pytest.fixture(scope="module")
@@ -45,25 +48,75 @@ def test_every_method_executes_from_the_identical_state(checkpoint):
     net, _ = load_checkpoint(checkpoint)
     res = run_episode(net, TINY, 0)
     rows = {r["method"]: r for r in res["rows"]}
-    assert set(rows) == set(TABLE_METHODS)
-    # the same command executed from the restored snapshot gives the same robot image
+    assert set(rows) == set(TABLE_METHODS) | set(REFERENCE_METHODS)
+    # the same command executed from the restored snapshot gives the same robot image, for
+    # the planners, the random floor, the target's joints and the oracle alike
     rig = SimRig(config=sim_config("default"))
     ep = make_episode(rig, TINY, 0)
-    for m in TABLE_METHODS:
+    for m in (*TABLE_METHODS, "random", "target_joints", "oracle"):
         rig.restore(ep.snapshot)
         j = [rows[m][f"j{k}"] for k in (1, 2, 3)]
-        assert np.array_equal(rig.move(j).image, res["images"][f"{m}_robot"])
+        robot = rig.move(j).image
+        assert np.array_equal(robot, res["images"][f"{m}_robot"])
+        w2 = emd_table(ep.image_target, robot)["w2"]
+        assert w2 == pytest.approx(rows[m]["emd_target_robot_w2"])
+    assert np.array_equal(res["images"]["nothing_robot"], ep.image_t)
+    assert np.allclose(ep.joints_target, [rows["target_joints"][f"j{k}"] for k in (1, 2, 3)])
     for r in res["rows"]:
         assert all(abs(r[f"j{k}"]) <= 90 for k in (1, 2, 3))
-        for lvl in ABLATION_LEVELS:
-            assert f"emd_target_robot_{lvl}" in r
-        assert r["emd_target_robot_default"] == r["emd_target_robot"]
+        assert (r["model"], r["model_seed"]) == (("main", TINY.seed) if r["method"] in TABLE_METHODS
+                                                 else ("none", -1))
+        for c in ("w2", "w1"):
+            assert np.isfinite(r[f"emd_target_robot_{c}"])
+            # the model-free rows have no inferred image; a planner's has one, and its EMD is
+            # NaN only when no cell of it is above the floor (an untrained model's haze)
+            inferred = res["images"].get(f"{r['method']}_inferred")
+            has_cable = inferred is not None and bool((inferred > EMD_FLOOR).any())
+            assert np.isfinite(r[f"emd_target_inferred_{c}"]) == has_cable
+        if r["method"] != "nothing":
+            for lvl in ABLATION_LEVELS:
+                assert f"emd_target_robot_{lvl}_w2" in r
+            assert r["emd_target_robot_default_w2"] == r["emd_target_robot_w2"]
+    # the oracle's trials are stored, one cost each, and its pick is the best of them
+    costs = res["arrays"]["oracle_costs"]
+    assert costs.shape == (TINY.oracle_trials,) and np.all(costs > 0)
+
+
+def test_oracle_refuses_a_rig_without_snapshots_and_an_empty_budget():
+    from cablerepro.oracle import oracle_plan
+
+    rig = SimRig(config=sim_config("zero"))
+    ep = make_episode(rig, TINY, 0)
+    with pytest.raises(TypeError, match="restores snapshots"):
+        oracle_plan(object(), ep.snapshot, ep.image_target, TINY, seed=0)
+    with pytest.raises(ValueError, match="at least one trial"):
+        oracle_plan(rig, ep.snapshot, ep.image_target, TINY, seed=0, n_trials=0)
+
+
+def test_oracle_search_finds_a_known_command_on_the_noiseless_simulator():
+    """Without noise, the target made by a known command from the episode's own state is
+    reachable exactly: the oracle gets close to it, far below the random floor."""
+    from cablerepro.oracle import oracle_plan, target_cost
+
+    rig = SimRig(config=sim_config("zero"))
+    scale = TINY.replace(oracle_trials=40)
+    ep = make_episode(rig, scale, 1)
+    rig.restore(ep.snapshot)
+    goal = rig.move([30.0, -40.0, 20.0]).image
+    o = oracle_plan(rig, ep.snapshot, goal, scale, seed=0)
+    rng = np.random.default_rng(0)
+    floor = []
+    for _ in range(8):
+        rig.restore(ep.snapshot)
+        floor.append(target_cost(goal, rig.move(rng.uniform(-80, 80, 3)).image))
+    assert o.best_cost == o.costs.min() and o.costs.size == 40
+    assert o.best_cost < 0.25 * np.median(floor)
 
 
 def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint, tmp_path):
     full = evaluate(TINY, checkpoint, tmp_path / "a", workers=1, progress=False)
     df_a, img_a, _ = load_evaluation(full, TINY.n_episodes)
-    assert len(df_a) == TINY.n_episodes * len(TABLE_METHODS)
+    assert len(df_a) == TINY.n_episodes * (len(TABLE_METHODS) + len(REFERENCE_METHODS))
     out = tmp_path / "b"
     evaluate(TINY.replace(n_episodes=1), checkpoint, out / "x", workers=1, progress=False)
     # an interrupted run: episode 0 written, episode 1 missing; a leftover temp file
@@ -82,6 +135,19 @@ def test_evaluate_refuses_a_folder_of_another_configuration(checkpoint, tmp_path
     with pytest.raises(ValueError, match="another configuration"):
         evaluate(TINY.replace(n_episodes=1, n_trials=9), checkpoint, tmp_path, workers=1,
                  progress=False)
+    with pytest.raises(ValueError, match="another configuration"):  # another model seed
+        evaluate(TINY.replace(n_episodes=1), checkpoint, tmp_path, workers=1, progress=False,
+                 model_seed=5)
+
+
+def test_a_further_seed_runs_the_first_episodes_without_references(checkpoint, tmp_path):
+    evaluate(TINY, checkpoint, tmp_path, workers=1, progress=False, model_seed=7,
+             references=False, ablation=False, n_episodes=1)
+    df, _, _ = load_evaluation(tmp_path, 1)
+    assert set(df.method) == set(TABLE_METHODS) and set(df.model_seed) == {7}
+    assert not any(c.startswith("emd_target_robot_zero") for c in df.columns)
+    with pytest.raises(ValueError, match="n_episodes"):
+        evaluate(TINY, checkpoint, tmp_path / "x", n_episodes=TINY.n_episodes + 1)
 
 
 def test_damaged_episode_file_is_named(checkpoint, tmp_path):
