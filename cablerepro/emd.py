@@ -19,7 +19,7 @@ grid's rounding.
 The paper gives its EMD in pixels of an image whose size it does not state; the book fits
 that size (`cablerepro.units`).  `units="camera"` (px of a 640-px-wide view) and
 `units="grid"` (cells of the images' own grid) remain for other uses.
-
+"""
 
 from __future__ import annotations
 
