@@ -77,9 +77,11 @@ def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
         assert setup.emulator.violations == []
         n_goals = len(setup.emulator.goal_log)
     df, images, _ = load_evaluation(tmp_path / "eval", 1)
-    assert df.method.tolist() == list(TABLE_METHODS)
-    # each method replayed the 6 steps and then executed its plan: 3 x 7 moves at least
-    assert n_goals >= 3 * len(TABLE_METHODS) * (scale.episode_steps + 1)
+    # the planners, then the floors; the oracle needs a rig that restores its state
+    assert df.method.tolist() == [*TABLE_METHODS, "nothing", "random", "target_joints"]
+    # each method replayed the 6 steps and then executed its plan: 3 x 7 moves at least, and
+    # the random and target-joints floors replayed and executed theirs
+    assert n_goals >= (3 * len(TABLE_METHODS) + 2 * 3) * (scale.episode_steps + 1)
     for m in TABLE_METHODS:
         assert images[f"{m}_target"].shape == (1, 42, 64)
-        assert np.isfinite(df.loc[df.method == m, "emd_target_robot"]).all()
+    assert np.isfinite(df["emd_target_robot_w2"]).all() and np.isfinite(df["emd_target_robot_w1"]).all()
