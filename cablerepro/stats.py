@@ -5,6 +5,10 @@
   mean +- std over B seeded bootstrap resamples of the episodes.
 - `cdf`: the whole distribution, the share within every threshold of a grid, with
   bootstrap bands (beyond the paper).
+- `hierarchical_counts` and the `weighted_*` statistics: a two-level bootstrap (resample the
+  forward model's training seeds, then the episodes within each drawn seed), written as
+  resampling counts so that every method measured on the same (seed, episode) cells is
+  resampled with the same counts (paired).
 
 A note on the paper's numbers: its bootstrap std matches sqrt(p (1 - p) / 75), i.e. resamples
 of 75 episodes rather than 150 (e.g. 20.0 +- 4.6, 38.1 +- 5.6).  `resample_size` reproduces
@@ -99,3 +103,159 @@ def format_row(summary: dict) -> str:
     parts = [f"{summary['mean']:.1f} +- {summary['std']:.1f}"]
     parts += [f"{v['mean']:.1f} +- {v['std']:.1f}" for v in summary["within"].values()]
     return " | ".join(parts)
+
+
+# --------------------------------------------------------------------------- two-level bootstrap
+
+
+def hierarchical_counts(groups, n_boot: int, seed: int) -> np.ndarray:
+    """Resampling counts (n_boot, N) of N cells, each labelled by its group (a model seed).
+
+    Each replicate draws the groups with replacement (as many as there are), then, for every
+    draw of group g, its n_g cells with replacement; a cell's count is how often it was drawn.
+    With one group this is the ordinary bootstrap of the cells.  Groups may differ in size."""
+    g = np.asarray(groups).ravel()
+    if g.size == 0:
+        raise ValueError("no cells to resample")
+    if n_boot < 1:
+        raise ValueError("n_boot must be >= 1")
+    rng = np.random.default_rng(seed)
+    labels, inverse = np.unique(g, return_inverse=True)
+    k = labels.size
+    times = rng.multinomial(k, np.full(k, 1.0 / k), size=n_boot)  # (n_boot, k)
+    counts = np.zeros((n_boot, g.size), np.int64)
+    for j in range(k):
+        cells = np.flatnonzero(inverse == j)
+        n_j = cells.size
+        counts[:, cells] = np.stack([rng.multinomial(int(t) * n_j, np.full(n_j, 1.0 / n_j))
+                                     for t in times[:, j]])
+    return counts
+
+
+def _weights(w, n: int) -> np.ndarray:
+    a = np.asarray(w, np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != n:
+        raise ValueError(f"weights must have shape (n_boot, {n}), got {np.shape(w)}")
+    return a
+
+
+def weighted_mean(x, w) -> np.ndarray:
+    """Mean of x (N,) under each row of weights w (n_boot, N), NaN left out; NaN where a row
+    weighs no finite value."""
+    x = np.asarray(x, np.float64).ravel()
+    w = _weights(w, x.size)
+    fin = np.isfinite(x)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (w @ np.where(fin, x, 0.0)) / (w @ fin.astype(np.float64))
+
+
+def weighted_share(x, w, thresholds) -> np.ndarray:
+    """Share (%) of x (N,) <= each threshold (T,) under each row of w (n_boot, N): (n_boot, T).
+    NaN (no cable in an image) counts as a miss."""
+    x = np.asarray(x, np.float64).ravel()
+    w = _weights(w, x.size)
+    t = np.atleast_1d(np.asarray(thresholds, np.float64))
+    hit = (np.nan_to_num(x, nan=np.inf)[:, None] <= t[None, :]).astype(np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (w @ hit) / w.sum(axis=1, keepdims=True) * 100.0
+
+
+def weighted_median(x, w) -> np.ndarray:
+    """Median of x (N,) under each row of integer weights w (n_boot, N), as np.median of the
+    repeated values; NaN counts as a miss (+inf)."""
+    x = np.nan_to_num(np.asarray(x, np.float64).ravel(), nan=np.inf)
+    w = _weights(w, x.size)
+    order = np.argsort(x, kind="stable")
+    xs, cum = x[order], np.cumsum(w[:, order], axis=1)
+    total = cum[:, -1:]
+    lower = xs[np.argmax(cum >= total / 2.0, axis=1)]
+    upper = xs[np.argmax(cum > total / 2.0, axis=1)]
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isinf(lower) | np.isinf(upper), np.maximum(lower, upper),
+                        (lower + upper) / 2.0)
+
+
+# --------------------------------------------------------------------------- evaluation frames
+
+#: The planners of Table I and the rows that need no model (floors and the oracle ceiling).
+PLANNERS = ("gradient", "bbo", "ours")
+FLOORS = ("nothing", "random", "target_joints", "oracle")
+#: EMD costs: the squared Euclidean (W2^2, mm^2 of the table) and the Euclidean (W1, mm).
+COSTS = ("w2", "w1")
+EVALUATION_COLUMNS = ("episode", "method", "model", "model_seed")
+
+
+def emd_column(pair: str, cost: str) -> str:
+    """'emd_<pair>_<cost>', e.g. emd_target_robot_w2."""
+    if cost not in COSTS:
+        raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
+    return f"emd_{pair}_{cost}"
+
+
+def evaluation_cells(df, pair: str, cost: str, methods, model: str = "main"):
+    """The values of `methods` on one EMD pair and cost, aligned on common cells.
+
+    `df` has one row per (episode, method, model, model_seed).  A cell is a (model seed,
+    episode) of the planners under `model`; a floor or the oracle (model 'none', one row per
+    episode) enters every cell of its episode.  Only floors asked: the cells are episodes (seed
+    -1).  Cells where a method has no row are dropped; a NaN value (no cable in an image) is
+    kept.  Returns ({method: values (N,)}, seeds (N,), episodes (N,))."""
+    import pandas as pd
+
+    col = emd_column(pair, cost)
+    missing = [c for c in (*EVALUATION_COLUMNS, col) if c not in df.columns]
+    if missing:
+        raise ValueError(f"evaluation frame lacks column(s) {missing}")
+    methods = list(dict.fromkeys(methods))
+    if not methods:
+        raise ValueError("no methods asked")
+    planners = [m for m in methods if m not in FLOORS]
+    floors = [m for m in methods if m in FLOORS]
+
+    def table(rows, index):
+        if rows.duplicated(index + ["method"]).any():
+            dup = rows[rows.duplicated(index + ["method"], keep=False)].head(3)
+            raise ValueError(f"evaluation frame has duplicate rows for {index + ['method']}: "
+                             f"{dup[index + ['method']].to_dict('records')}")
+        vals = rows.set_index(index + ["method"])[col].unstack("method")
+        present = rows.assign(_p=1.0).set_index(index + ["method"])["_p"].unstack("method")
+        return vals, present
+
+    if planners:
+        rows = df[df["method"].isin(planners) & (df["model"] == model)]
+        if rows.empty:
+            raise ValueError(f"no rows of methods {planners} under model {model!r}")
+        vals, present = table(rows, ["model_seed", "episode"])
+        vals = vals.reindex(columns=planners)
+        present = present.reindex(columns=planners)
+        keep = present.notna().all(axis=1)
+        vals = vals[keep]
+        if floors:
+            frows = df[df["method"].isin(floors) & (df["model"] == "none")]
+            if frows.empty:
+                raise ValueError(f"no rows of {floors} (model 'none')")
+            fv, fp = table(frows, ["episode"])
+            fv, fp = fv.reindex(columns=floors), fp.reindex(columns=floors)
+            fv = fv[fp.notna().all(axis=1)]
+            ep = vals.index.get_level_values("episode")
+            ok = np.isin(ep, fv.index.to_numpy())
+            vals = vals[ok]
+            fvals = fv.reindex(vals.index.get_level_values("episode"))
+            fvals.index = vals.index
+            vals = pd.concat([vals, fvals], axis=1)
+        seeds = vals.index.get_level_values("model_seed").to_numpy()
+        episodes = vals.index.get_level_values("episode").to_numpy()
+    else:
+        rows = df[df["method"].isin(floors) & (df["model"] == "none")]
+        if rows.empty:
+            raise ValueError(f"no rows of {floors} (model 'none')")
+        vals, present = table(rows, ["episode"])
+        vals = vals.reindex(columns=floors)[present.reindex(columns=floors).notna().all(axis=1)]
+        episodes = vals.index.to_numpy()
+        seeds = np.full(episodes.size, -1)
+    if len(vals) == 0:
+        raise ValueError(f"no (seed, episode) cell has a row for every one of {methods}")
+    return ({m: vals[m].to_numpy(np.float64) for m in methods}, np.asarray(seeds),
+            np.asarray(episodes))
