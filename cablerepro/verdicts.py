@@ -551,7 +551,7 @@ def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float =
     a two-level bootstrap (seeds, then episodes within seed; `counts` from
     `stats.hierarchical_counts(seeds, ...)` to share resamples between calls); the seed spread
     is the std over seeds of the per-seed difference, the episode spread that of an episode
-    bootstrap on the seed with most cells.  `effect` default: `paper`-free 10 % of B."""
+    bootstrap on the seed with most cells.  `effect` default: 10 % of B's statistic."""
     xa, xb = np.asarray(xa, np.float64), np.asarray(xb, np.float64)
     seeds = np.asarray(seeds)
     if not (xa.shape == xb.shape == seeds.shape) or xa.ndim != 1:
@@ -832,6 +832,12 @@ def _paper_parts(frame, parts) -> list:
     return out
 
 
+def _said(res: dict, key: str, how: str) -> str:
+    v = res[key]
+    extra = f" (only the {', '.join(res[key + '_holding'])})" if v == PARTLY else ""
+    return f"{v} {how}{extra}"
+
+
 def paper_own_claims(frame=None) -> dict[str, dict]:
     """Each claim of `TABLE1_CLAIMS` judged on the printed numbers under each bound:
     name -> {"title", "favourable", "independent", "sentence"}."""
@@ -847,14 +853,9 @@ def paper_own_claims(frame=None) -> dict[str, dict]:
                                      if v == HOLDS]
         title = CLAIM_TITLES[name]
 
-        def said(key, how):
-            v = res[key]
-            extra = (f" (only the {', '.join(res[key + '_holding'])})" if v == PARTLY else "")
-            return f"{v} {how}{extra}"
-
         res["title"] = title
-        res["sentence"] = (f"{title}: {said('favourable', 'under the most favourable pairing')}; "
-                           f"{said('independent', 'if the methods were independent')}")
+        res["sentence"] = (f"{title}: {_said(res, 'favourable', 'under the most favourable pairing')}"
+                           f"; {_said(res, 'independent', 'if the methods were independent')}")
         out[name] = res
     return out
 

@@ -1,5 +1,5 @@
 """The book: every notebook of the table of contents is there and parametrised, executed
-notebooks are checked, and the verdict rule of `cablerepro.verdicts`."""
+notebooks are checked (the verdict rule is tested in test_verdicts.py)."""
 
 from __future__ import annotations
 
@@ -7,11 +7,10 @@ import json
 from pathlib import Path
 
 import nbformat
-import numpy as np
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output
 
-from cablerepro import bookbuild, verdicts
+from cablerepro import bookbuild
 from cablerepro.paths import ROOT
 
 TOC_NOTEBOOKS = [f for f in bookbuild.toc_files(ROOT) if f.startswith("book/notebooks/")]
@@ -115,116 +114,3 @@ def test_executed_quick_notebooks_pass_the_check(rel):
     if not path.exists():
         pytest.skip(f"{path} was not executed")
     bookbuild.check_executed(path)
-
-
-# --------------------------------------------------------------------------- verdicts
-
-
-def test_decide_rule():
-    assert verdicts.decide(-2.0, -3.0, -1.0, "less") == verdicts.HOLDS
-    assert verdicts.decide(-2.0, -3.0, 0.5, "less") == verdicts.PARTLY
-    assert verdicts.decide(2.0, 1.0, 3.0, "less") == verdicts.DOES_NOT
-    assert verdicts.decide(0.0, -1.0, 1.0, "greater") == verdicts.DOES_NOT
-    assert verdicts.decide(2.0, 1.0, 3.0, "greater") == verdicts.HOLDS
-    assert verdicts.decide(float("nan"), 0, 1, "greater") == verdicts.DOES_NOT
-    with pytest.raises(ValueError):
-        verdicts.decide(1, 0, 2, "bigger")
-
-
-def test_compare_means_holds_partly_does_not():
-    rng = np.random.default_rng(0)
-    base = rng.normal(500, 50, 150)
-    clearly_lower = base - 100 + rng.normal(0, 5, 150)
-    v = verdicts.compare(clearly_lower, base, verdicts.nanmean, "less")
-    assert v.verdict == verdicts.HOLDS and v.hi < 0
-    noise = rng.normal(0, 30, 150)
-    slightly_lower = base - 2.0 + (noise - noise.mean())  # mean difference exactly -2
-    v = verdicts.compare(slightly_lower, base, verdicts.nanmean, "less", seed=1)
-    assert v.difference < 0 and v.lo < 0 < v.hi and v.verdict == verdicts.PARTLY
-    v = verdicts.compare(base + 100, base, verdicts.nanmean, "less")
-    assert v.verdict == verdicts.DOES_NOT
-
-
-def test_compare_success_rates_and_nan_counts_as_miss():
-    a = np.array([100.0] * 60 + [1000.0] * 40)  # 60 % within 125
-    b = np.array([100.0] * 20 + [1000.0] * 80)  # 20 %
-    v = verdicts.compare(a, b, verdicts.within(125), "greater")
-    assert v.a == pytest.approx(60) and v.b == pytest.approx(20)
-    assert v.verdict == verdicts.HOLDS
-    with_nan = a.copy()
-    with_nan[:30] = np.nan
-    assert verdicts.within(125)(with_nan, axis=0) == pytest.approx(30)
-    v = verdicts.compare(b, a, verdicts.within(125), "greater")
-    assert v.verdict == verdicts.DOES_NOT
-
-
-def test_compare_unpaired_and_paired_length_check():
-    rng = np.random.default_rng(2)
-    v = verdicts.compare(rng.normal(0, 10, (50, 3)), rng.normal(0, 1, (40, 3)), verdicts.spread,
-                         "greater", paired=False)
-    assert v.verdict == verdicts.HOLDS
-    with pytest.raises(ValueError, match="same length"):
-        verdicts.compare(np.ones(3), np.ones(4), verdicts.nanmean, "less")
-
-
-def test_compare_to_reference_and_spearman():
-    rng = np.random.default_rng(3)
-    s2 = rng.uniform(0, 0.5, 300)
-    g1 = s2 + rng.normal(0, 0.05, 300)
-    v = verdicts.compare_to(np.stack([s2, g1], 1), 0.0, verdicts.spearman, "greater")
-    assert v.a > 0.8 and v.verdict == verdicts.HOLDS
-    v = verdicts.compare_to(np.stack([s2, rng.permutation(g1)], 1), 0.0, verdicts.spearman,
-                            "greater")
-    assert v.verdict in (verdicts.PARTLY, verdicts.DOES_NOT)
-
-
-def test_combine():
-    h = verdicts.Verdict("", "less", 0, 1, -1, -2, -0.5, 0.95, 10, verdicts.HOLDS)
-    p = verdicts.Verdict("", "less", 0, 1, -1, -2, 0.5, 0.95, 10, verdicts.PARTLY)
-    d = verdicts.Verdict("", "less", 1, 0, 1, 0.5, 2, 0.95, 10, verdicts.DOES_NOT)
-    assert verdicts.combine([h, h]) == verdicts.HOLDS
-    assert verdicts.combine([h, d]) == verdicts.PARTLY
-    assert verdicts.combine([p]) == verdicts.PARTLY
-    assert verdicts.combine([d, d]) == verdicts.DOES_NOT
-
-
-def test_paper_table1_is_complete_and_ordered_as_the_paper():
-    assert len(verdicts.PAPER_TABLE1) == 9
-    rows = verdicts.paper_table1_rows()
-    assert [r["method"] for r in rows[:3]] == ["Gradient", "BBO", "Ours"]
-    assert rows[0]["emd_mean"] == 2103.1 and rows[-1]["w175_mean"] == 64.7
-    assert verdicts.paper_direction("target_robot", "w175", "ours", "bbo") == "greater"
-    assert verdicts.paper_direction("target_inferred", "emd_mean", "gradient", "bbo") == "greater"
-
-
-def _fake_evaluation(better: str, n: int = 60):
-    import pandas as pd
-
-    rng = np.random.default_rng(4)
-    rows = []
-    for e in range(n):
-        for m in verdicts.TABLE1_METHODS:
-            shift = {"gradient": 2000.0, "bbo": 400.0, "ours": 400.0}[m]
-            if m == better:
-                shift -= 300.0
-            rows.append({"episode": e, "method": m,
-                         **{f"emd_{a}_{b}": abs(rng.normal(shift, 50.0))
-                            for a, b in verdicts.TABLE1_PAIRS}})
-    return pd.DataFrame(rows)
-
-
-def test_table1_verdicts_on_constructed_data():
-    claims = verdicts.table1_verdicts(_fake_evaluation("ours"), n_boot=300)
-    assert claims["gradient_local_minima"]["verdict"] == verdicts.HOLDS
-    assert claims["ours_predicts_better"]["parts"][0].verdict == verdicts.HOLDS
-    claims = verdicts.table1_verdicts(_fake_evaluation("bbo"), n_boot=300)
-    assert claims["ours_predicts_better"]["parts"][0].verdict == verdicts.DOES_NOT
-    side = verdicts.table1_side_by_side(_fake_evaluation("ours"), n_boot=100)
-    assert side.shape == (9, 8)
-
-
-def test_scale_note_says_quick_numbers_only_prove_the_code_runs():
-    from cablerepro.config import FULL, QUICK
-
-    assert "only show that the code runs" in verdicts.scale_note(QUICK)
-    assert "paper's sizes" in verdicts.scale_note(FULL)
