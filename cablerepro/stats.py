@@ -109,7 +109,8 @@ def format_row(summary: dict) -> str:
 
 
 def hierarchical_counts(groups, n_boot: int, seed: int) -> np.ndarray:
-    """Resampling counts (n_boot, N) of N cells, each labelled by its group (a model seed).
+    """Resampling counts (n_boot, N) of N cells, each labelled by its group (a model seed), as
+    float64 whole numbers (ready for the matrix products of the `weighted_*` statistics).
 
     Each replicate draws the groups with replacement (as many as there are), then, for every
     draw of group g, its n_g cells with replacement; a cell's count is how often it was drawn.
@@ -123,12 +124,11 @@ def hierarchical_counts(groups, n_boot: int, seed: int) -> np.ndarray:
     labels, inverse = np.unique(g, return_inverse=True)
     k = labels.size
     times = rng.multinomial(k, np.full(k, 1.0 / k), size=n_boot)  # (n_boot, k)
-    counts = np.zeros((n_boot, g.size), np.int64)
+    counts = np.zeros((n_boot, g.size), np.float64)
     for j in range(k):
         cells = np.flatnonzero(inverse == j)
         n_j = cells.size
-        counts[:, cells] = np.stack([rng.multinomial(int(t) * n_j, np.full(n_j, 1.0 / n_j))
-                                     for t in times[:, j]])
+        counts[:, cells] = rng.multinomial(times[:, j] * n_j, np.full(n_j, 1.0 / n_j))
     return counts
 
 
@@ -141,6 +141,16 @@ def _weights(w, n: int) -> np.ndarray:
     return a
 
 
+def _wdot(w: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """w (n_boot, N) times v (N,) or (N, T).  A few columns go through einsum, which needs no
+    BLAS threads (a matrix-vector product through BLAS is slow on a busy machine)."""
+    if v.ndim == 1:
+        return np.einsum("ij,j->i", w, v)
+    if v.shape[1] <= 8:
+        return np.einsum("ij,jk->ik", w, v)
+    return w @ v
+
+
 def weighted_mean(x, w) -> np.ndarray:
     """Mean of x (N,) under each row of weights w (n_boot, N), NaN left out; NaN where a row
     weighs no finite value."""
@@ -148,7 +158,7 @@ def weighted_mean(x, w) -> np.ndarray:
     w = _weights(w, x.size)
     fin = np.isfinite(x)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return (w @ np.where(fin, x, 0.0)) / (w @ fin.astype(np.float64))
+        return _wdot(w, np.where(fin, x, 0.0)) / _wdot(w, fin.astype(np.float64))
 
 
 def weighted_share(x, w, thresholds) -> np.ndarray:
@@ -159,7 +169,7 @@ def weighted_share(x, w, thresholds) -> np.ndarray:
     t = np.atleast_1d(np.asarray(thresholds, np.float64))
     hit = (np.nan_to_num(x, nan=np.inf)[:, None] <= t[None, :]).astype(np.float64)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return (w @ hit) / w.sum(axis=1, keepdims=True) * 100.0
+        return _wdot(w, hit) / w.sum(axis=1, keepdims=True) * 100.0
 
 
 def weighted_median(x, w) -> np.ndarray:

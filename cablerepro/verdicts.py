@@ -542,10 +542,21 @@ def part_label(pair: str, stat: str, a: str, b: str) -> str:
             f"{'>' if d == 'greater' else '<'} {METHOD_LABELS[b]}")
 
 
+def main_seed_counts(seeds, n_boot: int, seed: int) -> np.ndarray:
+    """Bootstrap counts (n_boot, N) over the episodes of the seed with most cells only (the
+    others weigh 0): the episode spread of one model."""
+    seeds = np.asarray(seeds)
+    useeds, n_per = np.unique(seeds, return_counts=True)
+    cells = np.flatnonzero(seeds == useeds[np.argmax(n_per)])
+    full = np.zeros((n_boot, seeds.size))
+    full[:, cells] = stats.hierarchical_counts(np.zeros(cells.size), n_boot, seed)
+    return full
+
+
 def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float = 640.0,
                   cost: str = "w2", counts=None, n_boot: int = 2000, seed: int = 0,
                   level: float = 0.95, effect: float | None = None, claim: str = "",
-                  a_label: str = "A", b_label: str = "B") -> Verdict:
+                  a_label: str = "A", b_label: str = "B", episode_counts=None) -> Verdict:
     """Compare A and B measured on the same (model seed, episode) cells: `stat` 'emd_mean',
     'median' or 'w<t>' (share within paper threshold t at `width_px`, `cost`).  The interval is
     a two-level bootstrap (seeds, then episodes within seed; `counts` from
@@ -564,17 +575,15 @@ def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float =
     with np.errstate(invalid="ignore"):
         boot = _stat(stat, xa, counts, width_px, cost) - _stat(stat, xb, counts, width_px, cost)
     lo, hi = _interval(boot, level)
-    useeds, n_per = np.unique(seeds, return_counts=True)
+    useeds = np.unique(seeds)
     per_seed = []
     for s in useeds:
         w = (seeds == s)[None].astype(np.float64)
         per_seed.append(float(_stat(stat, xa, w, width_px, cost)[0]
                               - _stat(stat, xb, w, width_px, cost)[0]))
-    main = useeds[np.argmax(n_per)]
-    cells = np.flatnonzero(seeds == main)
-    ep = stats.hierarchical_counts(np.zeros(cells.size), counts.shape[0], seed + 1)
-    full = np.zeros((ep.shape[0], xa.size))
-    full[:, cells] = ep
+    if episode_counts is None:
+        episode_counts = main_seed_counts(seeds, counts.shape[0], seed + 1)
+    full = episode_counts
     with np.errstate(invalid="ignore"):
         eboot = _stat(stat, xa, full, width_px, cost) - _stat(stat, xb, full, width_px, cost)
     eff = _default_effect(sb, effect, DEFAULT_REL_EFFECT)
@@ -592,15 +601,17 @@ def _claim_parts(df, parts, cost: str, width_px: float, n_boot: int, seed: int, 
         key = (pair, a, b)
         if key not in cache:
             vals, seeds, _ = stats.evaluation_cells(df, pair, cost, [a, b], model)
-            cache[key] = (vals, seeds, stats.hierarchical_counts(seeds, n_boot, seed))
-        vals, seeds, counts = cache[key]
+            cache[key] = (vals, seeds, stats.hierarchical_counts(seeds, n_boot, seed),
+                          main_seed_counts(seeds, n_boot, seed + 1))
+        vals, seeds, counts, ep_counts = cache[key]
         ones = np.ones((1, seeds.size))
         ours_b = float(_stat(stat, vals[b], ones, width_px, cost)[0])
         out.append(compare_cells(vals[a], vals[b], seeds, stat, stat_direction(stat),
                                  width_px=width_px, cost=cost, counts=counts, seed=seed,
                                  level=level, effect=paper_effect(pair, stat, a, b, ours_b),
                                  claim=part_label(pair, stat, a, b),
-                                 a_label=METHOD_LABELS[a], b_label=METHOD_LABELS[b]))
+                                 a_label=METHOD_LABELS[a], b_label=METHOD_LABELS[b],
+                                 episode_counts=ep_counts))
     return out
 
 

@@ -25,7 +25,7 @@ def test_mean_std_and_success_rate():
 def test_hierarchical_counts_resample_seeds_then_episodes():
     groups = np.repeat([0, 1, 2], [6, 3, 3])
     c = stats.hierarchical_counts(groups, 400, 0)
-    assert c.shape == (400, 12) and c.dtype.kind == "i"
+    assert c.shape == (400, 12) and np.array_equal(c, np.round(c))
     # every replicate draws 3 seeds: the total is the sum of the drawn seeds' sizes
     totals = c.sum(axis=1)
     assert set(np.unique(totals)) <= {9, 12, 15, 18}
