@@ -253,6 +253,13 @@ def _interval(boot: np.ndarray, level: float) -> tuple[float, float]:
     return float(np.quantile(boot, q)), float(np.quantile(boot, 1 - q))
 
 
+def _sd(boot: np.ndarray) -> float:
+    """Std (ddof 1) of the finite bootstrap values; NaN when fewer than two."""
+    b = np.asarray(boot, np.float64)
+    b = b[np.isfinite(b)]
+    return float(np.std(b, ddof=1)) if b.size > 1 else float("nan")
+
+
 def _default_effect(b: float, effect: float | None, rel_effect: float) -> float:
     if effect is not None:
         return abs(float(effect))
@@ -290,7 +297,7 @@ def compare(a, b, statistic: Callable[..., np.ndarray], direction: str, *, claim
     lo, hi = _interval(boot, level)
     return make_verdict(claim, direction, sa, sb, lo, hi, level=level, n_boot=n_boot,
                         effect=_default_effect(sb, effect, rel_effect), a_label=a_label,
-                        b_label=b_label, boot_sd=float(np.nanstd(boot, ddof=1)))
+                        b_label=b_label, boot_sd=_sd(boot))
 
 
 def compare_to(a, reference: float, statistic: Callable[..., np.ndarray], direction: str, *,
@@ -364,8 +371,12 @@ def solutions_change_test(solutions, *, effect_deg: float = 5.0, n_perm: int = 2
     rng = np.random.default_rng(seed)
     t_obs = float(_between_start_distance(x.mean(axis=1)))
     pooled = x.reshape(s * r, 3)
-    perm = np.argsort(rng.random((n_perm, s * r)), axis=1)
-    t_null = _between_start_distance(pooled[perm].reshape(n_perm, s, r, 3).mean(axis=2))
+    t_null = np.empty(n_perm)
+    for k in range(0, n_perm, 250):  # in batches, to bound the memory of many runs
+        m = min(250, n_perm - k)
+        perm = np.argsort(rng.random((m, s * r)), axis=1)
+        t_null[k:k + m] = _between_start_distance(
+            pooled[perm].reshape(m, s, r, 3).mean(axis=2))
     p = float((1 + np.sum(t_null >= t_obs)) / (1 + n_perm))
     idx = rng.integers(0, r, size=(n_boot, s, r))
     boot = _between_start_distance(
@@ -591,7 +602,7 @@ def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float =
                         effect=eff, a_label=a_label, b_label=b_label,
                         seed_sd=float(np.std(per_seed, ddof=1)) if len(per_seed) > 1
                         else float("nan"),
-                        boot_sd=float(np.nanstd(eboot, ddof=1)), n_seeds=int(useeds.size))
+                        boot_sd=_sd(eboot), n_seeds=int(useeds.size))
 
 
 def _claim_parts(df, parts, cost: str, width_px: float, n_boot: int, seed: int, level: float,
@@ -793,7 +804,8 @@ def paper_own_tests(table: dict | None = None, n: int = TABLE1_EPISODES, level: 
       printed difference as the claimed effect (so: holds or undecided; does not hold only if
       the printed order goes against the claim).
 
-    `table`: {(pair, method): 6 numbers} as `paper.PAPER_TABLE1` (the default)."""
+    `table`: {(pair, method): 6 numbers} as `paper.PAPER_TABLE1` (the default).  The column
+    `key` = (pair, stat, A, B) is for lookups; `paper_own_table` is the table to show."""
     import pandas as pd
 
     table = PAPER_TABLE1 if table is None else table
@@ -828,13 +840,19 @@ def paper_own_tests(table: dict | None = None, n: int = TABLE1_EPISODES, level: 
                     lo, hi = d - z * se, d + z * se
                     row[f"z {key}"] = d / se if se > 0 else float(np.sign(d) * np.inf)
                     row[f"verdict {key}"] = decide(d, lo, hi, direction, effect=abs(d))
-                row["_key"] = (pair, stat, a, b)
+                row["key"] = (pair, stat, a, b)
                 rows.append(row)
     return pd.DataFrame(rows)
 
 
+def paper_own_table(frame=None, digits: int = 2):
+    """`paper_own_tests` for display: without the lookup key, rounded."""
+    frame = paper_own_tests() if frame is None else frame
+    return frame.drop(columns=["key"]).round(digits)
+
+
 def _paper_parts(frame, parts) -> list:
-    keys = list(frame["_key"])
+    keys = list(frame["key"])
     out = []
     for pair, stat, a, b in parts:
         if (pair, stat, a, b) not in keys:

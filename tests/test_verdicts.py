@@ -381,7 +381,7 @@ def test_paper_own_tests_reads_the_printed_table():
     f = verdicts.paper_own_tests()
     assert len(f) == 3 * 3 * 3
     for _, r in f.iterrows():
-        pair, stat, a, b = r["_key"]
+        pair, stat, a, b = r["key"]
         col = "emd_mean" if stat == "emd_mean" else f"{stat}_mean"
         assert r["A value"] == paper.table1_value(pair, a, col)
         assert r["B value"] == paper.table1_value(pair, b, col)
@@ -399,6 +399,22 @@ def test_paper_own_tests_reads_the_printed_table():
     assert mean["SE independent"] == pytest.approx(np.hypot(1531.6, 1786.7) / np.sqrt(150))
     claims = verdicts.paper_own_claims(f)
     assert set(claims) == {n for n, _, _ in verdicts.TABLE1_CLAIMS}
+    assert "key" not in verdicts.paper_own_table(f).columns
+
+
+def test_paper_own_claims_partly_when_only_some_parts_hold():
+    t = _table(20.0, 0.5)
+    for pair in ("target_robot", "robot_inferred"):
+        # the shares of Ours and BBO overlap; the means stay far apart
+        bbo, ours = list(t[(pair, "bbo")]), list(t[(pair, "ours")])
+        ours[2:] = [bbo[2] + 1.0, 6.0, bbo[4] + 1.0, 6.0]
+        bbo[3] = bbo[5] = 6.0
+        t[(pair, "bbo")], t[(pair, "ours")] = tuple(bbo), tuple(ours)
+    claims = verdicts.paper_own_claims(verdicts.paper_own_tests(t))
+    best = claims["ours_best_on_robot"]
+    assert best["independent"] == PARTLY and best["independent_holding"] == ["mean EMD"]
+    assert "partly if the methods were independent (only the mean EMD)" in best["sentence"]
+    assert claims["gradient_local_minima"]["independent"] == HOLDS
 
 
 # --------------------------------------------------------------------------- presentation
