@@ -746,6 +746,8 @@ def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: i
     (spread of the per-seed score)."""
     import pandas as pd
 
+    if "inferred" in pair:
+        raise ValueError(f"the floors and the oracle have no inferred image: no score on {pair}")
     present = set(df["method"].unique())
     for need in ("random", "oracle"):
         if need not in present:

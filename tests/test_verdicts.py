@@ -332,6 +332,8 @@ def test_unit_free_scores_between_floor_and_oracle():
     assert sc.loc["Gradient", "lo"] <= g <= sc.loc["Gradient", "hi"]
     with pytest.raises(ValueError, match="oracle"):
         verdicts.unit_free_scores(_planner_frame(3.0, 300.0, floors={"random": 300.0}))
+    with pytest.raises(ValueError, match="inferred"):
+        verdicts.unit_free_scores(df, pair="robot_inferred")
 
 
 def test_evaluation_frame_errors_are_clear():
