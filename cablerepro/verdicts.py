@@ -20,6 +20,13 @@ claimed side is positive, [lo, hi]:
 - **partly** is for claims of several parts, or one claim decided at several units: some part
   (unit) holds, not all.
 
+**Model seeds.**  Where the forward model was trained with several seeds (perhaps on fewer
+episodes for the extra seeds), a statistic is computed over all (seed, episode) cells pooled;
+its interval comes from a two-level bootstrap (seeds drawn with replacement, then episodes
+within each drawn seed, the methods paired within episode: `stats.hierarchical_counts`), so a
+verdict accounts for both; each `Verdict` reports the spread over seeds (std of the per-seed
+difference) beside the spread over episodes (bootstrap on the seed with most episodes).
+
 `combine` turns several verdicts into one: holds if all hold; partly if some hold (or are
 partly); otherwise does not hold if any does not hold; otherwise undecided.  A claim decided
 over a range of units is combined the same way: it holds only if it holds at every unit.
