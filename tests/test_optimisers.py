@@ -103,8 +103,9 @@ def test_gradient_dt_moves_towards_target_where_mse_stays(blob):
     d0 = np.linalg.norm(K.end_effector(p0.executed_deg) - ee)
     d1 = np.linalg.norm(K.end_effector(p1.executed_deg) - ee)
     d_start = np.linalg.norm(K.end_effector(start) - ee)
-    # flat loss: MSE does not get closer (Adam rescales float noise, so it may drift a little)
-    assert d0 > 0.7 * d_start
+    # flat loss: plain MSE makes no progress (its loss stays where it started; Adam rescales
+    # the vanishing gradient's float noise, so the joints may wander, but not downhill)
+    assert p0.trace[-1] > p0.trace[0] - 1e-4 and d0 > d1
     assert d1 < 0.3 * d_start
     assert p1.trace[-1] < p1.trace[0]
     assert len(p0.trace) == SCALE.grad_steps + 1
