@@ -3,3 +3,9 @@ Dynamic Cable Manipulation through Bayesian Inference and Multi-Objective Black-
 Optimization"."""
 
 __version__ = "0.1.0"
+
+import warnings as _warnings
+
+# tqdm.auto (imported by Optuna and others) warns when a notebook has no ipywidgets front end;
+# the book's pages use plain text progress, so the warning would only be printed into a page.
+_warnings.filterwarnings("ignore", message="IProgress not found")

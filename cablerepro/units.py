@@ -154,19 +154,22 @@ def fit_paper_unit(df, cost: str = "w2", n_boot: int = 2000, seed: int = 0, leve
     paper_means = np.array([paper.table1_value(p, m, "emd_mean") for p, m in FIT_ROWS])
     w1 = np.ones((1, x.shape[0]))
     means = np.stack([stats.weighted_mean(x[:, j], w1)[0] for j in range(2)])
-    if not np.all(np.isfinite(means)) or np.any(means <= 0):
+    # A row whose every EMD is undefined (e.g. a barely trained model whose predictions never
+    # rise above the EMD floor) cannot take part; the fit then rests on the other row alone.
+    used = np.isfinite(means) & (means > 0)
+    if not used.any():
         raise ValueError(f"Gradient's {cost} EMD means must be positive and finite to fit the "
                          f"paper's unit, got {dict(zip(pairs, means, strict=True))}")
-    width = float(_fit_width(means, paper_means, cost))
+    width = float(_fit_width(means[used], paper_means[used], cost))
     counts = stats.hierarchical_counts(seeds, n_boot, seed)
     boot_means = np.stack([stats.weighted_mean(x[:, j], counts) for j in range(2)], axis=1)
-    boot = _fit_width(boot_means, paper_means, cost)
+    boot = _fit_width(boot_means[:, used], paper_means[used], cost)
     boot = boot[np.isfinite(boot)]
     q = (1 - level) / 2
     lo, hi = (float(np.quantile(boot, q)), float(np.quantile(boot, 1 - q))) if boot.size else (
         float("nan"), float("nan"))
-    row_widths = {p: float(_fit_width(means[j:j + 1], paper_means[j:j + 1], cost))
-                  for j, p in enumerate(pairs)}
+    row_widths = {p: float(_fit_width(means[j:j + 1], paper_means[j:j + 1], cost)) if used[j]
+                  else float("nan") for j, p in enumerate(pairs)}
     return UnitFit(cost, width, lo, hi, level, n_boot, int(np.unique(seeds).size), int(x.shape[0]),
                    row_widths, dict(zip(pairs, map(float, means), strict=True)))
 

@@ -59,6 +59,16 @@ def test_fit_needs_positive_gradient_means():
         units.fit_paper_unit(df, "w2", n_boot=10)
 
 
+def test_fit_rests_on_the_row_that_has_values_when_the_other_has_none():
+    df = frame({**gradient_levels_for_width(200.0), "ours": 5.0, "bbo": 8.0}, noise=0.0)
+    tr_only = df.copy()
+    tr_only.loc[tr_only.method == "gradient", "emd_target_inferred_w2"] = np.nan
+    fit = units.fit_paper_unit(tr_only, "w2", n_boot=50)
+    assert np.isnan(fit.row_widths["target_inferred"])
+    assert fit.width_px == pytest.approx(fit.row_widths["target_robot"])
+    assert fit.width_px == pytest.approx(units.fit_paper_unit(df, "w2", n_boot=50).row_widths["target_robot"])
+
+
 def test_predictions_mark_the_fitted_rows_and_convert():
     df = frame({**gradient_levels_for_width(200.0), "ours": 5.0, "bbo": 8.0}, noise=0.0)
     fit = units.fit_paper_unit(df, "w2", n_boot=50)
