@@ -1,31 +1,209 @@
 """`cablerepro bench NAME`: benchmarks that print figures (not timed tests).
 
-Each benchmark lives beside the code it measures, as a function `benchmark(args)` that
-prints its figures; this module only wires them to the command line."""
+Each benchmark is a function `bench_<name>(args)` that prints its figures; `BENCHMARKS` names
+them for the command line (`cablerepro.cli`).
+"""
 
 from __future__ import annotations
 
-import importlib
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+import optuna
+import torch
+
+from . import dataset, experiment, kinematics, optimisers, pipeline, train
+from .config import Scale, get_scale
+from .imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, dilate, mm_to_px, to_grid
+from .kinematics import joint_positions
+from .model import ForwardModel, count_parameters, load_checkpoint, save_checkpoint, time_decoder
+from .sim import SimRig, sim_config
+
+# --- sim: the simulator (section IV-B) ------------------------------------------------------
+
+
+def _bench_worker(job: tuple[int, int, str]) -> tuple[int, float, float, int]:
+    seed, frames, noise = job
+    rig = SimRig(sim_config(noise), seed=seed)
+    rng = np.random.default_rng(seed)
+    t0, c0 = time.perf_counter(), time.process_time()
+    capped = 0
+    for _ in range(frames):
+        rig.move(kinematics.random_target(rng))
+        capped += rig.last_move.capped
+    return frames, time.perf_counter() - t0, time.process_time() - c0, capped
+
+
+def bench_sim(args=None) -> int:
+    """`cablerepro bench sim`: frames per second of data collection (one move, render and
+    image per frame, section IV-B) in `workers` processes (default: all cores), the projected
+    time of the full 12,002 frames and the ratio to the real rig's 1 frame/s.  CPU time per
+    frame is printed too, as it does not depend on what else the machine runs."""
+    frames = getattr(args, "frames", None) or 600
+    workers = getattr(args, "workers", None) or os.cpu_count() or 1
+    per = [frames // workers + (i < frames % workers) for i in range(workers)]
+    jobs = [(1000 + i, n, "default") for i, n in enumerate(per) if n > 0]
+    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
+        results = list(pool.map(_bench_worker, jobs))
+    done = sum(r[0] for r in results)
+    wall = max(r[1] for r in results)  # the workers run side by side
+    cpu = sum(r[2] for r in results)
+    capped = sum(r[3] for r in results)
+    fps = done / wall
+    cpu_fps = len(jobs) * done / cpu  # what the same cores give when nothing else runs
+    full = 12002
+    print(f"simulator: {done} frames in {wall:.1f} s with {len(jobs)} worker(s)")
+    print(f"  {fps:.1f} frames/s; {1000 * cpu / done:.1f} ms CPU per frame "
+          f"({cpu_fps:.1f} frames/s on {len(jobs)} idle core(s)); "
+          f"{capped} frame(s) hit the settle cap")
+    print(f"  projected full dataset ({full} frames): {full / fps:.0f} s "
+          f"= {full / fps / 60:.1f} min (idle cores: {full / cpu_fps / 60:.1f} min)")
+    print(f"  {fps:.0f} x the real rig's 1 frame/s ({full / 3600:.1f} h there)")
+    return 0
+
+
+# --- train: the forward model (section II-A) ----------------------------------------------
+
+
+def bench_train(args) -> int:
+    """`cablerepro bench train`: time to a validation-loss plateau (the paper: about 5 min
+    on a V100; the target here: under 10 min on 2 CPU cores), and the decoder's time for
+    one MOBBO batch of m = 200 samples on one thread."""
+    scale = get_scale(getattr(args, "scale", None) or "full")
+    seed = 0
+    data = Path(args.data) if getattr(args, "data", None) else Path(dataset.default_path(scale, seed))
+    if data is None or not data.exists():
+        where = f" at {data}" if data is not None else ""
+        print(f"no dataset{where}; make it with `cablerepro collect --scale {scale.name}` "
+              f"(then pass it with --data PATH)", file=sys.stderr)
+        return 1
+    ds = dataset.load_dataset(data, scale=scale)
+    train_pairs, val_pairs = ds.split(scale.n_val_pairs)
+    model, rec = train.fit(train_pairs, val_pairs, scale, device="cpu", progress=True, seed=seed)
+    with tempfile.TemporaryDirectory() as tmp:  # the save is part of what training costs
+        save_checkpoint(model, Path(tmp) / "model.pt", scale=scale.to_dict(),
+                        history=rec["history"])
+    dec = time_decoder(model, batch=scale.m_samples, threads=1)
+    print(f"scale            {scale.name}: {rec['n_train']} training, {rec['n_val']} "
+          f"validation pairs")
+    print(f"model            {count_parameters(model):,} parameters")
+    print(f"device           cpu, {rec['threads']} threads")
+    print(f"training time    {rec['seconds']:.1f} s to {rec['stopped']} "
+          f"({len(rec['history'])} epochs, best at epoch {rec['best_epoch']}; "
+          f"paper: ~300 s on a V100; target < 600 s)")
+    print(f"best val loss    {rec['best_val_loss']:.6f} (MSE per pixel)")
+    print(f"decoder          {dec * 1e3:.2f} ms per batch of {scale.m_samples} "
+          f"(1 thread, inference mode; target well under 3 ms)")
+    return 0
+
+
+# --- mobbo: model vs sampler time in one MOBBO run (section V-C) ---------------------------
+
+
+def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndarray:
+    """A plausible cable image for timing: a 250-mm curve from the end-effector onwards."""
+    pts = joint_positions(joints_deg)
+    p, heading = pts[-1], np.arctan2(*(pts[-1] - pts[-2])[::-1])
+    s = np.linspace(0, 250, 60)
+    ang = heading + 0.006 * s
+    curve = p + np.cumsum(np.stack([np.cos(ang), np.sin(ang)], 1) * (s[1] - s[0]), axis=0)
+    mask = np.zeros((CAMERA_H, CAMERA_W), np.uint8)
+    px = np.round(mm_to_px(curve)).astype(np.int32)
+    cv2.polylines(mask, [px], False, 255, thickness=4)
+    return to_grid(dilate(mask), shape)
+
+
+def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
+    """The trained model at `path` or the one the book uses for `scale` when it has been
+    made, else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
+    if path is None:
+        path = str(pipeline.existing_model(scale))
+    if path is not None and Path(path).is_file():
+        model, _ = load_checkpoint(path, device="cpu")
+        return model, f"trained checkpoint {path}"
+    torch.manual_seed(0)
+    return ForwardModel(), ("freshly initialised ForwardModel (no trained checkpoint at "
+                            f"{path})")
+
+
+def bench_mobbo(args) -> int:
+    """`cablerepro bench mobbo`: the sampler alone (trivial objective) vs the real MOBBO run,
+    side by side, and the model's share of the real run."""
+    scale = get_scale(getattr(args, "scale", "full") or "full")
+    n = 1000
+    model, which = _benchmark_model(scale, getattr(args, "data", None))
+    model.eval()
+    jt, jn = np.array([10.0, -20.0, 30.0]), np.array([-30.0, 40.0, 10.0])
+    jg = np.array([40.0, -30.0, 20.0])
+    image_t, target = _synthetic_frame(jt), _synthetic_frame(jg)
+    print(f"model: {which}; torch threads: {torch.get_num_threads()}; "
+          f"optuna {optuna.__version__}; m = {scale.m_samples}; {n} trials")
+
+    lo, hi = scale.bbo_range
+    s_lo, s_hi = scale.sigma2_robot
+    study = optimisers.open_study("sampler-alone", ["minimize", "maximize"], 0, None)
+
+    def trivial(trial):
+        mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(optimisers.N_JOINTS)]
+        s2 = trial.suggest_float("sigma2", s_lo, s_hi)
+        return float(sum((a - b) ** 2 for a, b in zip(mu, jn, strict=True)) * 1e-4 + s2), s2
+
+    t0, c0 = time.perf_counter(), time.thread_time()
+    study.optimize(trivial, n_trials=n)
+    alone, alone_cpu = time.perf_counter() - t0, time.thread_time() - c0
+    p = optimisers.plan("ours", model, image_t, jt, target, scale, seed=0, n_trials=n)
+    q = p.meta
+    rows = [("sampler alone (trivial objective)", alone, alone_cpu),
+            ("real MOBBO run (Optuna loop)", q["study_seconds"], q["study_cpu_seconds"]),
+            ("  of which model (objective)", q["model_seconds"], q["model_cpu_seconds"]),
+            ("  of which Optuna sampler", q["sampler_seconds"], q["sampler_cpu_seconds"])]
+    print(f"{'':36s}{'wall s':>9s}{'ms/trial':>10s}{'CPU s':>9s}{'ms/trial':>10s}")
+    for name, w, c in rows:
+        print(f"{name:36s}{w:9.2f}{w / n * 1e3:10.2f}{c:9.2f}{c / n * 1e3:10.2f}")
+    for label, mt, st, sa in (("wall", q["model_seconds"], q["sampler_seconds"], alone),
+                              ("CPU", q["model_cpu_seconds"], q["sampler_cpu_seconds"],
+                               alone_cpu)):
+        r1, r2 = mt / max(st, 1e-9), mt / max(sa, 1e-9)
+        print(f"{label:4s}: model share of the run {mt / (mt + st):.1%}; model / sampler "
+              f"{r1:.2f} (same run), {r2:.2f} (sampler alone); target <= 0.50: "
+              f"{'met' if max(r1, r2) <= 0.5 else 'NOT met'}")
+    print(f"torch threads while planning: {optimisers.PLAN_TORCH_THREADS}; timings on a shared machine "
+          "vary, compare the rows of one run")
+    return 0
+
+
+# --- evaluate: the robot experiment (section V-D) ------------------------------------------
+
+
+def bench_evaluate(args) -> int:
+    """Time a few full-scale episodes on all cores and project the 150-episode run."""
+    scale = get_scale(args.scale)
+    workers = args.workers or os.cpu_count() or 1
+    n = max(workers, 2 * workers)
+    model_path = args.data or pipeline.model(scale)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        experiment.evaluate(scale.replace(n_episodes=n), model_path, tmp, workers=workers, progress=False)
+        dt = time.perf_counter() - t0
+        df, _, _ = experiment.load_evaluation(tmp)
+    per = df.groupby("method")["plan_s"].mean()
+    print(f"{n} episodes x {len(experiment.TABLE_METHODS)} methods on {workers} workers: {dt:.1f} s")
+    for m, s in per.items():
+        print(f"  plan time per episode, {m}: {s:.2f} s")
+    print(f"projected {scale.n_episodes} episodes: {dt / n * scale.n_episodes / 60:.1f} min "
+          "(target: under 60 min)")
+    return 0
+
 
 BENCHMARKS = {
-    "sim": ("cablerepro.sim", "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
-    "train": ("cablerepro.train", "full-scale training time to a validation-loss plateau"),
-    "mobbo": ("cablerepro.optimisers", "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
-    "evaluate": ("cablerepro.experiment", "time of the robot experiment, all methods"),
+    "sim": (bench_sim, "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
+    "train": (bench_train, "full-scale training time to a validation-loss plateau"),
+    "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
+    "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),
 }
-
-
-def _run(args) -> int:
-    module = importlib.import_module(BENCHMARKS[args.name][0])
-    return int(module.benchmark(args) or 0)
-
-
-def add_cli(sub) -> None:
-    p = sub.add_parser("bench", help="run a benchmark and print its figures")
-    p.add_argument("name", choices=sorted(BENCHMARKS),
-                   help="; ".join(f"{k}: {v[1]}" for k, v in BENCHMARKS.items()))
-    p.add_argument("--scale", default="full", help="quick | full (default: full)")
-    p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")
-    p.set_defaults(func=_run)

@@ -1,27 +1,243 @@
-"""The `cablerepro` command.  Each module that offers a subcommand defines
-`add_cli(subparsers)`, which registers it and sets `func` to the function to run."""
+"""The `cablerepro` command: every subcommand's parser and the function it runs.
+
+This module and `cablerepro.bench` are the command layer: they import the domain modules,
+and no domain module imports them (or argparse).
+
+    cablerepro collect    the dataset of section IV-B (resumable)
+    cablerepro train      the forward model of section II-A
+    cablerepro evaluate   the robot experiment of section V-D
+    cablerepro reproduce  every result the book reads, from nothing
+    cablerepro bench      benchmarks that print figures
+    cablerepro calibrate  the real rig's calibration file
+"""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
+from pathlib import Path
+from typing import Any
 
-COMMAND_MODULES = (
-    "cablerepro.dataset",  # collect
-    "cablerepro.train",  # train
-    "cablerepro.experiment",  # evaluate
-    "cablerepro.bench",  # bench sim | train | mobbo | evaluate
-    "cablerepro.real.calibrate",  # calibrate
-    "cablerepro.results",  # reproduce
-)
+from . import bench, dataset, experiment, paths, pipeline, train
+from .config import get_scale
+from .real import calibrate as real_calibrate
+from .real.calibration import CalibrationError
+from .real.camera import CameraError
+from .real.dynamixel import DEFAULT_BAUD, DEFAULT_PORT, DynamixelError
+
+# --- collect -----------------------------------------------------------------------------
+
+
+def _cli_collect(args: Any) -> int:
+    try:
+        scale = get_scale(args.scale)
+        options: dict = {}
+        if args.rig == "real":
+            if not args.calibration:
+                raise dataset.DatasetError("--rig real needs --calibration FILE")
+            options["calibration"] = str(Path(args.calibration).resolve())
+        elif args.calibration:
+            raise dataset.DatasetError("--calibration is only for --rig real")
+        out = dataset.collect(scale, args.seed, args.out, rig=args.rig, workers=args.workers,
+                              progress=not args.quiet, rig_options=options)
+    except (dataset.DatasetError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
+def add_collect(sub: Any) -> None:
+    """Register `cablerepro collect`."""
+    p = sub.add_parser("collect", help="collect the dataset of section IV-B (resumable)",
+                       description=dataset.__doc__.split("\n\n")[0])
+    p.add_argument("--scale", required=True, choices=["quick", "full"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None,
+                   help="dataset directory (default: data/cache/dataset-<scale>-<key>/)")
+    p.add_argument("--rig", choices=["sim", "real"], default="sim")
+    p.add_argument("--calibration", default=None, help="calibration file of the real rig")
+    p.add_argument("--workers", type=int, default=None,
+                   help="processes for simulated chains (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cli_collect)
+
+
+# --- train -------------------------------------------------------------------------------
+
+
+def _train_cli(args) -> int:
+    scale = get_scale(args.scale)
+    data = Path(args.data) if args.data else Path(dataset.default_path(scale, args.seed))
+    out = Path(args.out) if args.out else train.default_model_path(scale, args.seed)
+    try:
+        path = train.train(scale, data, out, device=args.device, progress=not args.quiet,
+                           seed=args.seed)
+    except FileNotFoundError as e:
+        print(e, file=sys.stderr)
+        return 1
+    print(path)
+    return 0
+
+
+def add_train(sub) -> None:
+    """Register `cablerepro train`."""
+    p = sub.add_parser("train", help="train the forward model on a dataset (section II-A)")
+    p.add_argument("--data", default=None, help="dataset path (default: the scale's dataset)")
+    p.add_argument("--out", default=None,
+                   help="checkpoint path (default: data/cache/model-<scale>-<key>.pt)")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    p.add_argument("--device", default=None, choices=("cpu", "cuda"),
+                   help="default: cuda when available, else cpu")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train_cli)
+
+
+# --- evaluate ----------------------------------------------------------------------------
+
+
+def _cli_evaluate(args) -> int:
+    scale = get_scale(args.scale)
+    if args.rig == "real":
+        if not (args.calibration and args.model and args.out):
+            raise SystemExit("evaluate --rig real needs --calibration FILE, --model CHECKPOINT "
+                             "(trained on data from that rig) and --out FOLDER")
+        from .real import make_rig
+
+        with make_rig(args.calibration) as rig:
+            experiment.evaluate(scale, args.model, args.out, rig=rig)
+        print(args.out)
+        return 0
+    model_path = args.model or pipeline.model(scale)
+    out = args.out or pipeline.evaluation_work_path(scale)
+    experiment.evaluate(scale, model_path, out, workers=args.workers)
+    print(out)
+    return 0
+
+
+def add_evaluate(sub) -> None:
+    """Register `cablerepro evaluate`."""
+    p = sub.add_parser("evaluate", help="the 150-episode robot experiment (section V-D)")
+    p.add_argument("--scale", default="full")
+    p.add_argument("--model", default=None, help="checkpoint (default: train one for the scale)")
+    p.add_argument("--out", default=None, help="results folder (resumable)")
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--rig", default="sim", choices=["sim", "real"])
+    p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
+    p.set_defaults(func=_cli_evaluate)
+
+
+# --- reproduce ---------------------------------------------------------------------------
+
+
+def _reproduce(args) -> int:
+    scale = get_scale(args.scale)
+    produced = pipeline.reproduce(scale, into=paths.RESULTS if args.commit else None)
+    for p in produced:
+        print(p)
+    return 0
+
+
+def add_reproduce(sub) -> None:
+    """Register `cablerepro reproduce`."""
+    p = sub.add_parser("reproduce", help="compute every result the book reads, from nothing")
+    p.add_argument("--scale", default="full", help="quick | full (default: full)")
+    p.add_argument("--no-commit", dest="commit", action="store_false",
+                   help="compute into the cache instead of data/results/")
+    p.set_defaults(func=_reproduce)
+
+
+# --- bench -------------------------------------------------------------------------------
+
+
+def _bench(args) -> int:
+    return int(bench.BENCHMARKS[args.name][0](args) or 0)
+
+
+def add_bench(sub) -> None:
+    """Register `cablerepro bench NAME`."""
+    p = sub.add_parser("bench", help="run a benchmark and print its figures")
+    p.add_argument("name", choices=sorted(bench.BENCHMARKS),
+                   help="; ".join(f"{k}: {v[1]}" for k, v in bench.BENCHMARKS.items()))
+    p.add_argument("--scale", default="full", help="quick | full (default: full)")
+    p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")
+    p.set_defaults(func=_bench)
+
+
+# --- calibrate ---------------------------------------------------------------------------
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    try:
+        cal = real_calibrate.calibrate(args)
+        if cal is None:
+            print("no corners given: nothing written; rerun with --corners")
+            return 0
+        path = cal.save(args.out)
+    except (CalibrationError, CameraError, DynamixelError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    d = cal.to_dict()
+    print(f"{path}: corners {d['camera']['corners_px']} in a "
+          f"{d['camera']['frame_size'][0]}x{d['camera']['frame_size'][1]} frame, threshold "
+          f"{d['camera']['threshold']}; zero ticks {d['arm']['zero_ticks']}, "
+          f"directions {d['arm']['direction']}")
+    return 0
+
+
+def add_calibrate(sub) -> None:
+    """Register `cablerepro calibrate`."""
+    p = sub.add_parser("calibrate", help="calibrate the real rig (camera corners, threshold, "
+                       "joint zeros) into a JSON file", description=real_calibrate.__doc__)
+    p.add_argument("--out", required=True, help="calibration file to write (JSON)")
+    p.add_argument("--update", action="store_true",
+                   help="start from the existing file and change only what is given")
+    p.add_argument("--notes", default="", help="free text stored in the file")
+    cam = p.add_argument_group("camera")
+    cam.add_argument("--corners", help="workspace corners in the raw frame, pixels: "
+                     "'x,y x,y x,y x,y' as top-left, top-right, bottom-right, bottom-left "
+                     "(table (0,515), (785,515), (785,0), (0,0) mm)")
+    cam.add_argument("--threshold", default="otsu",
+                     help="grey level below which a pixel is cable, or 'otsu' (default)")
+    cam.add_argument("--frame", help="use this saved raw frame (PNG) instead of the camera")
+    cam.add_argument("--save-frame", help="save the raw frame here (to read the corners off it)")
+    cam.add_argument("--preview", help="save the rectified frame and its mask side by side")
+    cam.add_argument("--no-camera", action="store_true", help="leave the camera part as it is "
+                     "(or set it from --corners/--threshold/--frame-size without a frame)")
+    cam.add_argument("--frame-size", help="raw frame 'W,H' with --no-camera")
+    cam.add_argument("--serial", help="RealSense serial number (default: the first one)")
+    cam.add_argument("--width", type=int, default=1280)
+    cam.add_argument("--height", type=int, default=720)
+    cam.add_argument("--fps", type=int, default=30)
+    cam.add_argument("--warmup", type=int, default=30, help="frames discarded first")
+    arm = p.add_argument_group("arm")
+    arm.add_argument("--port", default=None, help=f"serial port, stored in the file for "
+                     f"make_rig and collect (default: keep, else {DEFAULT_PORT})")
+    arm.add_argument("--baud", type=int, default=None,
+                     help=f"baud rate (default: keep, else {DEFAULT_BAUD})")
+    arm.add_argument("--ids", default=None, help="servo IDs, base to tip (default: keep, "
+                     "else 1,2,3)")
+    arm.add_argument("--zeros", help="'read' (torque off, arm held straight, read present "
+                     "positions) or the zero ticks 'T1,T2,T3'; default: keep (2048 each)")
+    arm.add_argument("--directions", help="+1/-1 per joint, e.g. '1,1,-1' (default: keep)")
+    p.set_defaults(func=_calibrate)
+
+
+# --- the command -------------------------------------------------------------------------
+
+COMMANDS = {"collect": add_collect, "train": add_train, "evaluate": add_evaluate,
+            "bench": add_bench, "calibrate": add_calibrate, "reproduce": add_reproduce}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cablerepro", description=__doc__)
+    parser = argparse.ArgumentParser(prog="cablerepro", description="Data, model, planners and "
+                                     "robot experiment of the paper, and the benchmarks.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).add_cli(sub)
+    for add in COMMANDS.values():
+        add(sub)
     return parser
 
 

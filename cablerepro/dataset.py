@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__, paths
-from .config import Scale, get_scale
+from .config import Scale
 from .imaging import GRID_SHAPE
 from .kinematics import N_JOINTS, normalise, random_target
 from .rig import Observation, Rig, SnapshotRig
@@ -816,41 +816,3 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
         raise DatasetError(f"{path} holds {len(arrays['images'])} frames, "
                            f"the manifest says {total}")
     return Dataset(path=path, meta=manifest, rgb=rgb, **arrays)
-
-
-# --- command line ---------------------------------------------------------------------------
-
-
-def _cli_collect(args: Any) -> int:
-    try:
-        scale = get_scale(args.scale)
-        options: dict = {}
-        if args.rig == "real":
-            if not args.calibration:
-                raise DatasetError("--rig real needs --calibration FILE")
-            options["calibration"] = str(Path(args.calibration).resolve())
-        elif args.calibration:
-            raise DatasetError("--calibration is only for --rig real")
-        out = collect(scale, args.seed, args.out, rig=args.rig, workers=args.workers,
-                      progress=not args.quiet, rig_options=options)
-    except (DatasetError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    print(out)
-    return 0
-
-
-def add_cli(sub: Any) -> None:
-    """Register `cablerepro collect`."""
-    p = sub.add_parser("collect", help="collect the dataset of section IV-B (resumable)",
-                       description=__doc__.split("\n\n")[0])
-    p.add_argument("--scale", required=True, choices=["quick", "full"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None,
-                   help="dataset directory (default: data/cache/dataset-<scale>-<key>/)")
-    p.add_argument("--rig", choices=["sim", "real"], default="sim")
-    p.add_argument("--calibration", default=None, help="calibration file of the real rig")
-    p.add_argument("--workers", type=int, default=None,
-                   help="processes for simulated chains (default: all cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cli_collect)

@@ -261,67 +261,6 @@ def load_evaluation(folder: str | Path, n_episodes: int | None = None):
             {k: np.stack(v) for k, v in joints.items()})
 
 
-# ------------------------------------------------------------------------------ CLI
-
-
-def _cli_evaluate(args) -> int:
-    from . import pipeline
-    from .config import get_scale
-
-    scale = get_scale(args.scale)
-    if args.rig == "real":
-        if not (args.calibration and args.model and args.out):
-            raise SystemExit("evaluate --rig real needs --calibration FILE, --model CHECKPOINT "
-                             "(trained on data from that rig) and --out FOLDER")
-        from .real import make_rig
-
-        with make_rig(args.calibration) as rig:
-            evaluate(scale, args.model, args.out, rig=rig)
-        print(args.out)
-        return 0
-    model_path = args.model or pipeline.model(scale)
-    out = args.out or pipeline.evaluation_work_path(scale)
-    evaluate(scale, model_path, out, workers=args.workers)
-    print(out)
-    return 0
-
-
-def add_cli(sub) -> None:
-    p = sub.add_parser("evaluate", help="the 150-episode robot experiment (section V-D)")
-    p.add_argument("--scale", default="full")
-    p.add_argument("--model", default=None, help="checkpoint (default: train one for the scale)")
-    p.add_argument("--out", default=None, help="results folder (resumable)")
-    p.add_argument("--workers", type=int, default=None)
-    p.add_argument("--rig", default="sim", choices=["sim", "real"])
-    p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
-    p.set_defaults(func=_cli_evaluate)
-
-
-def benchmark(args) -> int:
-    """Time a few full-scale episodes on all cores and project the 150-episode run."""
-    import tempfile
-
-    from . import pipeline
-    from .config import get_scale
-
-    scale = get_scale(args.scale)
-    workers = args.workers or os.cpu_count() or 1
-    n = max(workers, 2 * workers)
-    model_path = args.data or pipeline.model(scale)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        evaluate(scale.replace(n_episodes=n), model_path, tmp, workers=workers, progress=False)
-        dt = time.perf_counter() - t0
-        df, _, _ = load_evaluation(tmp)
-    per = df.groupby("method")["plan_s"].mean()
-    print(f"{n} episodes x {len(TABLE_METHODS)} methods on {workers} workers: {dt:.1f} s")
-    for m, s in per.items():
-        print(f"  plan time per episode, {m}: {s:.2f} s")
-    print(f"projected {scale.n_episodes} episodes: {dt / n * scale.n_episodes / 60:.1f} min "
-          "(target: under 60 min)")
-    return 0
-
-
 def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8,
                     seed: int = 0) -> float:
     """The MSE no forward model can beat on the simulator at uncertainty level `noise`: for

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from . import paths
-from .config import Scale, get_scale
+from .config import Scale
 
 MANIFEST = "manifest.json"
 _PACKAGES = ("numpy", "torch", "optuna", "pymunk", "POT", "opencv-python-headless", "scipy")
@@ -151,21 +151,3 @@ def remove_stale(names_kept: set[str]) -> list[str]:
         del manifest[n]
     _write_json_atomic(paths.RESULTS / MANIFEST, manifest)
     return gone
-
-
-def _reproduce(args) -> int:
-    from . import pipeline
-
-    scale = get_scale(args.scale)
-    produced = pipeline.reproduce(scale, into=paths.RESULTS if args.commit else None)
-    for p in produced:
-        print(p)
-    return 0
-
-
-def add_cli(sub) -> None:
-    p = sub.add_parser("reproduce", help="compute every result the book reads, from nothing")
-    p.add_argument("--scale", default="full", help="quick | full (default: full)")
-    p.add_argument("--no-commit", dest="commit", action="store_false",
-                   help="compute into the cache instead of data/results/")
-    p.set_defaults(func=_reproduce)

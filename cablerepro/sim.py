@@ -24,9 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -602,47 +599,3 @@ class _Probe:
         links = np.diff(knots, axis=0)
         length = np.sum(np.hypot(links[:, 0], links[:, 1]))
         return float(np.sqrt(np.max(np.sum(gap**2, axis=1)))), float(abs(length / self.length - 1.0))
-
-
-# ---------------------------------------------------------------------------------------------
-# benchmark
-
-
-def _bench_worker(job: tuple[int, int, str]) -> tuple[int, float, float, int]:
-    seed, frames, noise = job
-    rig = SimRig(sim_config(noise), seed=seed)
-    rng = np.random.default_rng(seed)
-    t0, c0 = time.perf_counter(), time.process_time()
-    capped = 0
-    for _ in range(frames):
-        rig.move(kinematics.random_target(rng))
-        capped += rig.last_move.capped
-    return frames, time.perf_counter() - t0, time.process_time() - c0, capped
-
-
-def benchmark(args=None) -> int:
-    """`cablerepro bench sim`: frames per second of data collection (one move, render and
-    image per frame, section IV-B) in `workers` processes (default: all cores), the projected
-    time of the full 12,002 frames and the ratio to the real rig's 1 frame/s.  CPU time per
-    frame is printed too, as it does not depend on what else the machine runs."""
-    frames = getattr(args, "frames", None) or 600
-    workers = getattr(args, "workers", None) or os.cpu_count() or 1
-    per = [frames // workers + (i < frames % workers) for i in range(workers)]
-    jobs = [(1000 + i, n, "default") for i, n in enumerate(per) if n > 0]
-    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
-        results = list(pool.map(_bench_worker, jobs))
-    done = sum(r[0] for r in results)
-    wall = max(r[1] for r in results)  # the workers run side by side
-    cpu = sum(r[2] for r in results)
-    capped = sum(r[3] for r in results)
-    fps = done / wall
-    cpu_fps = len(jobs) * done / cpu  # what the same cores give when nothing else runs
-    full = 12002
-    print(f"simulator: {done} frames in {wall:.1f} s with {len(jobs)} worker(s)")
-    print(f"  {fps:.1f} frames/s; {1000 * cpu / done:.1f} ms CPU per frame "
-          f"({cpu_fps:.1f} frames/s on {len(jobs)} idle core(s)); "
-          f"{capped} frame(s) hit the settle cap")
-    print(f"  projected full dataset ({full} frames): {full / fps:.0f} s "
-          f"= {full / fps / 60:.1f} min (idle cores: {full / cpu_fps / 60:.1f} min)")
-    print(f"  {fps:.0f} x the real rig's 1 frame/s ({full / 3600:.1f} h there)")
-    return 0

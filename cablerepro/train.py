@@ -17,7 +17,6 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Protocol
@@ -27,8 +26,8 @@ import torch
 import torch.nn.functional as F
 
 from . import paths
-from .config import Scale, get_scale
-from .model import ForwardModel, ModelConfig, count_parameters, save_checkpoint, time_decoder
+from .config import Scale
+from .model import ForwardModel, ModelConfig, save_checkpoint
 
 MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
 # Measured joints may pass +-90 deg by the servo's error, so by a little [0, 1].
@@ -249,76 +248,3 @@ def train(scale: Scale, data_path: str | Path, out_path: str | Path,
                                               .encode()).hexdigest()[:16]}
     return train_on_pairs(train_pairs, val_pairs, scale, out_path, model_config=model_config,
                           device=device, progress=progress, seed=seed, data_info=info)
-
-
-# --- command line ------------------------------------------------------------------------
-def _default_data_path(scale: Scale, seed: int) -> Path | None:
-    try:
-        from .dataset import default_path
-    except ImportError:
-        return None
-    return Path(default_path(scale, seed))
-
-
-def _train_cli(args) -> int:
-    scale = get_scale(args.scale)
-    data = Path(args.data) if args.data else _default_data_path(scale, args.seed)
-    if data is None:
-        print("give the dataset with --data PATH", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else default_model_path(scale, args.seed)
-    try:
-        path = train(scale, data, out, device=args.device, progress=not args.quiet,
-                     seed=args.seed)
-    except FileNotFoundError as e:
-        print(e, file=sys.stderr)
-        return 1
-    print(path)
-    return 0
-
-
-def add_cli(sub) -> None:
-    p = sub.add_parser("train", help="train the forward model on a dataset (section II-A)")
-    p.add_argument("--data", default=None, help="dataset path (default: the scale's dataset)")
-    p.add_argument("--out", default=None,
-                   help="checkpoint path (default: data/cache/model-<scale>-<key>.pt)")
-    p.add_argument("--scale", default="full", choices=("quick", "full"))
-    p.add_argument("--device", default=None, choices=("cpu", "cuda"),
-                   help="default: cuda when available, else cpu")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_train_cli)
-
-
-def benchmark(args) -> int:
-    """`cablerepro bench train`: time to a validation-loss plateau (the paper: about 5 min
-    on a V100; the target here: under 10 min on 2 CPU cores), and the decoder's time for
-    one MOBBO batch of m = 200 samples on one thread."""
-    scale = get_scale(getattr(args, "scale", None) or "full")
-    seed = 0
-    data = Path(args.data) if getattr(args, "data", None) else _default_data_path(scale, seed)
-    if data is None or not data.exists():
-        where = f" at {data}" if data is not None else ""
-        print(f"no dataset{where}; make it with `cablerepro collect --scale {scale.name}` "
-              f"(then pass it with --data PATH)", file=sys.stderr)
-        return 1
-    from .dataset import load_dataset
-
-    ds = load_dataset(data, scale=scale)
-    train_pairs, val_pairs = ds.split(scale.n_val_pairs)
-    model, rec = fit(train_pairs, val_pairs, scale, device="cpu", progress=True, seed=seed)
-    with tempfile.TemporaryDirectory() as tmp:  # the save is part of what training costs
-        save_checkpoint(model, Path(tmp) / "model.pt", scale=scale.to_dict(),
-                        history=rec["history"])
-    dec = time_decoder(model, batch=scale.m_samples, threads=1)
-    print(f"scale            {scale.name}: {rec['n_train']} training, {rec['n_val']} "
-          f"validation pairs")
-    print(f"model            {count_parameters(model):,} parameters")
-    print(f"device           cpu, {rec['threads']} threads")
-    print(f"training time    {rec['seconds']:.1f} s to {rec['stopped']} "
-          f"({len(rec['history'])} epochs, best at epoch {rec['best_epoch']}; "
-          f"paper: ~300 s on a V100; target < 600 s)")
-    print(f"best val loss    {rec['best_val_loss']:.6f} (MSE per pixel)")
-    print(f"decoder          {dec * 1e3:.2f} ms per batch of {scale.m_samples} "
-          f"(1 thread, inference mode; target well under 3 ms)")
-    return 0

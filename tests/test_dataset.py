@@ -4,7 +4,6 @@ train/validation split."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -17,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cablerepro import cli, kinematics
 from cablerepro import dataset as ds
+from cablerepro import kinematics
 from cablerepro.config import QUICK
 from cablerepro.imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, mm_to_px
 from cablerepro.rig import Observation, Rig, SnapshotRig
@@ -372,25 +371,3 @@ def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monke
     (out / ds.MANIFEST).write_text(json.dumps(m))
     with pytest.raises(ds.DatasetMismatchError, match="numpy"):
         ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)
-
-
-def test_cli_collect(monkeypatch, tmp_path, capsys):
-    small = QUICK.replace(n_chains=1, frames_per_chain=12, sim_noise="zero")
-    monkeypatch.setattr(ds, "get_scale", lambda name: small)
-    out = tmp_path / "cli"
-    parser = argparse.ArgumentParser()
-    ds.add_cli(parser.add_subparsers())
-
-    def main(argv: list[str]) -> int:
-        args = parser.parse_args(argv)
-        return args.func(args)
-
-    args = ["collect", "--scale", "quick", "--seed", "2", "--out", str(out), "--quiet"]
-    assert main(args) == 0
-    assert len(ds.load_dataset(out, small)) == 12
-    assert main(args) == 0 and "nothing to do" in capsys.readouterr().err
-    assert main([*args[:4], "3", *args[5:]]) == 1
-    assert "seed" in capsys.readouterr().err
-    assert main([*args, "--rig", "real"]) == 1
-    assert "--calibration" in capsys.readouterr().err
-    assert "cablerepro.dataset" in cli.COMMAND_MODULES

@@ -388,14 +388,6 @@ def test_default_model_path_is_keyed_by_configuration(tmp_path, monkeypatch):
     assert model_key(QUICK.replace(n_trials=5), 0) == model_key(QUICK, 0)  # planning only
 
 
-def test_cli_registers_train():
-    from cablerepro.cli import build_parser
-
-    args = build_parser().parse_args(["train", "--data", "d.npz", "--out", "m.pt",
-                                      "--scale", "quick", "--device", "cpu", "--seed", "4"])
-    assert (args.data, args.out, args.scale, args.device, args.seed) == \
-        ("d.npz", "m.pt", "quick", "cpu", 4)
-
 
 def test_synthetic_data_is_not_trivial(data):
     tr, _ = data

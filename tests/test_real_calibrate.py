@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from cablerepro.real.calibrate import add_cli
+from cablerepro.cli import add_calibrate
 from cablerepro.real.calibration import Calibration
 from cablerepro.real.emulator import BusEmulator
 from cablerepro.real.synthetic import example_corners, raw_view, render_workspace
@@ -19,7 +19,7 @@ FRAME = (848, 480)
 
 def run(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="cablerepro")
-    add_cli(parser.add_subparsers(dest="command", required=True))
+    add_calibrate(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["calibrate", *argv])
     return args.func(args)
 

@@ -1,4 +1,4 @@
-"""`cablerepro calibrate`: make or update the real rig's calibration file.
+"""Make or update the real rig's calibration file (the logic of `cablerepro calibrate`).
 
 Camera: the workspace's four corners in the raw frame (given on the command line, read off a
 frame saved with --save-frame) and the binarisation threshold (Otsu on the rectified frame,
@@ -9,10 +9,9 @@ atomically.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -27,7 +26,7 @@ from .calibration import (
     otsu_threshold,
 )
 from .camera import CameraError, RealSenseSource
-from .dynamixel import DEFAULT_BAUD, DEFAULT_PORT, ArmDriver, DynamixelError
+from .dynamixel import ArmDriver
 
 
 def parse_corners(text: str) -> tuple[tuple[float, float], ...]:
@@ -62,7 +61,7 @@ def read_zero_ticks(port: str, baud: int, ids: tuple[int, ...]) -> tuple[int, ..
         drv.close()
 
 
-def capture_frame(args: argparse.Namespace) -> np.ndarray:
+def capture_frame(args: Any) -> np.ndarray:
     """A raw RGB frame: from --frame, or from the RealSense after warm-up."""
     if args.frame:
         bgr = cv2.imread(str(args.frame), cv2.IMREAD_COLOR)
@@ -82,9 +81,9 @@ def capture_frame(args: argparse.Namespace) -> np.ndarray:
         src.stop()
 
 
-def calibrate(args: argparse.Namespace) -> Calibration | None:
-    """Build the calibration the arguments ask for (see `add_cli`); None when only a frame
-    was to be saved."""
+def calibrate(args: Any) -> Calibration | None:
+    """Build the calibration the arguments ask for (the options of `cablerepro calibrate`);
+    None when only a frame was to be saved."""
     out = Path(args.out)
     cal = Calibration.load(out) if args.update and out.exists() else Calibration()
     camera, arm = cal.camera, cal.arm
@@ -135,59 +134,3 @@ def calibrate(args: argparse.Namespace) -> Calibration | None:
     arm = ArmCalibration(zero_ticks=tuple(zeros), direction=tuple(directions))
     bus = BusSettings(port=args.port, baud=args.baud, ids=ids)
     return Calibration(camera=camera, arm=arm, notes=args.notes or cal.notes, bus=bus)
-
-
-def _cli(args: argparse.Namespace) -> int:
-    try:
-        cal = calibrate(args)
-        if cal is None:
-            print("no corners given: nothing written; rerun with --corners")
-            return 0
-        path = cal.save(args.out)
-    except (CalibrationError, CameraError, DynamixelError, OSError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    d = cal.to_dict()
-    print(f"{path}: corners {d['camera']['corners_px']} in a "
-          f"{d['camera']['frame_size'][0]}x{d['camera']['frame_size'][1]} frame, threshold "
-          f"{d['camera']['threshold']}; zero ticks {d['arm']['zero_ticks']}, "
-          f"directions {d['arm']['direction']}")
-    return 0
-
-
-def add_cli(sub) -> None:
-    """Register `cablerepro calibrate`."""
-    p = sub.add_parser("calibrate", help="calibrate the real rig (camera corners, threshold, "
-                       "joint zeros) into a JSON file", description=__doc__)
-    p.add_argument("--out", required=True, help="calibration file to write (JSON)")
-    p.add_argument("--update", action="store_true",
-                   help="start from the existing file and change only what is given")
-    p.add_argument("--notes", default="", help="free text stored in the file")
-    cam = p.add_argument_group("camera")
-    cam.add_argument("--corners", help="workspace corners in the raw frame, pixels: "
-                     "'x,y x,y x,y x,y' as top-left, top-right, bottom-right, bottom-left "
-                     "(table (0,515), (785,515), (785,0), (0,0) mm)")
-    cam.add_argument("--threshold", default="otsu",
-                     help="grey level below which a pixel is cable, or 'otsu' (default)")
-    cam.add_argument("--frame", help="use this saved raw frame (PNG) instead of the camera")
-    cam.add_argument("--save-frame", help="save the raw frame here (to read the corners off it)")
-    cam.add_argument("--preview", help="save the rectified frame and its mask side by side")
-    cam.add_argument("--no-camera", action="store_true", help="leave the camera part as it is "
-                     "(or set it from --corners/--threshold/--frame-size without a frame)")
-    cam.add_argument("--frame-size", help="raw frame 'W,H' with --no-camera")
-    cam.add_argument("--serial", help="RealSense serial number (default: the first one)")
-    cam.add_argument("--width", type=int, default=1280)
-    cam.add_argument("--height", type=int, default=720)
-    cam.add_argument("--fps", type=int, default=30)
-    cam.add_argument("--warmup", type=int, default=30, help="frames discarded first")
-    arm = p.add_argument_group("arm")
-    arm.add_argument("--port", default=None, help=f"serial port, stored in the file for "
-                     f"make_rig and collect (default: keep, else {DEFAULT_PORT})")
-    arm.add_argument("--baud", type=int, default=None,
-                     help=f"baud rate (default: keep, else {DEFAULT_BAUD})")
-    arm.add_argument("--ids", default=None, help="servo IDs, base to tip (default: keep, "
-                     "else 1,2,3)")
-    arm.add_argument("--zeros", help="'read' (torque off, arm held straight, read present "
-                     "positions) or the zero ticks 'T1,T2,T3'; default: keep (2048 each)")
-    arm.add_argument("--directions", help="+1/-1 per joint, e.g. '1,1,-1' (default: keep)")
-    p.set_defaults(func=_cli)
