@@ -75,9 +75,9 @@ def bench_train(args) -> int:
     """`cablerepro bench train`: time to a validation-loss plateau (the paper: about 5 min
     on a V100; the target here: under 10 min on 2 CPU cores), and the decoder's time for
     one MOBBO batch of m = 200 samples on one thread."""
-    scale = get_scale(getattr(args, "scale", None) or "full")
-    seed = 0
-    data = Path(args.data) if getattr(args, "data", None) else Path(dataset.default_path(scale, seed))
+    scale = get_scale(getattr(args, "scale", None) or "full", getattr(args, "seed", None))
+    seed = scale.seed
+    data = Path(args.data) if getattr(args, "data", None) else pipeline.existing_dataset(scale)
     if data is None or not data.exists():
         where = f" at {data}" if data is not None else ""
         print(f"no dataset{where}; make it with `cablerepro collect --scale {scale.name}` "
@@ -135,7 +135,7 @@ def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Mo
 def bench_mobbo(args) -> int:
     """`cablerepro bench mobbo`: the sampler alone (trivial objective) vs the real MOBBO run,
     side by side, and the model's share of the real run."""
-    scale = get_scale(getattr(args, "scale", "full") or "full")
+    scale = get_scale(getattr(args, "scale", "full") or "full", getattr(args, "seed", None))
     n = 1000
     model, which = _benchmark_model(scale, getattr(args, "data", None))
     model.eval()
@@ -147,7 +147,8 @@ def bench_mobbo(args) -> int:
 
     lo, hi = scale.bbo_range
     s_lo, s_hi = scale.sigma2_robot
-    study = optimisers.open_study("sampler-alone", ["minimize", "maximize"], 0, None)
+    study = optimisers.open_study("sampler-alone", ["minimize", "maximize"], scale.seed,
+                                  None)
 
     def trivial(trial):
         mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(optimisers.N_JOINTS)]
@@ -157,7 +158,7 @@ def bench_mobbo(args) -> int:
     t0, c0 = time.perf_counter(), time.thread_time()
     study.optimize(trivial, n_trials=n)
     alone, alone_cpu = time.perf_counter() - t0, time.thread_time() - c0
-    p = optimisers.plan("ours", model, image_t, jt, target, scale, seed=0, n_trials=n)
+    p = optimisers.plan("ours", model, image_t, jt, target, scale, seed=scale.seed, n_trials=n)
     q = p.meta
     rows = [("sampler alone (trivial objective)", alone, alone_cpu),
             ("real MOBBO run (Optuna loop)", q["study_seconds"], q["study_cpu_seconds"]),
@@ -183,7 +184,7 @@ def bench_mobbo(args) -> int:
 
 def bench_evaluate(args) -> int:
     """Time a few full-scale episodes on all cores and project the 150-episode run."""
-    scale = get_scale(args.scale)
+    scale = get_scale(args.scale, getattr(args, "seed", None))
     workers = args.workers or os.cpu_count() or 1
     n = max(workers, 2 * workers)
     model_path = args.data or pipeline.model(scale)

@@ -19,27 +19,45 @@ from pathlib import Path
 from typing import Any
 
 from . import bench, dataset, experiment, paths, pipeline, train
-from .config import get_scale
+from .config import Scale, get_scale
 from .real import calibrate as real_calibrate
 from .real.calibration import CalibrationError
 from .real.camera import CameraError
 from .real.dynamixel import DEFAULT_BAUD, DEFAULT_PORT, DynamixelError
+
+
+def scale_of(args: Any) -> Scale:
+    """The scale `--scale` names, with `--seed` (when given) as its seed."""
+    return get_scale(args.scale, getattr(args, "seed", None))
+
+
+def _add_seed(p: Any) -> None:
+    p.add_argument("--seed", type=int, default=None,
+                   help="the seed of every random draw (default: the scale's, 0); part of every "
+                   "cache key and recorded in every artifact")
+
 
 # --- collect -----------------------------------------------------------------------------
 
 
 def _cli_collect(args: Any) -> int:
     try:
-        scale = get_scale(args.scale)
+        scale = scale_of(args)
         options: dict = {}
         if args.rig == "real":
             if not args.calibration:
                 raise dataset.DatasetError("--rig real needs --calibration FILE")
+            if not args.out:
+                raise dataset.DatasetError("--rig real needs --out DIR (the cache holds simulated "
+                                           "datasets only)")
             options["calibration"] = str(Path(args.calibration).resolve())
         elif args.calibration:
             raise dataset.DatasetError("--calibration is only for --rig real")
-        out = dataset.collect(scale, args.seed, args.out, rig=args.rig, workers=args.workers,
-                              progress=not args.quiet, rig_options=options)
+        if args.out is None:  # the pipeline's dataset, which train and evaluate then find
+            out = pipeline.dataset(scale, workers=args.workers, progress=not args.quiet)
+        else:
+            out = dataset.collect(scale, scale.seed, args.out, rig=args.rig, workers=args.workers,
+                                  progress=not args.quiet, rig_options=options)
     except (dataset.DatasetError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
@@ -52,9 +70,10 @@ def add_collect(sub: Any) -> None:
     p = sub.add_parser("collect", help="collect the dataset of section IV-B (resumable)",
                        description=dataset.__doc__.split("\n\n")[0])
     p.add_argument("--scale", required=True, choices=["quick", "full"])
-    p.add_argument("--seed", type=int, default=0)
+    _add_seed(p)
     p.add_argument("--out", default=None,
-                   help="dataset directory (default: data/cache/dataset-<scale>-<key>/)")
+                   help="dataset directory (default: the scale's dataset in the cache, "
+                   "data/cache/dataset-<scale>-<key>/, where train and evaluate look)")
     p.add_argument("--rig", choices=["sim", "real"], default="sim")
     p.add_argument("--calibration", default=None, help="calibration file of the real rig")
     p.add_argument("--workers", type=int, default=None,
@@ -67,12 +86,21 @@ def add_collect(sub: Any) -> None:
 
 
 def _train_cli(args) -> int:
-    scale = get_scale(args.scale)
-    data = Path(args.data) if args.data else Path(dataset.default_path(scale, args.seed))
-    out = Path(args.out) if args.out else train.default_model_path(scale, args.seed)
+    scale = scale_of(args)
+    if args.data and not args.out:
+        print("error: --data needs --out (the default checkpoint is the one trained on the "
+              "scale's own dataset)", file=sys.stderr)
+        return 2
     try:
-        path = train.train(scale, data, out, device=args.device, progress=not args.quiet,
-                           seed=args.seed)
+        if args.out:
+            data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
+            path = train.train(scale, data, Path(args.out), device=args.device,
+                               progress=not args.quiet, seed=scale.seed)
+        else:  # the pipeline's model, trained on the pipeline's dataset (collected if missing)
+            if pipeline.existing_model(scale).exists():
+                print(f"already trained for this configuration: {pipeline.existing_model(scale)}",
+                      file=sys.stderr)
+            path = pipeline.model(scale, device=args.device, progress=not args.quiet)
     except FileNotFoundError as e:
         print(e, file=sys.stderr)
         return 1
@@ -83,13 +111,15 @@ def _train_cli(args) -> int:
 def add_train(sub) -> None:
     """Register `cablerepro train`."""
     p = sub.add_parser("train", help="train the forward model on a dataset (section II-A)")
-    p.add_argument("--data", default=None, help="dataset path (default: the scale's dataset)")
+    p.add_argument("--data", default=None,
+                   help="dataset path (default: the scale's dataset, collected if missing)")
     p.add_argument("--out", default=None,
-                   help="checkpoint path (default: data/cache/model-<scale>-<key>.pt)")
+                   help="checkpoint path (default: the scale's model, "
+                   "data/cache/model-<scale>-<key>.pt, where evaluate looks)")
     p.add_argument("--scale", default="full", choices=("quick", "full"))
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
                    help="default: cuda when available, else cpu")
-    p.add_argument("--seed", type=int, default=0)
+    _add_seed(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)
 
@@ -98,7 +128,7 @@ def add_train(sub) -> None:
 
 
 def _cli_evaluate(args) -> int:
-    scale = get_scale(args.scale)
+    scale = scale_of(args)
     if args.rig == "real":
         if not (args.calibration and args.model and args.out):
             raise SystemExit("evaluate --rig real needs --calibration FILE, --model CHECKPOINT "
@@ -106,12 +136,19 @@ def _cli_evaluate(args) -> int:
         from .real import make_rig
 
         with make_rig(args.calibration) as rig:
-            experiment.evaluate(scale, args.model, args.out, rig=rig)
+            experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet)
         print(args.out)
         return 0
-    model_path = args.model or pipeline.model(scale)
-    out = args.out or pipeline.evaluation_work_path(scale)
-    experiment.evaluate(scale, model_path, out, workers=args.workers)
+    if args.out:
+        model_path = args.model or pipeline.model(scale, progress=not args.quiet)
+        out = experiment.evaluate(scale, model_path, args.out, workers=args.workers,
+                                  progress=not args.quiet)
+    elif args.model:
+        print("error: --model needs --out (the default results are those of the scale's own "
+              "model)", file=sys.stderr)
+        return 2
+    else:  # the pipeline's evaluation of the pipeline's model (each made if missing)
+        out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet)
     print(out)
     return 0
 
@@ -119,12 +156,16 @@ def _cli_evaluate(args) -> int:
 def add_evaluate(sub) -> None:
     """Register `cablerepro evaluate`."""
     p = sub.add_parser("evaluate", help="the 150-episode robot experiment (section V-D)")
-    p.add_argument("--scale", default="full")
-    p.add_argument("--model", default=None, help="checkpoint (default: train one for the scale)")
-    p.add_argument("--out", default=None, help="results folder (resumable)")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    _add_seed(p)
+    p.add_argument("--model", default=None,
+                   help="checkpoint (default: the scale's model, trained if missing)")
+    p.add_argument("--out", default=None, help="results folder (resumable; default: the "
+                   "scale's evaluation in the cache, data/cache/evaluation-<scale>-<key>/)")
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli_evaluate)
 
 
@@ -132,7 +173,12 @@ def add_evaluate(sub) -> None:
 
 
 def _reproduce(args) -> int:
-    scale = get_scale(args.scale)
+    scale = scale_of(args)
+    if args.commit and scale.seed != get_scale(args.scale).seed:
+        print(f"error: the committed results are those of the default seed "
+              f"{get_scale(args.scale).seed}; add --no-commit to compute seed {scale.seed} into "
+              f"the cache", file=sys.stderr)
+        return 2
     produced = pipeline.reproduce(scale, into=paths.RESULTS if args.commit else None)
     for p in produced:
         print(p)
@@ -142,7 +188,8 @@ def _reproduce(args) -> int:
 def add_reproduce(sub) -> None:
     """Register `cablerepro reproduce`."""
     p = sub.add_parser("reproduce", help="compute every result the book reads, from nothing")
-    p.add_argument("--scale", default="full", help="quick | full (default: full)")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    _add_seed(p)
     p.add_argument("--no-commit", dest="commit", action="store_false",
                    help="compute into the cache instead of data/results/")
     p.set_defaults(func=_reproduce)
@@ -160,7 +207,8 @@ def add_bench(sub) -> None:
     p = sub.add_parser("bench", help="run a benchmark and print its figures")
     p.add_argument("name", choices=sorted(bench.BENCHMARKS),
                    help="; ".join(f"{k}: {v[1]}" for k, v in bench.BENCHMARKS.items()))
-    p.add_argument("--scale", default="full", help="quick | full (default: full)")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    _add_seed(p)
     p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")

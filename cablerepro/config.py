@@ -99,9 +99,16 @@ FULL = Scale(
 SCALES = {"quick": QUICK, "full": FULL}
 
 
-def get_scale(name: str) -> Scale:
-    """The configuration for `name` ('quick' or 'full'); a clear error otherwise."""
+def get_scale(name: str, seed: int | None = None) -> Scale:
+    """The configuration for `name` ('quick' or 'full'), with `seed` as its seed when given
+    (the one seed every step uses: it is part of every cache key and recorded in every
+    artifact); a clear error otherwise."""
     try:
-        return SCALES[name]
+        scale = SCALES[name]
     except KeyError:
         raise ValueError(f"unknown scale {name!r}; choose one of {sorted(SCALES)}") from None
+    if seed is None:
+        return scale
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return scale.replace(seed=seed)

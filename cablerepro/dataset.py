@@ -57,7 +57,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, paths
+from . import __version__
 from .config import Scale
 from .imaging import GRID_SHAPE
 from .kinematics import N_JOINTS, normalise, random_target
@@ -122,17 +122,6 @@ def _hash(obj: Any, n: int = 16) -> str:
 def collection_config(scale: Scale) -> dict:
     """The Scale fields that decide what is collected."""
     return {f: getattr(scale, f) for f in COLLECTION_FIELDS}
-
-
-def default_path(scale: Scale, seed: int, rig: str = "sim") -> Path:
-    """data/cache/dataset-<scale>-<key>/, keyed by the collection fields, the seed, the rig and
-    the simulator's configuration, so a changed simulator gets a fresh directory
-    (`paths.cache_dir()`; `CABLEREPRO_CACHE` overrides the cache folder)."""
-    key = _hash({"collection": collection_config(scale), "seed": int(seed), "rig": rig,
-                 "sim_config": _sim_config_record(rig, scale.sim_noise),
-                 "format_version": FORMAT_VERSION}, 12)
-    suffix = "" if rig == "sim" else "-" + "".join(ch if ch.isalnum() else "_" for ch in rig)
-    return paths.cache_dir() / f"dataset-{scale.name}{suffix}-{key}"
 
 
 def package_versions() -> dict[str, str | None]:
@@ -574,7 +563,7 @@ def _verify_and_adopt(path: Path, manifest: dict) -> bool:
     return adopted
 
 
-def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "sim",
+def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             workers: int | None = None, progress: bool = True,
             rig_options: dict | None = None, *, shard_frames: int | None = None,
             rgb_frames: int | None = None) -> Path:
@@ -600,7 +589,10 @@ def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rig_options = dict(rig_options or {})
-    path = Path(out) if out is not None else default_path(scale, seed, rig)
+    if out is None:
+        raise ValueError("collect needs the output directory `out` (the scale's own dataset "
+                         "is `pipeline.dataset(scale)`)")
+    path = Path(out)
     if path.exists() and not path.is_dir():
         raise DatasetError(f"{path} exists and is not a directory")
     if shard_frames is None or rgb_frames is None:  # keep the directory's storage layout

@@ -43,23 +43,30 @@ def key(scale: Scale, fields: tuple[str, ...]) -> str:
     return f"{scale.key(*fields)}-{_sim_key()}"
 
 
-def dataset(scale: Scale) -> Path:
+def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:
     """The collected dataset of section IV-B, in the cache (never committed: it regenerates
     in minutes)."""
     from .dataset import collect
 
     def compute(work: Path) -> None:
-        collect(scale, scale.seed, work, rig="sim")
+        collect(scale, scale.seed, work, rig="sim", workers=workers, progress=progress)
 
     return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
 
 
-def model(scale: Scale, into: Path | None = None) -> Path:
+def existing_dataset(scale: Scale) -> Path:
+    """Where the dataset for `scale` is (made or not), without collecting it."""
+    return paths.cache_dir() / results.artifact_name("dataset", scale, key(scale, DATA_FIELDS))
+
+
+def model(scale: Scale, into: Path | None = None, *, device: str | None = None,
+          progress: bool = True) -> Path:
     """The trained forward model (section III-C), as a checkpoint file."""
     from .train import train
 
     def compute(work: Path) -> None:
-        train(scale, dataset(scale), work, seed=scale.seed)
+        train(scale, dataset(scale, progress=progress), work, seed=scale.seed, device=device,
+              progress=progress)
 
     return results.artifact("model", scale, key(scale, MODEL_FIELDS), compute, suffix=".pt",
                             into=into)
@@ -72,19 +79,15 @@ def existing_model(scale: Scale) -> Path:
     return committed if committed.exists() else paths.cache_dir() / name
 
 
-def evaluation_work_path(scale: Scale) -> Path:
-    name = results.artifact_name("evaluation", scale, key(scale, EVAL_FIELDS))
-    return paths.cache_dir() / (name + ".partial")
-
-
-def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None) -> Path:
+def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None, *,
+               progress: bool = True) -> Path:
     """The robot experiment of section V-D: one file per episode (resumable)."""
     from .experiment import evaluate
 
-    ckpt = model(scale, into=into)
+    ckpt = model(scale, into=into, progress=progress)
 
     def compute(work: Path) -> None:
-        evaluate(scale, ckpt, work, workers=workers)
+        evaluate(scale, ckpt, work, workers=workers, progress=progress)
 
     return results.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
 

@@ -25,7 +25,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from . import paths
 from .config import Scale
 from .model import ForwardModel, ModelConfig, save_checkpoint
 
@@ -33,8 +32,6 @@ MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to c
 # Measured joints may pass +-90 deg by the servo's error, so by a little [0, 1].
 JOINT_TOLERANCE = 0.02  # normalised (3.6 deg)
 EVAL_BATCH = 1024
-DATA_FIELDS = ("n_chains", "frames_per_chain", "n_val_pairs", "sim_noise")
-TRAIN_FIELDS = ("epochs", "batch_size", "lr", "patience")
 
 
 class PairsLike(Protocol):
@@ -92,21 +89,6 @@ def dataset_key(data_path: str | Path, scale: Scale) -> str:
 
     train, val = load_dataset(data_path, scale=scale).split(scale.n_val_pairs)
     return pairs_key(train, val)
-
-
-def model_key(scale: Scale, seed: int = 0, model_config: ModelConfig | None = None) -> str:
-    """Hash of everything a trained model depends on: data and training fields of the
-    scale, the model configuration and the seed."""
-    cfg = model_config or ModelConfig()
-    blob = json.dumps({"data": scale.key(*DATA_FIELDS), "train": scale.key(*TRAIN_FIELDS),
-                       "model": cfg.to_dict(), "seed": seed}, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:12]
-
-
-def default_model_path(scale: Scale, seed: int = 0,
-                       model_config: ModelConfig | None = None) -> Path:
-    """Where the model for this configuration lives: data/cache/model-<scale>-<key>.pt."""
-    return paths.cache_dir() / f"model-{scale.name}-{model_key(scale, seed, model_config)}.pt"
 
 
 def resolve_device(device: str | torch.device | None) -> torch.device:

@@ -13,7 +13,7 @@ from cablerepro.config import QUICK
 
 def test_cli_collect(monkeypatch, tmp_path, capsys):
     small = QUICK.replace(n_chains=1, frames_per_chain=12, sim_noise="zero")
-    monkeypatch.setattr(cli, "get_scale", lambda name: small)
+    monkeypatch.setattr(cli, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
     out = tmp_path / "cli"
     parser = argparse.ArgumentParser()
     cli.add_collect(parser.add_subparsers())
@@ -62,3 +62,93 @@ def test_the_installed_command_runs():
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "collect" in proc.stdout and "reproduce" in proc.stdout
+
+
+def _tree(folder):
+    """{relative path: mtime_ns} of every file under `folder`."""
+    return {str(p.relative_to(folder)): p.stat().st_mtime_ns for p in folder.rglob("*") if p.is_file()}
+
+
+def test_collect_train_evaluate_find_each_others_outputs(tmp_path, monkeypatch, capsys):
+    """`cablerepro collect`, `train`, `evaluate` with defaults only: each step uses what the
+    step before made (one key scheme, the pipeline's) and records the one seed."""
+    import json
+
+    from cablerepro import paths
+    from cablerepro.model import load_checkpoint
+
+    small = QUICK.replace(n_chains=1, frames_per_chain=40, n_val_pairs=8, epochs=1, patience=1,
+                          n_trials=6, m_samples=8, grad_steps=3, n_episodes=1)
+    monkeypatch.setattr(cli, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("CABLEREPRO_CACHE", str(cache))
+    monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")  # nothing committed
+
+    def run(*argv: str) -> str:
+        assert cli.main([argv[0], "--scale", "quick", "--seed", "3", "--quiet", *argv[1:]]) == 0
+        return capsys.readouterr().out.strip()
+
+    data = run("collect", "--workers", "1")
+    assert data.startswith(str(cache / "dataset-quick-")) and len(ds.load_dataset(data, small)) == 40
+    before = _tree(cache)
+    assert run("collect", "--workers", "1") == data and _tree(cache) == before  # nothing to do
+
+    model = run("train", "--device", "cpu")
+    assert model.startswith(str(cache / "model-quick-"))
+    after_train = _tree(cache)
+    assert {k: v for k, v in after_train.items() if k in before} == before  # not recollected
+    folders = {k.split("/")[0] for k in before}
+    assert {k.split("/")[0] for k in after_train} == folders | {model.split("/")[-1]}
+
+    results = run("evaluate", "--workers", "1")
+    assert results.startswith(str(cache / "evaluation-quick-"))
+    after_eval = _tree(cache)
+    assert {k: v for k, v in after_eval.items() if k in after_train} == after_train  # not retrained
+    assert len({k.split("/")[0] for k in after_eval}) == 3  # one dataset, one model, one evaluation
+
+    # the one seed, recorded in every artifact
+    assert json.loads((cache / data.split("/")[-1] / ds.MANIFEST).read_text())["seed"] == 3
+    assert load_checkpoint(model)[1]["scale"]["seed"] == 3
+    assert json.loads((tmp_path / results / "config.json").read_text())["scale"]["seed"] == 3
+
+
+def test_default_outputs_need_the_default_inputs(capsys):
+    assert cli.main(["train", "--scale", "quick", "--data", "elsewhere"]) == 2
+    assert "--data needs --out" in capsys.readouterr().err
+    assert cli.main(["evaluate", "--scale", "quick", "--model", "m.pt"]) == 2
+    assert "--model needs --out" in capsys.readouterr().err
+    assert cli.main(["reproduce", "--scale", "quick", "--seed", "5"]) == 2
+    assert "--no-commit" in capsys.readouterr().err
+    assert cli.main(["collect", "--scale", "quick", "--rig", "real", "--calibration", "c.json"]) == 1
+    assert "--out" in capsys.readouterr().err
+
+
+def test_seed_flows_into_the_scale():
+    args = cli.build_parser().parse_args(["evaluate", "--scale", "quick", "--seed", "7"])
+    assert cli.scale_of(args) == QUICK.replace(seed=7)
+    args = cli.build_parser().parse_args(["reproduce", "--scale", "full"])
+    assert cli.scale_of(args).seed == 0
+    for command in ("collect", "train", "evaluate", "reproduce", "bench"):
+        extra = ["sim"] if command == "bench" else []
+        ns = cli.build_parser().parse_args([command, *extra, "--scale", "quick", "--seed", "2"])
+        assert ns.seed == 2
+    with pytest.raises(ValueError, match="seed"):
+        from cablerepro.config import get_scale
+
+        get_scale("quick", -1)
+
+
+def test_the_default_paths_are_keyed_by_what_made_them(tmp_path, monkeypatch):
+    from cablerepro import pipeline
+
+    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
+    p, m = pipeline.existing_dataset(QUICK), pipeline.existing_model(QUICK)
+    assert p.parent == tmp_path and p.name.startswith("dataset-quick-")
+    assert pipeline.existing_dataset(QUICK.replace(epochs=1, n_trials=3)) == p
+    assert pipeline.existing_model(QUICK.replace(n_trials=3)) == m  # planning only
+    for changed in (QUICK.replace(seed=1), QUICK.replace(sim_noise="zero")):
+        assert pipeline.existing_dataset(changed) != p and pipeline.existing_model(changed) != m
+    assert pipeline.existing_dataset(QUICK.replace(n_val_pairs=7)) == p
+    assert pipeline.existing_model(QUICK.replace(lr=3e-4)) != m
+    monkeypatch.setattr(pipeline, "_sim_key", lambda: "othersim")
+    assert pipeline.existing_dataset(QUICK) != p  # a changed simulator gets a fresh directory

@@ -348,17 +348,6 @@ def test_pairs_and_split(fake_ref):
         d.split(SMALL.n_pairs)
 
 
-def test_default_path_is_keyed_by_collection_fields(monkeypatch, tmp_path):
-    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
-    p = ds.default_path(QUICK, 0)
-    assert p.parent == tmp_path and p.name.startswith("dataset-quick-")
-    assert ds.default_path(QUICK.replace(epochs=1, n_trials=3), 0) == p
-    assert ds.default_path(QUICK, 1) != p
-    assert ds.default_path(QUICK.replace(sim_noise="zero"), 0) != p
-    assert ds.default_path(QUICK, 0, rig="real") != p
-    monkeypatch.setattr(ds, "_sim_config_record", lambda rig, noise: {"dt_s": 1.0})
-    assert ds.default_path(QUICK, 0) != p  # a changed simulator gets a fresh directory
-
 
 def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monkeypatch):
     out = tmp_path / "copy"

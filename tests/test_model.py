@@ -34,9 +34,7 @@ from cablerepro.model import (
 )
 from cablerepro.train import (
     check_pairs,
-    default_model_path,
     fit,
-    model_key,
     pairs_key,
     train_on_pairs,
 )
@@ -375,17 +373,6 @@ def test_weights_that_do_not_fit_their_configuration(trained, tmp_path):
     torch.save(blob, bad)
     with pytest.raises(CheckpointError, match="do not fit"):
         load_checkpoint(bad)
-
-
-def test_default_model_path_is_keyed_by_configuration(tmp_path, monkeypatch):
-    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
-    a = default_model_path(QUICK, 0)
-    assert a.parent == tmp_path and a.name.startswith("model-quick-") and a.suffix == ".pt"
-    assert default_model_path(QUICK, 0) == a
-    assert default_model_path(QUICK, 1) != a
-    assert default_model_path(QUICK.replace(lr=3e-4), 0) != a
-    assert default_model_path(QUICK, 0, ModelConfig(hidden_size=128)) != a
-    assert model_key(QUICK.replace(n_trials=5), 0) == model_key(QUICK, 0)  # planning only
 
 
 
