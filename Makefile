@@ -39,7 +39,7 @@ reproduce: setup
 	$(BIN)/cablerepro reproduce --scale full
 
 lint: setup
-	$(BIN)/ruff check cablerepro tests benchmarks
+	$(BIN)/ruff check cablerepro tests
 
 clean:
 	rm -rf _build

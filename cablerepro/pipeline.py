@@ -156,7 +156,7 @@ def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
         arrays, meta = fig4_arrays(net, scale, n_cases)
-        _save_npz(work, arrays, meta)
+        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
     return results.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
                             suffix=".npz", into=into)
@@ -220,7 +220,7 @@ def fig5(scale: Scale, into: Path | None = None) -> Path:
 
     def compute(work: Path) -> None:
         arrays, meta = fig5_arrays(scale)
-        _save_npz(work, arrays, meta)
+        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
     return results.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)
@@ -237,7 +237,8 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
         study = d.pop("plan").trace
         arrays = {k: np.asarray(v) for k, v in d.items()}
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
-        _save_npz(work, arrays, {"optuna": study.user_attrs, "n_trials": len(study.trials)})
+        _save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
+                                 "n_trials": len(study.trials)})
 
     return results.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
                             into=into)
