@@ -1,8 +1,9 @@
 """The paper's own numbers and claims, and verdicts on them decided from our numbers.
 
 Each figure and table of the book stands beside the paper.  This module holds the paper's side
-as data (Table I typed from the paper, the captions of Figs. 1-6 (numbered as in the paper's source), the claims of section V) and
-the rule that turns our measurements into a verdict on a claim:
+as data (Table I typed from the paper, the captions of Figs. 1-6 (numbered as in the paper's
+source), the claims of section V) and the rule that turns our measurements into a verdict on a
+claim:
 
 - a claim says that a statistic (a mean EMD, a success rate, a spread, ...) of A is larger or
   smaller than that of B (or than a fixed value);
