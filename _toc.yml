@@ -1,6 +1,7 @@
 format: jb-book
 root: book/intro
 chapters:
+  - file: book/specification
   - file: book/simulator
   - file: book/notebooks/fig1_rig_and_images
   - file: book/notebooks/fig2_forward_model
