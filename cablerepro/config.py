@@ -1,4 +1,4 @@
-"""One configuration object per scale (REPRODUCTION.md section 7).
+"""One configuration object per scale (book/specification.md, section Scales).
 
 `quick` runs the whole pipeline in minutes and proves the code runs; `full` has the
 paper's sizes and is what the book reports.  Every artifact stores the configuration

@@ -1,4 +1,4 @@
-"""Data collection and loading (paper section IV-B; REPRODUCTION.md section 2).
+"""Data collection and loading (paper section IV-B; book/specification.md, section Data collection and split).
 
 The paper records 12,001 frames at "1 Hz": after every fast move to a random target (each
 joint uniform in [-90, 90] deg, re-drawn until the end-effector is inside the workspace) the
@@ -750,7 +750,8 @@ class Dataset:
     def split(self, n_val: int, drop_boundary: bool = True) -> tuple[Pairs, Pairs]:
         """Train and validation pairs: validation = the last `n_val` pairs.  With
         `drop_boundary` the train pair ending in validation's first frame is left out, so
-        no frame is shared across the split (REPRODUCTION.md section 2)."""
+        no frame is shared across the split (book/specification.md, section Data collection
+        and split)."""
         pairs = self.pairs()
         if not 0 < n_val < len(pairs):
             raise ValueError(f"n_val must be in (0, {len(pairs)}), got {n_val}")

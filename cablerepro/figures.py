@@ -1,4 +1,4 @@
-"""Data behind Figs. 4, 5 and 6 of the paper (REPRODUCTION.md section 6).
+"""Data behind Figs. 4, 5 and 6 of the paper (book/specification.md, section Figures).
 
 Every function takes plain numpy inputs (grid images (42, 64) float in [0, 1], joints in
 degrees), so the experiment and the book can feed episodes from the rig or the dataset.

@@ -1,4 +1,4 @@
-"""Kinematics of the planar 3-DoF arm (paper section IV-A; REPRODUCTION.md section 1).
+"""Kinematics of the planar 3-DoF arm (paper section IV-A; book/specification.md, section The rig).
 
 Coordinates are millimetres on the table: the workspace is the rectangle
 [0, 785] x [0, 515]; the arm's base sits at the middle of the long edge y = 0 and, with

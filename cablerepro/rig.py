@@ -53,7 +53,8 @@ class Rig(abc.ABC):
 
 class SnapshotRig(Rig):
     """A rig whose whole state, random stream included, can be saved and restored, so that
-    several methods can be executed from the identical state (REPRODUCTION.md section 5)."""
+    several methods can be executed from the identical state (book/specification.md,
+    section The robot experiment)."""
 
     @abc.abstractmethod
     def snapshot(self) -> dict[str, np.ndarray]:

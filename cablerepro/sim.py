@@ -1,5 +1,5 @@
 """The simulated rig: a planar 3-DoF arm dragging a 250 mm cable across a table, in pymunk
-(paper section IV-A/B; REPRODUCTION.md section 1).
+(paper section IV-A/B; book/specification.md, section The simulator).
 
 Seen from above, so there is no in-plane gravity.  Units are millimetres, grams and seconds
 (forces in g mm / s^2).  The cable is a chain of rigid segments joined by `PivotJoint`s; its
@@ -48,7 +48,8 @@ ARM_WIDTH_MM = 18.0
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Parameters of the simulated rig (REPRODUCTION.md section 1).  Units: mm, g, s.
+    """Parameters of the simulated rig (book/specification.md, sections The simulator
+    and Noise knobs).  Units: mm, g, s.
 
     The physical defaults describe a light, flexible 250 mm cable (1 g per 10 mm; bending
     stiffness EI = k L = 2e-5 N m^2, a thin signal cable) on a table with a friction
@@ -248,7 +249,8 @@ def _link_poses(joints_traj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class SimRig(SnapshotRig):
-    """The pymunk rig behind the `Rig` interface (REPRODUCTION.md section 1).
+    """The pymunk rig behind the `Rig` interface (book/specification.md, section The
+    simulator).
 
     State: the cable's segment poses and velocities, the arm's joints, and the random stream,
     which is counter-based: the noise of move k is drawn from `default_rng([seed, k])`, so the

@@ -1,6 +1,6 @@
-"""Data collection (paper section IV-B; REPRODUCTION.md section 2): resumable after Ctrl-C and
-kill -9 with a bit-identical result, clear errors for corrupt or mismatched data, pairs and the
-train/validation split."""
+"""Data collection (paper section IV-B; book/specification.md, section Data collection and
+split): resumable after Ctrl-C and kill -9 with a bit-identical result, clear errors for
+corrupt or mismatched data, pairs and the train/validation split."""
 
 from __future__ import annotations
 

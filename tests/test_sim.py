@@ -1,4 +1,4 @@
-"""The simulated rig (REPRODUCTION.md section 1; issue 2's "what it must show")."""
+"""The simulated rig (book/specification.md, sections The simulator and Noise knobs)."""
 
 from __future__ import annotations
 
