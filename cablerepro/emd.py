@@ -1,4 +1,4 @@
-"""Earth Mover's Distance between cable images (paper section V-D; REPRODUCTION.md section 5).
+"""Earth Mover's Distance between cable images (paper section V-D; book/specification.md, section EMD).
 
 Exact optimal transport with POT (`ot.emd2`) between the cable pixels of two images.  Each
 image is a distribution: mass = pixel intensity, normalised to 1 on each side (a binary image

@@ -1,4 +1,4 @@
-"""The robot experiment of section V-D (REPRODUCTION.md section 5).
+"""The robot experiment of section V-D (book/specification.md, section The robot experiment).
 
 For each episode: from a seeded reset the rig performs `episode_steps` (6) random steps; the
 image after step `target_step` (3) is I_target, the joints and image after the last step are

@@ -1,4 +1,5 @@
-"""The four ways to choose J*_{t+1} (paper sections II-B, V-A, V-C; REPRODUCTION.md section 4).
+"""The four ways to choose J*_{t+1} (paper sections II-B, V-A, V-C; book/specification.md,
+section The planners).
 
 All four take the same model f(I_t, J_t, J_{t+1}) -> I_{t+1}, the same I_t, J_t and I_target,
 and return a `Plan`:

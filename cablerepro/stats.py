@@ -1,4 +1,4 @@
-"""Statistics of Table I (paper section V-D; REPRODUCTION.md section 5).
+"""Statistics of Table I (paper section V-D; book/specification.md, section Statistics).
 
 - `mean_std`: the "EMD mean +- std" column.
 - `success_rate`: the share (%) of episodes with EMD <= t ("w/n 125", "w/n 175"), as
