@@ -9,6 +9,7 @@ and no domain module imports them (or argparse).
     cablerepro reproduce  every result the book reads, from nothing
     cablerepro bench      benchmarks that print figures
     cablerepro calibrate  the real rig's calibration file
+    cablerepro arm        arm-only steps of the real rig (direction check, reboot)
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 
 from . import bench, dataset, experiment, paths, pipeline, train
 from .config import Scale, get_scale
+from .real import armcli
 from .real import calibrate as real_calibrate
 from .real.calibration import CalibrationError
 from .real.camera import CameraError
@@ -274,10 +276,47 @@ def add_calibrate(sub) -> None:
     p.set_defaults(func=_calibrate)
 
 
+# --- arm ---------------------------------------------------------------------------------
+
+
+def _arm(args: argparse.Namespace) -> int:
+    try:
+        return args.action(args)
+    except armcli.ERRORS as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+
+
+def add_arm(sub) -> None:
+    """Register `cablerepro arm`."""
+    p = sub.add_parser("arm", help="arm-only steps of the real rig: direction check, reboot",
+                       description=armcli.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    acts = p.add_subparsers(dest="arm_command", required=True, metavar="STEP")
+
+    def common(q):
+        q.add_argument("--calibration", required=True, help="calibration file (JSON)")
+        q.add_argument("--port", help="serial port (default: from the file)")
+        q.add_argument("--baud", type=int, help="baud rate (default: from the file)")
+        q.add_argument("--ids", help="servo IDs base to tip (default: from the file)")
+        q.set_defaults(func=_arm)
+
+    d = acts.add_parser("check-direction", help="command +DEG on a joint and report what turned")
+    common(d)
+    d.add_argument("--joint", type=int, help="joint 1..3 (default: each in turn)")
+    d.add_argument("--deg", type=float, default=20.0, help="angle to command (default 20)")
+    d.add_argument("--hold", type=float, default=2.0, help="seconds to hold before going home")
+    d.set_defaults(action=armcli.check_direction)
+    r = acts.add_parser("reboot", help="reboot servos to clear a latched hardware error")
+    common(r)
+    r.add_argument("--only", help="servo IDs to reboot, e.g. '3' (default: all)")
+    r.set_defaults(action=armcli.reboot)
+
+
 # --- the command -------------------------------------------------------------------------
 
 COMMANDS = {"collect": add_collect, "train": add_train, "evaluate": add_evaluate,
-            "bench": add_bench, "calibrate": add_calibrate, "reproduce": add_reproduce}
+            "bench": add_bench, "calibrate": add_calibrate, "arm": add_arm,
+            "reproduce": add_reproduce}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -26,7 +26,7 @@ from .calibration import (
     otsu_threshold,
 )
 from .camera import CameraError, RealSenseSource
-from .dynamixel import ArmDriver
+from .dynamixel import ArmDriver, DynamixelError
 
 
 def parse_corners(text: str) -> tuple[tuple[float, float], ...]:
@@ -55,7 +55,10 @@ def read_zero_ticks(port: str, baud: int, ids: tuple[int, ...]) -> tuple[int, ..
                     write_limits=False)
     drv.connect()
     try:
-        drv.torque_off_best_effort()
+        faults = drv.torque_off_best_effort()
+        if faults:
+            raise DynamixelError(drv.holding[0], "cannot switch torque off to read the zeros: "
+                                 + "; ".join(faults))
         return tuple(int(drv.read(i, "present_position")) for i in ids)
     finally:
         drv.close()
