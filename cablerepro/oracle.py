@@ -1,6 +1,6 @@
 """Ceilings and floors of the robot experiment: what needs no forward model.
 
-Every episode of the robot experiment (book/specification.md, "Evaluation") also records
+Every episode of the robot experiment (book/specification.md, "The robot experiment") also records
 
 - ``nothing``: do nothing; I_robot is I_t itself;
 - ``random``: a seeded random command (section IV-B's sampling) executed from the snapshot;
