@@ -1,4 +1,4 @@
-"""Data collection and loading (paper section IV-B; REPRODUCTION.md section 2).
+"""Data collection and loading (paper section IV-B; book/specification.md, section Data collection and split).
 
 The paper records 12,001 frames at "1 Hz": after every fast move to a random target (each
 joint uniform in [-90, 90] deg, re-drawn until the end-effector is inside the workspace) the
@@ -57,8 +57,8 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, paths
-from .config import Scale, get_scale
+from . import __version__
+from .config import Scale
 from .imaging import GRID_SHAPE
 from .kinematics import N_JOINTS, normalise, random_target
 from .rig import Observation, Rig, SnapshotRig
@@ -122,17 +122,6 @@ def _hash(obj: Any, n: int = 16) -> str:
 def collection_config(scale: Scale) -> dict:
     """The Scale fields that decide what is collected."""
     return {f: getattr(scale, f) for f in COLLECTION_FIELDS}
-
-
-def default_path(scale: Scale, seed: int, rig: str = "sim") -> Path:
-    """data/cache/dataset-<scale>-<key>/, keyed by the collection fields, the seed, the rig and
-    the simulator's configuration, so a changed simulator gets a fresh directory
-    (`paths.cache_dir()`; `CABLEREPRO_CACHE` overrides the cache folder)."""
-    key = _hash({"collection": collection_config(scale), "seed": int(seed), "rig": rig,
-                 "sim_config": _sim_config_record(rig, scale.sim_noise),
-                 "format_version": FORMAT_VERSION}, 12)
-    suffix = "" if rig == "sim" else "-" + "".join(ch if ch.isalnum() else "_" for ch in rig)
-    return paths.cache_dir() / f"dataset-{scale.name}{suffix}-{key}"
 
 
 def package_versions() -> dict[str, str | None]:
@@ -574,7 +563,7 @@ def _verify_and_adopt(path: Path, manifest: dict) -> bool:
     return adopted
 
 
-def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "sim",
+def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             workers: int | None = None, progress: bool = True,
             rig_options: dict | None = None, *, shard_frames: int | None = None,
             rgb_frames: int | None = None) -> Path:
@@ -600,7 +589,10 @@ def collect(scale: Scale, seed: int, out: str | Path | None = None, rig: str = "
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     rig_options = dict(rig_options or {})
-    path = Path(out) if out is not None else default_path(scale, seed, rig)
+    if out is None:
+        raise ValueError("collect needs the output directory `out` (the scale's own dataset "
+                         "is `pipeline.dataset(scale)`)")
+    path = Path(out)
     if path.exists() and not path.is_dir():
         raise DatasetError(f"{path} exists and is not a directory")
     if shard_frames is None or rgb_frames is None:  # keep the directory's storage layout
@@ -758,7 +750,8 @@ class Dataset:
     def split(self, n_val: int, drop_boundary: bool = True) -> tuple[Pairs, Pairs]:
         """Train and validation pairs: validation = the last `n_val` pairs.  With
         `drop_boundary` the train pair ending in validation's first frame is left out, so
-        no frame is shared across the split (REPRODUCTION.md section 2)."""
+        no frame is shared across the split (book/specification.md, section Data collection
+        and split)."""
         pairs = self.pairs()
         if not 0 < n_val < len(pairs):
             raise ValueError(f"n_val must be in (0, {len(pairs)}), got {n_val}")
@@ -816,41 +809,3 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
         raise DatasetError(f"{path} holds {len(arrays['images'])} frames, "
                            f"the manifest says {total}")
     return Dataset(path=path, meta=manifest, rgb=rgb, **arrays)
-
-
-# --- command line ---------------------------------------------------------------------------
-
-
-def _cli_collect(args: Any) -> int:
-    try:
-        scale = get_scale(args.scale)
-        options: dict = {}
-        if args.rig == "real":
-            if not args.calibration:
-                raise DatasetError("--rig real needs --calibration FILE")
-            options["calibration"] = str(Path(args.calibration).resolve())
-        elif args.calibration:
-            raise DatasetError("--calibration is only for --rig real")
-        out = collect(scale, args.seed, args.out, rig=args.rig, workers=args.workers,
-                      progress=not args.quiet, rig_options=options)
-    except (DatasetError, ValueError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    print(out)
-    return 0
-
-
-def add_cli(sub: Any) -> None:
-    """Register `cablerepro collect`."""
-    p = sub.add_parser("collect", help="collect the dataset of section IV-B (resumable)",
-                       description=__doc__.split("\n\n")[0])
-    p.add_argument("--scale", required=True, choices=["quick", "full"])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None,
-                   help="dataset directory (default: data/cache/dataset-<scale>-<key>/)")
-    p.add_argument("--rig", choices=["sim", "real"], default="sim")
-    p.add_argument("--calibration", default=None, help="calibration file of the real rig")
-    p.add_argument("--workers", type=int, default=None,
-                   help="processes for simulated chains (default: all cores)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=_cli_collect)

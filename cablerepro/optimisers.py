@@ -1,4 +1,5 @@
-"""The four ways to choose J*_{t+1} (paper sections II-B, V-A, V-C; REPRODUCTION.md section 4).
+"""The four ways to choose J*_{t+1} (paper sections II-B, V-A, V-C; book/specification.md,
+section The planners).
 
 All four take the same model f(I_t, J_t, J_{t+1}) -> I_{t+1}, the same I_t, J_t and I_target,
 and return a `Plan`:
@@ -568,87 +569,3 @@ def select_ours(study: optuna.Study, band: tuple[float, float]) -> FrozenTrial:
     if not trials:
         raise RuntimeError(f"no complete trial with sigma^2 in [{s_lo}, {s_hi}]")
     return min(trials, key=lambda t: (t.values[0], t.number))
-
-
-# ----------------------------------------------------------------------------- benchmark
-
-
-def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndarray:
-    """A plausible cable image for timing: a 250-mm curve from the end-effector onwards."""
-    from .imaging import CAMERA_H, CAMERA_W, dilate, mm_to_px, to_grid
-    from .kinematics import joint_positions
-
-    pts = joint_positions(joints_deg)
-    p, heading = pts[-1], np.arctan2(*(pts[-1] - pts[-2])[::-1])
-    s = np.linspace(0, 250, 60)
-    ang = heading + 0.006 * s
-    curve = p + np.cumsum(np.stack([np.cos(ang), np.sin(ang)], 1) * (s[1] - s[0]), axis=0)
-    mask = np.zeros((CAMERA_H, CAMERA_W), np.uint8)
-    px = np.round(mm_to_px(curve)).astype(np.int32)
-    cv2.polylines(mask, [px], False, 255, thickness=4)
-    return to_grid(dilate(mask), shape)
-
-
-def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
-    """The trained model at `path` or the one the book uses for `scale` when it has been
-    made, else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
-    from .model import ForwardModel, load_checkpoint
-
-    if path is None:
-        from . import pipeline
-
-        path = str(pipeline.existing_model(scale))
-    if path is not None and Path(path).is_file():
-        model, _ = load_checkpoint(path, device="cpu")
-        return model, f"trained checkpoint {path}"
-    torch.manual_seed(0)
-    return ForwardModel(), ("freshly initialised ForwardModel (no trained checkpoint at "
-                            f"{path})")
-
-
-def benchmark(args) -> int:
-    """`cablerepro bench mobbo`: the sampler alone (trivial objective) vs the real MOBBO run,
-    side by side, and the model's share of the real run."""
-    from .config import get_scale
-
-    scale = get_scale(getattr(args, "scale", "full") or "full")
-    n = 1000
-    model, which = _benchmark_model(scale, getattr(args, "data", None))
-    model.eval()
-    jt, jn = np.array([10.0, -20.0, 30.0]), np.array([-30.0, 40.0, 10.0])
-    jg = np.array([40.0, -30.0, 20.0])
-    image_t, target = _synthetic_frame(jt), _synthetic_frame(jg)
-    print(f"model: {which}; torch threads: {torch.get_num_threads()}; "
-          f"optuna {optuna.__version__}; m = {scale.m_samples}; {n} trials")
-
-    lo, hi = scale.bbo_range
-    s_lo, s_hi = scale.sigma2_robot
-    study = open_study("sampler-alone", ["minimize", "maximize"], 0, None)
-
-    def trivial(trial):
-        mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(N_JOINTS)]
-        s2 = trial.suggest_float("sigma2", s_lo, s_hi)
-        return float(sum((a - b) ** 2 for a, b in zip(mu, jn, strict=True)) * 1e-4 + s2), s2
-
-    t0, c0 = time.perf_counter(), time.thread_time()
-    study.optimize(trivial, n_trials=n)
-    alone, alone_cpu = time.perf_counter() - t0, time.thread_time() - c0
-    p = plan("ours", model, image_t, jt, target, scale, seed=0, n_trials=n)
-    q = p.meta
-    rows = [("sampler alone (trivial objective)", alone, alone_cpu),
-            ("real MOBBO run (Optuna loop)", q["study_seconds"], q["study_cpu_seconds"]),
-            ("  of which model (objective)", q["model_seconds"], q["model_cpu_seconds"]),
-            ("  of which Optuna sampler", q["sampler_seconds"], q["sampler_cpu_seconds"])]
-    print(f"{'':36s}{'wall s':>9s}{'ms/trial':>10s}{'CPU s':>9s}{'ms/trial':>10s}")
-    for name, w, c in rows:
-        print(f"{name:36s}{w:9.2f}{w / n * 1e3:10.2f}{c:9.2f}{c / n * 1e3:10.2f}")
-    for label, mt, st, sa in (("wall", q["model_seconds"], q["sampler_seconds"], alone),
-                              ("CPU", q["model_cpu_seconds"], q["sampler_cpu_seconds"],
-                               alone_cpu)):
-        r1, r2 = mt / max(st, 1e-9), mt / max(sa, 1e-9)
-        print(f"{label:4s}: model share of the run {mt / (mt + st):.1%}; model / sampler "
-              f"{r1:.2f} (same run), {r2:.2f} (sampler alone); target <= 0.50: "
-              f"{'met' if max(r1, r2) <= 0.5 else 'NOT met'}")
-    print(f"torch threads while planning: {PLAN_TORCH_THREADS}; timings on a shared machine "
-          "vary, compare the rows of one run")
-    return 0

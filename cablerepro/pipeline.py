@@ -46,22 +46,28 @@ def key(scale: Scale, fields: tuple[str, ...]) -> str:
     return f"{scale.key(*fields)}-{_sim_key()}"
 
 
-def dataset(scale: Scale) -> Path:
+def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:
     """The collected dataset of section IV-B, in the cache (never committed: it regenerates
     in minutes)."""
     from .dataset import collect
 
     def compute(work: Path) -> None:
-        collect(scale, scale.seed, work, rig="sim")
+        collect(scale, scale.seed, work, rig="sim", workers=workers, progress=progress)
 
     return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
+
+
+def existing_dataset(scale: Scale) -> Path:
+    """Where the dataset for `scale` is (made or not), without collecting it."""
+    return paths.cache_dir() / results.artifact_name("dataset", scale, key(scale, DATA_FIELDS))
 
 
 def _seed_suffix(scale: Scale, train_seed: int | None) -> str:
     return "" if train_seed is None or int(train_seed) == scale.seed else f"-s{int(train_seed)}"
 
 
-def model(scale: Scale, into: Path | None = None, train_seed: int | None = None) -> Path:
+def model(scale: Scale, into: Path | None = None, train_seed: int | None = None, *,
+          device: str | None = None, progress: bool = True) -> Path:
     """The trained forward model (section III-C), as a checkpoint file.  `train_seed` trains
     on the same dataset with another seed (weights, batches, augmentation); by default the
     scale's seed."""
@@ -70,7 +76,8 @@ def model(scale: Scale, into: Path | None = None, train_seed: int | None = None)
     seed = scale.seed if train_seed is None else int(train_seed)
 
     def compute(work: Path) -> None:
-        train(scale, dataset(scale), work, seed=seed)
+        train(scale, dataset(scale, progress=progress), work, seed=seed, device=device,
+              progress=progress)
 
     return results.artifact("model", scale, key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed),
                             compute, suffix=".pt", into=into)
@@ -83,21 +90,17 @@ def existing_model(scale: Scale) -> Path:
     return committed if committed.exists() else paths.cache_dir() / name
 
 
-def evaluation_work_path(scale: Scale) -> Path:
-    name = results.artifact_name("evaluation", scale, key(scale, EVAL_FIELDS))
-    return paths.cache_dir() / (name + ".partial")
-
-
-def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None) -> Path:
+def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None, *,
+               progress: bool = True) -> Path:
     """The robot experiment of section V-D with the book's forward model: every method on
     every episode, with the floors, the oracle and the ablation (one file per episode,
     resumable)."""
     from .experiment import evaluate
 
-    ckpt = model(scale, into=into)
+    ckpt = model(scale, into=into, progress=progress)
 
     def compute(work: Path) -> None:
-        evaluate(scale, ckpt, work, workers=workers)
+        evaluate(scale, ckpt, work, workers=workers, progress=progress)
 
     return results.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
 
@@ -206,7 +209,7 @@ def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
         arrays, meta = fig4_arrays(net, scale, n_cases)
-        _save_npz(work, arrays, meta)
+        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
     return results.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
                             suffix=".npz", into=into)
@@ -270,7 +273,7 @@ def fig5(scale: Scale, into: Path | None = None) -> Path:
 
     def compute(work: Path) -> None:
         arrays, meta = fig5_arrays(scale)
-        _save_npz(work, arrays, meta)
+        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
     return results.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)
@@ -287,7 +290,8 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
         study = d.pop("plan").trace
         arrays = {k: np.asarray(v) for k, v in d.items()}
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
-        _save_npz(work, arrays, {"optuna": study.user_attrs, "n_trials": len(study.trials)})
+        _save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
+                                 "n_trials": len(study.trials)})
 
     return results.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
                             into=into)

@@ -1,5 +1,5 @@
 """The simulated rig: a planar 3-DoF arm dragging a 250 mm cable across a table, in pymunk
-(paper section IV-A/B; REPRODUCTION.md section 1).
+(paper section IV-A/B; book/specification.md, section The simulator).
 
 Seen from above, so there is no in-plane gravity.  Units are millimetres, grams and seconds
 (forces in g mm / s^2).  The cable is a chain of rigid segments joined by `PivotJoint`s; its
@@ -24,9 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -51,7 +48,8 @@ ARM_WIDTH_MM = 18.0
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Parameters of the simulated rig (REPRODUCTION.md section 1).  Units: mm, g, s.
+    """Parameters of the simulated rig (book/specification.md, sections The simulator
+    and Noise knobs).  Units: mm, g, s.
 
     The physical defaults describe a light, flexible 250 mm cable (1 g per 10 mm; bending
     stiffness EI = k L = 2e-5 N m^2, a thin signal cable) on a table with a friction
@@ -251,7 +249,8 @@ def _link_poses(joints_traj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class SimRig(SnapshotRig):
-    """The pymunk rig behind the `Rig` interface (REPRODUCTION.md section 1).
+    """The pymunk rig behind the `Rig` interface (book/specification.md, section The
+    simulator).
 
     State: the cable's segment poses and velocities, the arm's joints, and the random stream,
     which is counter-based: the noise of move k is drawn from `default_rng([seed, k])`, so the
@@ -602,47 +601,3 @@ class _Probe:
         links = np.diff(knots, axis=0)
         length = np.sum(np.hypot(links[:, 0], links[:, 1]))
         return float(np.sqrt(np.max(np.sum(gap**2, axis=1)))), float(abs(length / self.length - 1.0))
-
-
-# ---------------------------------------------------------------------------------------------
-# benchmark
-
-
-def _bench_worker(job: tuple[int, int, str]) -> tuple[int, float, float, int]:
-    seed, frames, noise = job
-    rig = SimRig(sim_config(noise), seed=seed)
-    rng = np.random.default_rng(seed)
-    t0, c0 = time.perf_counter(), time.process_time()
-    capped = 0
-    for _ in range(frames):
-        rig.move(kinematics.random_target(rng))
-        capped += rig.last_move.capped
-    return frames, time.perf_counter() - t0, time.process_time() - c0, capped
-
-
-def benchmark(args=None) -> int:
-    """`cablerepro bench sim`: frames per second of data collection (one move, render and
-    image per frame, section IV-B) in `workers` processes (default: all cores), the projected
-    time of the full 12,002 frames and the ratio to the real rig's 1 frame/s.  CPU time per
-    frame is printed too, as it does not depend on what else the machine runs."""
-    frames = getattr(args, "frames", None) or 600
-    workers = getattr(args, "workers", None) or os.cpu_count() or 1
-    per = [frames // workers + (i < frames % workers) for i in range(workers)]
-    jobs = [(1000 + i, n, "default") for i, n in enumerate(per) if n > 0]
-    with ProcessPoolExecutor(max_workers=len(jobs)) as pool:
-        results = list(pool.map(_bench_worker, jobs))
-    done = sum(r[0] for r in results)
-    wall = max(r[1] for r in results)  # the workers run side by side
-    cpu = sum(r[2] for r in results)
-    capped = sum(r[3] for r in results)
-    fps = done / wall
-    cpu_fps = len(jobs) * done / cpu  # what the same cores give when nothing else runs
-    full = 12002
-    print(f"simulator: {done} frames in {wall:.1f} s with {len(jobs)} worker(s)")
-    print(f"  {fps:.1f} frames/s; {1000 * cpu / done:.1f} ms CPU per frame "
-          f"({cpu_fps:.1f} frames/s on {len(jobs)} idle core(s)); "
-          f"{capped} frame(s) hit the settle cap")
-    print(f"  projected full dataset ({full} frames): {full / fps:.0f} s "
-          f"= {full / fps / 60:.1f} min (idle cores: {full / cpu_fps / 60:.1f} min)")
-    print(f"  {fps:.0f} x the real rig's 1 frame/s ({full / 3600:.1f} h there)")
-    return 0

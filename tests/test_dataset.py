@@ -1,10 +1,9 @@
-"""Data collection (paper section IV-B; REPRODUCTION.md section 2): resumable after Ctrl-C and
-kill -9 with a bit-identical result, clear errors for corrupt or mismatched data, pairs and the
-train/validation split."""
+"""Data collection (paper section IV-B; book/specification.md, section Data collection and
+split): resumable after Ctrl-C and kill -9 with a bit-identical result, clear errors for
+corrupt or mismatched data, pairs and the train/validation split."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -17,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cablerepro import cli, kinematics
 from cablerepro import dataset as ds
+from cablerepro import kinematics
 from cablerepro.config import QUICK
 from cablerepro.imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, mm_to_px
 from cablerepro.rig import Observation, Rig, SnapshotRig
@@ -349,17 +348,6 @@ def test_pairs_and_split(fake_ref):
         d.split(SMALL.n_pairs)
 
 
-def test_default_path_is_keyed_by_collection_fields(monkeypatch, tmp_path):
-    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
-    p = ds.default_path(QUICK, 0)
-    assert p.parent == tmp_path and p.name.startswith("dataset-quick-")
-    assert ds.default_path(QUICK.replace(epochs=1, n_trials=3), 0) == p
-    assert ds.default_path(QUICK, 1) != p
-    assert ds.default_path(QUICK.replace(sim_noise="zero"), 0) != p
-    assert ds.default_path(QUICK, 0, rig="real") != p
-    monkeypatch.setattr(ds, "_sim_config_record", lambda rig, noise: {"dt_s": 1.0})
-    assert ds.default_path(QUICK, 0) != p  # a changed simulator gets a fresh directory
-
 
 def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monkeypatch):
     out = tmp_path / "copy"
@@ -372,25 +360,3 @@ def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monke
     (out / ds.MANIFEST).write_text(json.dumps(m))
     with pytest.raises(ds.DatasetMismatchError, match="numpy"):
         ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)
-
-
-def test_cli_collect(monkeypatch, tmp_path, capsys):
-    small = QUICK.replace(n_chains=1, frames_per_chain=12, sim_noise="zero")
-    monkeypatch.setattr(ds, "get_scale", lambda name: small)
-    out = tmp_path / "cli"
-    parser = argparse.ArgumentParser()
-    ds.add_cli(parser.add_subparsers())
-
-    def main(argv: list[str]) -> int:
-        args = parser.parse_args(argv)
-        return args.func(args)
-
-    args = ["collect", "--scale", "quick", "--seed", "2", "--out", str(out), "--quiet"]
-    assert main(args) == 0
-    assert len(ds.load_dataset(out, small)) == 12
-    assert main(args) == 0 and "nothing to do" in capsys.readouterr().err
-    assert main([*args[:4], "3", *args[5:]]) == 1
-    assert "seed" in capsys.readouterr().err
-    assert main([*args, "--rig", "real"]) == 1
-    assert "--calibration" in capsys.readouterr().err
-    assert "cablerepro.dataset" in cli.COMMAND_MODULES

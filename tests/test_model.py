@@ -34,9 +34,7 @@ from cablerepro.model import (
 )
 from cablerepro.train import (
     check_pairs,
-    default_model_path,
     fit,
-    model_key,
     pairs_key,
     train_on_pairs,
 )
@@ -376,25 +374,6 @@ def test_weights_that_do_not_fit_their_configuration(trained, tmp_path):
     with pytest.raises(CheckpointError, match="do not fit"):
         load_checkpoint(bad)
 
-
-def test_default_model_path_is_keyed_by_configuration(tmp_path, monkeypatch):
-    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
-    a = default_model_path(QUICK, 0)
-    assert a.parent == tmp_path and a.name.startswith("model-quick-") and a.suffix == ".pt"
-    assert default_model_path(QUICK, 0) == a
-    assert default_model_path(QUICK, 1) != a
-    assert default_model_path(QUICK.replace(lr=3e-4), 0) != a
-    assert default_model_path(QUICK, 0, ModelConfig(hidden_size=128)) != a
-    assert model_key(QUICK.replace(n_trials=5), 0) == model_key(QUICK, 0)  # planning only
-
-
-def test_cli_registers_train():
-    from cablerepro.cli import build_parser
-
-    args = build_parser().parse_args(["train", "--data", "d.npz", "--out", "m.pt",
-                                      "--scale", "quick", "--device", "cpu", "--seed", "4"])
-    assert (args.data, args.out, args.scale, args.device, args.seed) == \
-        ("d.npz", "m.pt", "quick", "cpu", 4)
 
 
 def test_synthetic_data_is_not_trivial(data):

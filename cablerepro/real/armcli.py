@@ -1,4 +1,4 @@
-"""`cablerepro arm`: steps on the arm alone (no camera), from the calibration file.
+"""Steps on the arm alone (no camera), from the calibration file: the logic of `cablerepro arm`.
 
 - `cablerepro arm check-direction --calibration rig.json --joint 2 --deg 20`: torque on, home
   (0, 0, 0), then +20 deg on one joint, hold, report what the servo measured, back home,
@@ -12,9 +12,8 @@
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -24,15 +23,15 @@ from .calibration import CalibrationError
 from .dynamixel import DynamixelError
 from .rig import RigFaultError
 
-_ERRORS = (CalibrationError, DynamixelError, JointTargetError, RigFaultError, OSError)
+ERRORS = (CalibrationError, DynamixelError, JointTargetError, RigFaultError, OSError)
 
 
-def _bus(args: argparse.Namespace) -> dict:
+def _bus(args: Any) -> dict:
     return {k: v for k, v in (("port", args.port), ("baud", args.baud), ("ids", args.ids))
             if v is not None}
 
 
-def check_direction(args: argparse.Namespace) -> int:
+def check_direction(args: Any) -> int:
     """Command +deg on each chosen joint in turn from home; print what was measured."""
     from . import make_rig
 
@@ -62,7 +61,7 @@ def check_direction(args: argparse.Namespace) -> int:
     return 0
 
 
-def reboot(args: argparse.Namespace) -> int:
+def reboot(args: Any) -> int:
     """Reboot the chosen servos and show their Hardware Error Status before and after."""
     from . import make_arm, parse_ids
 
@@ -84,36 +83,3 @@ def reboot(args: argparse.Namespace) -> int:
               f"{T.describe_hardware_error(a) if a else 'none'}")
     print("torque is off; `reset()` (or the next collect) configures the servos again")
     return 0
-
-
-def _cli(args: argparse.Namespace) -> int:
-    try:
-        return args.action(args)
-    except _ERRORS as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-
-
-def add_cli(sub) -> None:
-    """Register `cablerepro arm`."""
-    p = sub.add_parser("arm", help="arm-only steps of the real rig: direction check, reboot",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    acts = p.add_subparsers(dest="arm_command", required=True, metavar="STEP")
-
-    def common(q):
-        q.add_argument("--calibration", required=True, help="calibration file (JSON)")
-        q.add_argument("--port", help="serial port (default: from the file)")
-        q.add_argument("--baud", type=int, help="baud rate (default: from the file)")
-        q.add_argument("--ids", help="servo IDs base to tip (default: from the file)")
-        q.set_defaults(func=_cli)
-
-    d = acts.add_parser("check-direction", help="command +DEG on a joint and report what turned")
-    common(d)
-    d.add_argument("--joint", type=int, help="joint 1..3 (default: each in turn)")
-    d.add_argument("--deg", type=float, default=20.0, help="angle to command (default 20)")
-    d.add_argument("--hold", type=float, default=2.0, help="seconds to hold before going home")
-    d.set_defaults(action=check_direction)
-    r = acts.add_parser("reboot", help="reboot servos to clear a latched hardware error")
-    common(r)
-    r.add_argument("--only", help="servo IDs to reboot, e.g. '3' (default: all)")
-    r.set_defaults(action=reboot)
