@@ -9,6 +9,7 @@ import importlib
 
 BENCHMARKS = {
     "sim": ("cablerepro.sim", "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
+    "model": ("cablerepro.model", "forward-model decode ms per batch of 200 on one thread, per architecture"),
     "train": ("cablerepro.train", "full-scale training time to a validation-loss plateau"),
     "mobbo": ("cablerepro.optimisers", "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
     "evaluate": ("cablerepro.experiment", "time of the robot experiment, all methods"),
@@ -27,5 +28,5 @@ def add_cli(sub) -> None:
     p.add_argument("--scale", default="full", help="quick | full (default: full)")
     p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
-    p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")
+    p.add_argument("--data", default=None, help="train/evaluate/model: dataset or model path")
     p.set_defaults(func=_run)

@@ -26,6 +26,13 @@ class Scale:
     batch_size: int = 128
     lr: float = 1e-3
     patience: int = 6  # epochs without validation improvement before stopping
+    # forward-model architecture: "kin" (`model.KinematicForwardModel`) or "paper"
+    # (`model.ForwardModel`, trained with epochs/lr/patience above and nothing below)
+    model_arch: str = "kin"
+    kin_epochs: int = 8  # "kin" trains this many epochs (no early stop; best kept)
+    kin_lr: float = 3e-3  # its peak learning rate
+    kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
+    kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)
@@ -75,6 +82,7 @@ QUICK = Scale(
     n_val_pairs=60,
     epochs=6,
     patience=3,
+    kin_epochs=6,
     n_trials=60,
     m_samples=200,
     grad_steps=60,

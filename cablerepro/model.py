@@ -46,7 +46,15 @@ import torch.nn.functional as F
 from torch import nn
 
 from .imaging import GRID_H, GRID_W
-from .kinematics import N_JOINTS, check_joints, normalise
+from .kinematics import (
+    BASE_MM,
+    JOINT_LIMIT_DEG,
+    LINK_LENGTHS_MM,
+    N_JOINTS,
+    WORKSPACE_MM,
+    check_joints,
+    normalise,
+)
 
 CHECKPOINT_FORMAT = "cablerepro.forward_model/1"
 
@@ -131,6 +139,7 @@ class ForwardModel(nn.Module):
     """f_theta(I_t, J_t, J_t+1) -> I_t+1 (section II-A, Fig. 2); joints normalised to [0, 1]."""
 
     decode_broadcasts = True  # `decode` accepts a batch-1 code and J_t with B candidates
+    arch = "paper"
 
     def __init__(self, config: ModelConfig | None = None) -> None:
         super().__init__()
@@ -228,6 +237,275 @@ class ForwardModel(nn.Module):
                 joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """f_theta(I_t, J_t, J_t+1) (eq. 1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
+# =========================================================================================
+# The kinematic model: I_t encoded once per plan, a light joint-conditioned head per candidate
+# =========================================================================================
+MM_TO_CELLS = GRID_W / WORKSPACE_MM[0]  # grid cells per mm (64 cells across 785 mm)
+
+
+@dataclass(frozen=True)
+class KinConfig:
+    """Sizes of `KinematicForwardModel`; flat named values with defaults."""
+
+    grid_h: int = GRID_H
+    grid_w: int = GRID_W
+    n_joints: int = N_JOINTS
+    enc_channels: tuple[int, ...] = (8, 24, 32)  # full, half and quarter resolution
+    features: int = 32  # C: channels of I_t's features at half resolution (the code)
+    head_blocks: int = 2  # joint-conditioned residual blocks per candidate
+    joint_hidden: int = 64  # MLP of [J_t, J_t+1] that gives every block's FiLM
+    sweep_steps: int = 4  # poses between J_t and J_t+1 whose end-effector path is drawn
+    blob_sigma: float = 1.5  # width (grid cells) of the drawn joints, links and path
+    draw_arm: bool = True  # False: no kinematic maps (the joints reach the head by FiLM only)
+    init_logit: float = -4.0  # initial output bias, about the cable's share of the grid
+
+    def __post_init__(self) -> None:
+        for name in ("grid_h", "grid_w", "n_joints", "features", "joint_hidden", "sweep_steps"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"KinConfig.{name} must be a positive integer, got {v!r}")
+        if not isinstance(self.head_blocks, int) or self.head_blocks < 0:
+            raise ValueError(f"KinConfig.head_blocks must be an integer >= 0, got {self.head_blocks!r}")
+        ch = tuple(self.enc_channels)
+        if len(ch) != 3 or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"KinConfig.enc_channels must be three positive integers, got {ch!r}")
+        object.__setattr__(self, "enc_channels", ch)
+        if self.grid_h % 2 or self.grid_w % 2:
+            raise ValueError(f"the grid ({self.grid_h} x {self.grid_w}) must have even sides")
+        if not isinstance(self.draw_arm, bool):
+            raise ValueError(f"KinConfig.draw_arm must be True or False, got {self.draw_arm!r}")
+        if not self.blob_sigma > 0:
+            raise ValueError(f"KinConfig.blob_sigma must be > 0, got {self.blob_sigma!r}")
+
+    to_dict = ModelConfig.to_dict
+    key = ModelConfig.key
+
+    @classmethod
+    def from_dict(cls, d: dict) -> KinConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown KinConfig field(s) {unknown}")
+        d = dict(d)
+        if "enc_channels" in d:
+            d["enc_channels"] = tuple(d["enc_channels"])
+        return cls(**d)
+
+
+N_KIN_MAPS = 11  # channels `kinematic_maps` draws
+DECODE_CHUNK = 25  # candidates per chunk when one code is decoded against many
+
+
+def joints_to_cells(joints01: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Forward kinematics in torch (section IV-A): normalised joints (..., 3) -> columns and
+    rows (..., 4) on the model grid of base, joint 2, joint 3 and end-effector; differentiable."""
+    rad = torch.deg2rad(joints01 * (2 * JOINT_LIMIT_DEG) - JOINT_LIMIT_DEG)
+    heading = torch.pi / 2 + torch.cumsum(rad, dim=-1)
+    links = torch.as_tensor(LINK_LENGTHS_MM, dtype=joints01.dtype, device=joints01.device)
+    zero = torch.zeros_like(heading[..., :1])
+    x = torch.cat([zero, torch.cumsum(torch.cos(heading) * links, dim=-1)], dim=-1) + BASE_MM[0]
+    y = torch.cat([zero, torch.cumsum(torch.sin(heading) * links, dim=-1)], dim=-1) + BASE_MM[1]
+    return x * MM_TO_CELLS, (WORKSPACE_MM[1] - y) * MM_TO_CELLS
+
+
+def _segment_dist2(px: torch.Tensor, py: torch.Tensor, ax: torch.Tensor, ay: torch.Tensor,
+                   bx: torch.Tensor, by: torch.Tensor) -> torch.Tensor:
+    """Squared distance from pixels (P,) to segments a-b (B, S) -> (B, P, S)."""
+    ax, ay, bx, by = (t.unsqueeze(1) for t in (ax, ay, bx, by))  # (B, 1, S)
+    dx, dy = bx - ax, by - ay
+    qx, qy = px.view(1, -1, 1) - ax, py.view(1, -1, 1) - ay  # (B, P, S)
+    t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp_(0, 1)
+    return (qx - t * dx).square() + (qy - t * dy).square()
+
+
+def kinematic_maps(joints_t: torch.Tensor, joints_next: torch.Tensor, px: torch.Tensor,
+                   py: torch.Tensor, sigma: float, sweep_steps: int) -> torch.Tensor:
+    """The arm drawn on a grid, channels last: (B, P, 11) for pixel centres (px, py) (P,)
+    in grid cells.  J_t may have batch 1 (drawn once) against B candidates J_t+1.
+
+    Channels: the three links at J_t+1, its end-effector, the links (as one) and the
+    end-effector at J_t, the end-effector's path from J_t to J_t+1 (joints interpolated in
+    `sweep_steps` steps, as the servos move them together) as Gaussians of width `sigma`;
+    and the offsets (column, row) of every pixel from the end-effector at J_t+1 and from the
+    path's midpoint, over the cable's length (about 20 cells).  Differentiable in both joint
+    vectors."""
+    b = joints_next.shape[0]
+    inv = -0.5 / (sigma * sigma)
+
+    def gauss(d2: torch.Tensor) -> torch.Tensor:
+        return d2.mul_(inv).clamp_(min=-30.0).exp_()  # clamped: no denormals
+
+    nx, ny = joints_to_cells(joints_next)  # (B, 4)
+    tx, ty = joints_to_cells(joints_t)  # (1 or B, 4)
+    at_t = gauss(torch.cat([
+        _segment_dist2(px, py, tx[:, :3], ty[:, :3], tx[:, 1:], ty[:, 1:]).amin(-1, keepdim=True),
+        _segment_dist2(px, py, tx[:, 3:], ty[:, 3:], tx[:, 3:], ty[:, 3:])], dim=-1))
+    s = torch.linspace(0, 1, sweep_steps + 1, dtype=joints_next.dtype, device=joints_next.device)
+    inner = s[1:-1].view(1, -1, 1)
+    path_j = joints_t.unsqueeze(1) + inner * (joints_next - joints_t).unsqueeze(1)
+    mx, my = joints_to_cells(path_j)  # (B, steps - 1, 4)
+    ex = torch.cat([tx[:, 3:].expand(b, 1), mx[:, :, 3], nx[:, 3:]], dim=1)  # (B, steps + 1)
+    ey = torch.cat([ty[:, 3:].expand(b, 1), my[:, :, 3], ny[:, 3:]], dim=1)
+    at_n = gauss(torch.cat([
+        _segment_dist2(px, py, nx[:, :3], ny[:, :3], nx[:, 1:], ny[:, 1:]),
+        _segment_dist2(px, py, nx[:, 3:], ny[:, 3:], nx[:, 3:], ny[:, 3:]),
+        _segment_dist2(px, py, ex[:, :-1], ey[:, :-1], ex[:, 1:], ey[:, 1:]).amin(-1, keepdim=True),
+    ], dim=-1))
+    mid = ex.shape[1] // 2
+    off = torch.stack([px.view(1, -1) - nx[:, 3:], py.view(1, -1) - ny[:, 3:],
+                       px.view(1, -1) - ex[:, mid:mid + 1], py.view(1, -1) - ey[:, mid:mid + 1]],
+                      dim=-1) / 20.0
+    return torch.cat([at_n[..., :4], at_t.expand(b, -1, -1), at_n[..., 4:], off], dim=-1)
+
+
+class KinematicForwardModel(nn.Module):
+    """f_theta(I_t, J_t, J_t+1) -> I_t+1 (eq. 1) with the arm's kinematics as a prior.
+
+    `encode` (once per plan): a small CNN of I_t and two coordinate channels at full, half
+    and quarter resolution (a dilated convolution widens the quarter-resolution view),
+    merged at half resolution into C feature maps, plus a full-resolution skip map of I_t.
+    `decode` (per candidate, per half-resolution pixel): the arm at J_t and J_t+1 and the
+    end-effector's path between them drawn as maps (`kinematic_maps`, the forward
+    kinematics of section IV-A), added to I_t's features; `head_blocks` residual layers,
+    each modulated by a FiLM scale and shift from an MLP of [J_t, J_t+1]; a linear layer to
+    2 x 2 sub-pixels; the skip map added at full resolution and a 3 x 3 convolution that
+    blends neighbouring sub-pixels -> sigmoid.  The per-candidate work is matrix products on
+    a channels-last layout, so one thread decodes m = 200 candidates in milliseconds.
+    Joints normalised to [0, 1].
+    """
+
+    decode_broadcasts = True
+    arch = "kin"
+
+    def __init__(self, config: KinConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or KinConfig()
+        self.config = cfg
+        c1, c2, c3 = cfg.enc_channels
+        c = cfg.features
+        hh, hw = cfg.grid_h // 2, cfg.grid_w // 2
+        self.enc1 = nn.Conv2d(3, c1, 3, 1, 1)
+        self.enc2 = nn.Conv2d(c1, c2, 4, 2, 1)
+        self.enc3 = nn.Conv2d(c2, c3, 4, 2, 1)
+        self.enc4 = nn.Conv2d(c3, c3, 3, 1, 2, dilation=2)
+        self.merge = nn.Conv2d(c2 + c3, c, 1)
+        self.skip = nn.Conv2d(c1, 1, 3, 1, 1)
+        self.feat_in = nn.Linear(c, c, bias=False)
+        self.kin_in = nn.Linear(N_KIN_MAPS, c)
+        n_film = cfg.head_blocks + 1
+        self.film = nn.Sequential(nn.Linear(2 * cfg.n_joints, cfg.joint_hidden), nn.ReLU(),
+                                  nn.Linear(cfg.joint_hidden, 2 * c * n_film))
+        self.blocks = nn.ModuleList([nn.Linear(c, c) for _ in range(cfg.head_blocks)])
+        self.out = nn.Linear(c, 4)  # 2 x 2 sub-pixels per half-resolution pixel
+        self.blend = nn.Conv2d(1, 1, 3, 1, 1, bias=False)
+        with torch.no_grad():
+            self.film[-1].weight.mul_(0.1)
+            self.film[-1].bias.zero_()
+            self.out.bias.fill_(cfg.init_logit)
+            self.skip.weight.zero_()
+            self.skip.bias.zero_()
+            self.blend.weight.zero_()
+            self.blend.weight[0, 0, 1, 1] = 1.0  # starts as the identity
+        ys, xs = torch.meshgrid(torch.arange(cfg.grid_h, dtype=torch.float32),
+                                torch.arange(cfg.grid_w, dtype=torch.float32), indexing="ij")
+        coords = torch.stack([xs / (cfg.grid_w - 1), ys / (cfg.grid_h - 1)]) * 2 - 1
+        self.register_buffer("coords", coords.unsqueeze(0), persistent=False)
+        # centres of the half-resolution pixels in grid cells (column, row): 2 x 2 cells each
+        cy, cx = torch.meshgrid(torch.arange(hh, dtype=torch.float32) * 2 + 1,
+                                torch.arange(hw, dtype=torch.float32) * 2 + 1, indexing="ij")
+        self.register_buffer("px", cx.reshape(-1), persistent=False)
+        self.register_buffer("py", cy.reshape(-1), persistent=False)
+
+    # --- encoder ---------------------------------------------------------------------
+    def encode(self, image_t: torch.Tensor, *, check: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """I_t (B, 1, H, W) in [0, 1] -> code: (features for the head, channels last
+        (B, H/2 * W/2, C); skip logits (B, 1, H, W)); computed once per plan."""
+        if check:
+            check_image_batch(image_t, self.config)
+        b = image_t.shape[0]
+        x = torch.cat([image_t, self.coords.expand(b, -1, -1, -1)], dim=1)
+        e1 = F.relu(self.enc1(x))
+        e2 = F.relu(self.enc2(e1))
+        e3 = F.relu(self.enc3(e2))
+        e3 = F.relu(self.enc4(e3)) + e3
+        up = F.interpolate(e3, size=e2.shape[-2:], mode="bilinear", align_corners=False)
+        feat = F.relu(self.merge(torch.cat([e2, up], dim=1)))
+        feat = self.feat_in(feat.flatten(2).transpose(1, 2))
+        return feat, self.skip(e1)
+
+    # --- decoder ---------------------------------------------------------------------
+    def decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor, *,
+               check: bool = True) -> torch.Tensor:
+        """(code, J_t, J_t+1) -> predicted I_t+1 (B, 1, H, W) in [0, 1]; batch-1 arguments
+        broadcast over the B candidates; differentiable in J_t+1."""
+        cfg = self.config
+        if check:
+            check_kin_code(code, cfg)
+            check_joint_batch(joints_t, cfg, "joints_t")
+            check_joint_batch(joints_next, cfg, "joints_next")
+        feat, skip = code
+        b = max(feat.shape[0], joints_t.shape[0], joints_next.shape[0])
+        for name, t in (("code", feat), ("joints_t", joints_t), ("joints_next", joints_next)):
+            if t.shape[0] not in (1, b):
+                raise ModelInputError(
+                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        jn = joints_next.expand(b, -1)
+        jt = joints_t if joints_t.shape[0] == 1 and feat.shape[0] == 1 else joints_t.expand(b, -1)
+        if feat.shape[0] == 1 and b > DECODE_CHUNK:
+            # many candidates against one code: in chunks whose intermediates stay in the
+            # CPU's cache (the same arithmetic; about twice as fast on one core)
+            if jt.shape[0] > 1:
+                return torch.cat([self._decode(feat, skip, jt[i:i + DECODE_CHUNK],
+                                               jn[i:i + DECODE_CHUNK])
+                                  for i in range(0, b, DECODE_CHUNK)])
+            return torch.cat([self._decode(feat, skip, jt, jn[i:i + DECODE_CHUNK])
+                              for i in range(0, b, DECODE_CHUNK)])
+        return self._decode(feat, skip, jt, jn)
+
+    def _decode(self, feat: torch.Tensor, skip: torch.Tensor, jt: torch.Tensor,
+                jn: torch.Tensor) -> torch.Tensor:
+        cfg = self.config
+        b = jn.shape[0]
+        c = cfg.features
+        hh, hw = cfg.grid_h // 2, cfg.grid_w // 2
+        film = self.film(torch.cat([jt.expand(b, -1), jn], dim=1)).view(b, -1, 2, 1, c)
+        if cfg.draw_arm:
+            maps = kinematic_maps(jt, jn, self.px, self.py, cfg.blob_sigma, cfg.sweep_steps)
+            h = self.kin_in(maps).add_(feat)  # (B, P, C); a batch-1 code broadcasts
+        else:
+            h = (feat + self.kin_in.bias).expand(b, -1, -1)
+        h = torch.addcmul(film[:, 0, 1], h, film[:, 0, 0] + 1).relu_()
+        for i, lin in enumerate(self.blocks):
+            r = lin(h).relu_()
+            h = h + torch.addcmul(film[:, i + 1, 1], r, film[:, i + 1, 0] + 1)
+        sub = self.out(h)  # (B, P, 4): the 2 x 2 sub-pixels of each pixel
+        logits = sub.view(b, hh, hw, 2, 2).permute(0, 1, 3, 2, 4).reshape(b, 1, cfg.grid_h, cfg.grid_w)
+        return torch.sigmoid(self.blend(logits + skip))
+
+    def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
+                joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """f_theta(I_t, J_t, J_t+1) (eq. 1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
+        return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
+def check_kin_code(code, cfg: KinConfig) -> None:
+    """A code from `KinematicForwardModel.encode`: (features (B, H/2 * W/2, C), skip (B, 1, H, W))."""
+    p = (cfg.grid_h // 2) * (cfg.grid_w // 2)
+    want = f"(features (B, {p}, {cfg.features}), skip (B, 1, {cfg.grid_h}, {cfg.grid_w}))"
+    ok = (isinstance(code, (tuple, list)) and len(code) == 2
+          and all(isinstance(t, torch.Tensor) for t in code))
+    if ok:
+        feat, skip = code
+        ok = (feat.dim() == 3 and feat.shape[1:] == (p, cfg.features)
+              and skip.dim() == 4 and skip.shape[1:] == (1, cfg.grid_h, cfg.grid_w)
+              and feat.shape[0] == skip.shape[0])
+    if not ok:
+        got = (tuple(tuple(t.shape) if isinstance(t, torch.Tensor) else type(t).__name__ for t in code)
+               if isinstance(code, (tuple, list)) else
+               tuple(code.shape) if isinstance(code, torch.Tensor) else type(code).__name__)
+        raise ModelInputError(f"code must be {want} from encode(), got {got}")
 
 
 # --- input validation ----------------------------------------------------------------
@@ -393,11 +671,11 @@ def keep_freed_memory() -> bool:
     return bool(ok)
 
 
-def time_decoder(model: ForwardModel, batch: int = 200, repeats: int = 200,
+def time_decoder(model: nn.Module, batch: int = 200, repeats: int = 200,
                  threads: int | None = 1) -> float:
-    """Median seconds of one `decode` of `batch` samples against one broadcast code, on
-    CPU in inference mode (the MOBBO planner's inner loop, eq. 3).  Calls
-    `keep_freed_memory()`, as a planner should."""
+    """Median seconds of one `decode` of `batch` candidates J_t+1 against one code and one
+    J_t (batch 1, broadcast, inputs unchecked: the MOBBO planner's inner loop, eq. 3), on
+    CPU in inference mode, after a warm-up.  Calls `keep_freed_memory()`, as a planner should."""
     keep_freed_memory()
     prev = torch.get_num_threads()
     if threads is not None:
@@ -406,17 +684,17 @@ def time_decoder(model: ForwardModel, batch: int = 200, repeats: int = 200,
         cfg = model.config
         dev = model_device(model)
         g = torch.Generator().manual_seed(0)
+        img = (torch.rand(1, 1, cfg.grid_h, cfg.grid_w, generator=g) > 0.97).float().to(dev)
         with torch.inference_mode():
-            code = model.encode(torch.zeros(1, 1, cfg.grid_h, cfg.grid_w, device=dev))
-            code = code.expand(batch, -1)  # one code broadcast over the batch
-            jt = torch.full((batch, cfg.n_joints), 0.5, device=dev)
+            code = model.encode(img)
+            jt = torch.full((1, cfg.n_joints), 0.5, device=dev)
             jn = torch.rand(batch, cfg.n_joints, generator=g).to(dev)
             for _ in range(20):
-                model.decode(code, jt, jn)
+                model.decode(code, jt, jn, check=False)
             times = []
             for _ in range(repeats):
                 t0 = time.perf_counter()
-                model.decode(code, jt, jn)
+                model.decode(code, jt, jn, check=False)
                 if dev.type == "cuda":
                     torch.cuda.synchronize()
                 times.append(time.perf_counter() - t0)
@@ -425,8 +703,38 @@ def time_decoder(model: ForwardModel, batch: int = 200, repeats: int = 200,
         torch.set_num_threads(prev)
 
 
+# --- architectures -------------------------------------------------------------------
+ARCHS = {"paper": "the paper's CNN encoder, FC join and patch decoder (`ForwardModel`)",
+         "kin": "I_t's features once per plan, a FiLM head on the arm's drawn kinematics "
+                "(`KinematicForwardModel`)"}
+
+
+def model_classes(arch: str) -> tuple[type[nn.Module], type]:
+    """(model class, config class) of an architecture name ('paper' or 'kin')."""
+    if arch == "paper":
+        return ForwardModel, ModelConfig
+    if arch == "kin":
+        return KinematicForwardModel, KinConfig
+    raise ValueError(f"unknown forward-model architecture {arch!r}; choose one of {sorted(ARCHS)}")
+
+
+def build_model(arch: str = "kin", config=None) -> nn.Module:
+    """A freshly initialised model of the named architecture (its default sizes unless
+    `config`, which must be that architecture's config class, says otherwise)."""
+    cls, cfg_cls = model_classes(arch)
+    if config is not None and not isinstance(config, cfg_cls):
+        raise ValueError(f"architecture {arch!r} takes a {cfg_cls.__name__}, got "
+                         f"{type(config).__name__}")
+    return cls(config or cfg_cls())
+
+
+def is_forward_model(model) -> bool:
+    """Whether `model` is one of this module's forward models (they take `check=False`)."""
+    return isinstance(model, (ForwardModel, KinematicForwardModel))
+
+
 # --- checkpoints -----------------------------------------------------------------------
-def save_checkpoint(model: ForwardModel, path: str | Path, *, scale: dict | None = None,
+def save_checkpoint(model: nn.Module, path: str | Path, *, scale: dict | None = None,
                     data_key: str | None = None, history: list | None = None,
                     extra: dict | None = None) -> Path:
     """Write weights and the configuration that made them, atomically (temp + rename).
@@ -436,6 +744,7 @@ def save_checkpoint(model: ForwardModel, path: str | Path, *, scale: dict | None
     blob = {
         "format": CHECKPOINT_FORMAT,
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "arch": model.arch,
         "model_config": json.dumps(model.config.to_dict(), sort_keys=True),
         "scale": json.dumps(scale, sort_keys=True, default=str),
         "data_key": data_key or "",
@@ -455,10 +764,10 @@ def save_checkpoint(model: ForwardModel, path: str | Path, *, scale: dict | None
 
 def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = None,
                     expect_data_key: str | None = None,
-                    device: str | torch.device | None = None) -> tuple[ForwardModel, dict]:
+                    device: str | torch.device | None = None) -> tuple[nn.Module, dict]:
     """Read a checkpoint written by `save_checkpoint` -> (model in eval mode, meta).
 
-    meta holds model_config (ModelConfig), scale (dict), data_key, history (list of
+    meta holds arch ('paper' or 'kin'), model_config (its config), scale (dict), data_key, history (list of
     per-epoch dicts), extra and torch_version.  Raises `CheckpointNotFoundError` for a
     missing file and `CheckpointError`, naming the problem, for a corrupt or unsafe file
     or one whose model configuration or data key differs from the expected one.
@@ -483,8 +792,11 @@ def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = 
         raise CheckpointError(f"{path} is not a forward-model checkpoint "
                               f"(format {got!r}, expected {CHECKPOINT_FORMAT!r})")
     try:
-        cfg = ModelConfig.from_dict(json.loads(blob["model_config"]))
+        arch = blob.get("arch", "paper")  # checkpoints from before the choice are the paper's
+        cls, cfg_cls = model_classes(arch)
+        cfg = cfg_cls.from_dict(json.loads(blob["model_config"]))
         meta = {
+            "arch": arch,
             "model_config": cfg,
             "scale": json.loads(blob["scale"]),
             "data_key": blob["data_key"] or None,
@@ -495,6 +807,9 @@ def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = 
         state = blob["state_dict"]
     except (KeyError, TypeError, ValueError) as e:
         raise CheckpointError(f"{path} has a damaged header: {type(e).__name__}: {e}") from e
+    if expect_model_config is not None and type(cfg) is not type(expect_model_config):
+        raise CheckpointError(f"{path} holds a {arch!r} model ({type(cfg).__name__}), not the "
+                              f"expected {type(expect_model_config).__name__}")
     if expect_model_config is not None and cfg != expect_model_config:
         a, b = cfg.to_dict(), expect_model_config.to_dict()
         diff = [f"{k}: checkpoint {a[k]!r} != expected {b[k]!r}" for k in a if a[k] != b[k]]
@@ -503,7 +818,7 @@ def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = 
     if expect_data_key is not None and meta["data_key"] != expect_data_key:
         raise CheckpointError(f"{path} was trained on other data: data key "
                               f"{meta['data_key']!r} != expected {expect_data_key!r}")
-    model = ForwardModel(cfg)
+    model = cls(cfg)
     try:
         model.load_state_dict(state, strict=True)
     except (RuntimeError, TypeError) as e:
@@ -512,3 +827,62 @@ def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = 
         model.to(device)
     model.eval()
     return model, meta
+
+
+# --- block artefacts -------------------------------------------------------------------
+def block_artefact_ratio(images, cell: tuple[int, int]) -> float:
+    """How much more an image changes across the boundaries of a fixed grid of
+    `cell` = (rows, columns) cells than between neighbouring pixels inside the cells:
+    the mean absolute jump between neighbours that straddle a boundary over the mean jump
+    between neighbours inside one cell, rows and columns together.  About 1 for images
+    without block structure; well above 1 where each cell is painted on its own (the
+    paper architecture's 7 x 8 patches).  images: (N, H, W) or (N, 1, H, W)."""
+    a = np.asarray(images, dtype=np.float64)
+    if a.ndim == 4 and a.shape[1] == 1:
+        a = a[:, 0]
+    if a.ndim != 3:
+        raise ValueError(f"images must have shape (N, H, W) or (N, 1, H, W), got {a.shape}")
+    ch, cw = cell
+    if not (1 <= ch < a.shape[1] and 1 <= cw < a.shape[2]) or (ch == 1 and cw == 1):
+        raise ValueError(f"cell {cell} does not make boundaries in a {a.shape[1:]} image")
+    dx = np.abs(np.diff(a, axis=2))  # between columns c and c + 1
+    dy = np.abs(np.diff(a, axis=1))
+    bx = (np.arange(a.shape[2] - 1) + 1) % cw == 0
+    by = (np.arange(a.shape[1] - 1) + 1) % ch == 0
+    across = [dx[:, :, bx].ravel(), dy[:, by, :].ravel()]
+    inside = [dx[:, :, ~bx].ravel(), dy[:, ~by, :].ravel()]
+    across_mean = np.concatenate([x for x in across if x.size]).mean()
+    inside_mean = np.concatenate([x for x in inside if x.size]).mean()
+    if inside_mean == 0:
+        return float("inf") if across_mean > 0 else 1.0
+    return float(across_mean / inside_mean)
+
+
+# --- benchmark -------------------------------------------------------------------------
+def benchmark(args=None) -> int:
+    """`cablerepro bench model`: decode time of every architecture for one MOBBO batch of
+    m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
+    after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
+    initialised (the time does not depend on the weights); `--data CHECKPOINT` adds a
+    trained checkpoint's row.  Target for the model the book uses: <= 25 ms."""
+    batch = 200
+    rows: list[tuple[str, nn.Module]] = []
+    for arch in ARCHS:
+        torch.manual_seed(0)
+        rows.append((arch, build_model(arch).eval()))
+    path = getattr(args, "data", None) if args is not None else None
+    if path:
+        net, meta = load_checkpoint(path, device="cpu")
+        rows.append((f"{meta['arch']} ({Path(path).name})", net))
+    ms = {}
+    for name, net in rows:
+        time_decoder(net, batch=batch, repeats=20, threads=1)  # warm-up of the allocator
+        ms[name] = 1e3 * time_decoder(net, batch=batch, repeats=200, threads=1)
+    base = ms["paper"]
+    print(f"decode of {batch} candidates against one code, 1 thread, median of 200 runs")
+    print(f"{'model':<34}{'params':>10}{'ms / 200':>10}{'x paper':>9}")
+    for name, net in rows:
+        print(f"{name:<34}{count_parameters(net):>10,}{ms[name]:>10.2f}{ms[name] / base:>9.1f}")
+    print("target for the model the book uses: <= 25 ms (Ours plans 1000 trials x m = 200 in "
+          "<= 30 s)")
+    return 0

@@ -215,10 +215,10 @@ class Context:
 
 def _is_forward_model(model) -> bool:
     try:
-        from .model import ForwardModel
+        from .model import is_forward_model
     except ImportError:
         return False
-    return isinstance(model, ForwardModel)
+    return is_forward_model(model)
 
 
 def distance_image(image_target: np.ndarray, threshold: float = 0.5) -> np.ndarray:

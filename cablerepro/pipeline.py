@@ -19,7 +19,8 @@ from . import paths, results
 from .config import Scale
 
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
-MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience")
+MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
+                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step")

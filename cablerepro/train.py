@@ -13,8 +13,10 @@ the scale, and a hash of the data it was trained on.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+import math
 import os
 import sys
 import tempfile
@@ -28,14 +30,16 @@ import torch.nn.functional as F
 
 from . import paths
 from .config import Scale, get_scale
-from .model import ForwardModel, ModelConfig, count_parameters, save_checkpoint, time_decoder
+from .model import ModelConfig, build_model, count_parameters, model_classes, save_checkpoint, time_decoder
 
 MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
 # Measured joints may pass +-90 deg by the servo's error, so by a little [0, 1].
 JOINT_TOLERANCE = 0.02  # normalised (3.6 deg)
 EVAL_BATCH = 1024
 DATA_FIELDS = ("n_chains", "frames_per_chain", "n_val_pairs", "sim_noise")
-TRAIN_FIELDS = ("epochs", "batch_size", "lr", "patience")
+TRAIN_FIELDS = ("epochs", "batch_size", "lr", "patience", "model_arch", "kin_epochs", "kin_lr",
+                "kin_schedule", "kin_mirror")
+SCHEDULES = ("cosine", "constant")
 
 
 class PairsLike(Protocol):
@@ -95,17 +99,29 @@ def dataset_key(data_path: str | Path, scale: Scale) -> str:
     return pairs_key(train, val)
 
 
-def model_key(scale: Scale, seed: int = 0, model_config: ModelConfig | None = None) -> str:
+def default_config(scale: Scale, model_config=None):
+    """The model configuration `fit` uses for `scale`: `model_config`, else the default
+    sizes of `scale.model_arch`; a clear error for an unknown architecture or a config of
+    another architecture."""
+    _, cfg_cls = model_classes(scale.model_arch)
+    if model_config is None:
+        return cfg_cls()
+    if not isinstance(model_config, cfg_cls):
+        raise ValueError(f"scale.model_arch {scale.model_arch!r} takes a {cfg_cls.__name__}, "
+                         f"got {type(model_config).__name__}")
+    return model_config
+
+
+def model_key(scale: Scale, seed: int = 0, model_config=None) -> str:
     """Hash of everything a trained model depends on: data and training fields of the
-    scale, the model configuration and the seed."""
-    cfg = model_config or ModelConfig()
+    scale, the architecture, its configuration and the seed."""
+    cfg = default_config(scale, model_config)
     blob = json.dumps({"data": scale.key(*DATA_FIELDS), "train": scale.key(*TRAIN_FIELDS),
                        "model": cfg.to_dict(), "seed": seed}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
-def default_model_path(scale: Scale, seed: int = 0,
-                       model_config: ModelConfig | None = None) -> Path:
+def default_model_path(scale: Scale, seed: int = 0, model_config=None) -> Path:
     """Where the model for this configuration lives: data/cache/model-<scale>-<key>.pt."""
     return paths.cache_dir() / f"model-{scale.name}-{model_key(scale, seed, model_config)}.pt"
 
@@ -128,7 +144,7 @@ def _tensors(p: PairsLike, device: torch.device) -> tuple[torch.Tensor, ...]:
     return img_t, jt, jn, img_n
 
 
-def evaluate(model: ForwardModel, data: tuple[torch.Tensor, ...]) -> float:
+def evaluate(model: torch.nn.Module, data: tuple[torch.Tensor, ...]) -> float:
     """Mean squared error per pixel (eq. 1 up to the factor 1/2) over all pairs."""
     img_t, jt, jn, img_n = data
     total = 0.0
@@ -141,19 +157,52 @@ def evaluate(model: ForwardModel, data: tuple[torch.Tensor, ...]) -> float:
     return total / img_n.numel()
 
 
-def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
-        model_config: ModelConfig | None = None, device: str | torch.device | None = None,
-        progress: bool = True, seed: int = 0,
-        threads: int | None = None) -> tuple[ForwardModel, dict]:
-    """Train a fresh model (eq. 1) -> (model with the best weights, record).
+def mirror_batch(img_t: torch.Tensor, jt: torch.Tensor, jn: torch.Tensor,
+                 img_n: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The pairs mirrored about the arm base's axis: images flipped left-right and every
+    joint angle negated ((deg + 90) / 180 -> 1 - that).  The rig is symmetric about that
+    axis (the base sits at the middle of the table's long edge), so a mirrored pair is as
+    likely as the pair itself (tests/test_train.py checks it on the simulator)."""
+    return img_t.flip(-1), 1 - jt, 1 - jn, img_n.flip(-1)
 
+
+def _lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
+    """Learning-rate multiplier at optimiser step `step` of `steps`."""
+    if schedule == "constant":
+        return 1.0
+    if step < warmup:
+        return (step + 1) / warmup
+    t = (step - warmup) / max(1, steps - warmup)
+    return 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
+
+
+def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
+        model_config=None, device: str | torch.device | None = None,
+        progress: bool = True, seed: int = 0,
+        threads: int | None = None) -> tuple[torch.nn.Module, dict]:
+    """Train a fresh model of `scale.model_arch` (eq. 1) -> (model with the best weights, record).
+
+    "paper": Adam at `scale.lr`, at most `scale.epochs`, stopped after `scale.patience`
+    epochs without improvement.  "kin": Adam at `scale.kin_lr` under `scale.kin_schedule`
+    for `scale.kin_epochs`, each batch with a random half mirrored when `scale.kin_mirror`.
+    Both keep the weights of the best validation epoch.
     record: history (per epoch: epoch, train_loss, val_loss, seconds), best_epoch,
-    best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed.
+    best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed, arch.
     Deterministic for a seed on CPU with a fixed thread count.
     """
     from tqdm import tqdm
 
-    cfg = model_config or ModelConfig()
+    arch = scale.model_arch
+    cfg = default_config(scale, model_config)
+    if arch == "kin":
+        epochs, lr, patience, mirror = scale.kin_epochs, scale.kin_lr, None, scale.kin_mirror
+        schedule = scale.kin_schedule
+        if schedule not in SCHEDULES:
+            raise ValueError(f"scale.kin_schedule must be one of {SCHEDULES}, got {schedule!r}")
+    else:
+        epochs, lr, patience, mirror, schedule = scale.epochs, scale.lr, scale.patience, False, "constant"
+    if not isinstance(epochs, int) or epochs < 1:
+        raise ValueError(f"the number of epochs must be a positive integer, got {epochs!r}")
     n_train = check_pairs(train_pairs, cfg, "train")
     check_pairs(val_pairs, cfg, "val")
     dev = resolve_device(device)
@@ -163,15 +212,17 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         torch.set_num_threads(threads or os.cpu_count() or 1)
     try:
         torch.manual_seed(seed)
-        model = ForwardModel(cfg).to(dev)
-        opt = torch.optim.Adam(model.parameters(), lr=scale.lr)
+        model = build_model(arch, cfg).to(dev)
+        opt = torch.optim.Adam(model.parameters(), lr=lr)
         gen = torch.Generator().manual_seed(seed)
         train_t, val_t = _tensors(train_pairs, dev), _tensors(val_pairs, dev)
         history: list[dict] = []
         best, best_epoch, best_state, bad = float("inf"), 0, None, 0
         stopped = "max_epochs"
+        per_epoch = -(-n_train // scale.batch_size)
+        steps, step = epochs * per_epoch, 0
         t_start = time.perf_counter()
-        bar = tqdm(range(1, scale.epochs + 1), desc=f"train ({scale.name}, {dev.type})",
+        bar = tqdm(range(1, epochs + 1), desc=f"train {arch} ({scale.name}, {dev.type})",
                    unit="epoch", disable=not progress, file=sys.stderr)
         for epoch in bar:
             t0 = time.perf_counter()
@@ -181,10 +232,18 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             for i in range(0, n_train, scale.batch_size):
                 idx = order[i:i + scale.batch_size]
                 img_t, jt, jn, img_n = (t[idx] for t in train_t)
+                if mirror:
+                    flip = (torch.rand(len(idx), generator=gen) < 0.5).to(dev)
+                    m = mirror_batch(img_t, jt, jn, img_n)
+                    img_t, jt, jn, img_n = (torch.where(flip.view(-1, *([1] * (a.dim() - 1))), b, a)
+                                            for a, b in zip((img_t, jt, jn, img_n), m, strict=True))
+                for group in opt.param_groups:
+                    group["lr"] = lr * _lr_factor(schedule, step, steps, per_epoch)
                 loss = F.mse_loss(model(img_t, jt, jn, check=False), img_n)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
+                step += 1
                 total += float(loss.detach()) * len(idx)
             train_loss = total / n_train
             val_loss = evaluate(model, val_t)
@@ -197,7 +256,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
                 bad += 1
             bar.set_postfix(train=f"{train_loss:.5f}", val=f"{val_loss:.5f}",
                             best=f"{best:.5f}@{best_epoch}")
-            if bad >= scale.patience:
+            if patience is not None and bad >= patience:
                 stopped = "plateau"
                 break
         bar.close()
@@ -208,7 +267,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             "history": history, "best_epoch": best_epoch, "best_val_loss": best,
             "stopped": stopped, "seconds": time.perf_counter() - t_start,
             "device": str(dev), "threads": torch.get_num_threads(), "seed": seed,
-            "n_train": n_train, "n_val": len(val_pairs.image_t),
+            "n_train": n_train, "n_val": len(val_pairs.image_t), "arch": arch,
         }
         return model, record
     finally:
@@ -216,7 +275,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
 
 
 def train_on_pairs(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale,
-                   out_path: str | Path, *, model_config: ModelConfig | None = None,
+                   out_path: str | Path, *, model_config=None,
                    device: str | torch.device | None = None, progress: bool = True,
                    seed: int = 0, data_info: dict | None = None) -> Path:
     """`fit` and save the checkpoint (weights, configuration, data key, history)."""
@@ -231,7 +290,7 @@ def train_on_pairs(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale,
 
 def train(scale: Scale, data_path: str | Path, out_path: str | Path,
           device: str | torch.device | None = None, progress: bool = True, seed: int = 0,
-          model_config: ModelConfig | None = None) -> Path:
+          model_config=None) -> Path:
     """Train the forward model on the dataset at `data_path` and write the checkpoint to
     `out_path` (section II-A).  Device: cuda when available unless `device` says otherwise."""
     from .dataset import load_dataset
@@ -322,3 +381,101 @@ def benchmark(args) -> int:
     print(f"decoder          {dec * 1e3:.2f} ms per batch of {scale.m_samples} "
           f"(1 thread, inference mode; target well under 3 ms)")
     return 0
+
+
+# --- ablation (the book's Fig. 2 page) ----------------------------------------------------
+def ablation_variants() -> list[dict]:
+    """The forward-model variants compared on the Fig. 2 page: name, what changed against
+    the chosen model ("kin"), the Scale changes and the model configuration."""
+    from .model import KinConfig
+
+    return [
+        {"variant": "paper", "change": "the paper's architecture: CNN encoder, FC join, patch "
+         "decoder; Adam at a constant rate, early stop", "scale": {"model_arch": "paper"},
+         "config": None},
+        {"variant": "kin", "change": "chosen: I_t's features once per plan, the arm's kinematics "
+         "drawn as maps, FiLM head, mirrored pairs, cosine schedule", "scale": {}, "config": None},
+        {"variant": "kin, no mirror", "change": "without the mirrored pairs",
+         "scale": {"kin_mirror": False}, "config": None},
+        {"variant": "kin, no arm maps", "change": "without the kinematic maps (joints by FiLM "
+         "only)", "scale": {}, "config": KinConfig(draw_arm=False)},
+        {"variant": "kin, constant lr", "change": "a constant learning rate of 1e-3 instead of "
+         "the cosine schedule", "scale": {"kin_schedule": "constant", "kin_lr": 1e-3},
+         "config": None},
+        {"variant": "kin, 1 block", "change": "one FiLM block in the head instead of two",
+         "scale": {}, "config": KinConfig(head_blocks=1)},
+    ]
+
+
+def _write_json_atomic(obj, path: Path) -> None:
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def mean_image_mse(train_pairs: PairsLike, val_pairs: PairsLike) -> float:
+    """MSE of predicting the training set's mean next image for every validation pair."""
+    mean = train_pairs.image_next.mean(axis=0, dtype=np.float64)
+    return float(np.mean((val_pairs.image_next - mean) ** 2))
+
+
+def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
+             kin_epochs: int | None = None, variants: list[dict] | None = None,
+             floor: float | None = None, seed: int = 0, progress: bool = False,
+             n_train: int | None = None, threads: int | None = None) -> Path:
+    """Train each variant on the same split and write a JSON table to `out_path`: per
+    variant, what changed, validation MSE, its ratio to the simulator's noise floor
+    (`experiment.noise_floor_mse`) and to the mean image, training seconds and decode ms
+    for a batch of `scale.m_samples` on one thread.  Rewritten after every variant; a rerun
+    keeps the rows already measured for the same settings (an interrupted run resumes).
+    `n_train` keeps only the first that many training pairs (for a data-scaling curve)."""
+    from .dataset import load_dataset
+
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    train_pairs, val_pairs = load_dataset(data_path, scale=scale).split(scale.n_val_pairs)
+    if n_train is not None:
+        if not 1 <= n_train <= len(train_pairs.image_t):
+            raise ValueError(f"n_train must be in [1, {len(train_pairs.image_t)}], got {n_train}")
+        train_pairs = dataclasses.replace(train_pairs, **{
+            f.name: getattr(train_pairs, f.name)[:n_train] for f in dataclasses.fields(train_pairs)})
+    if kin_epochs is not None:
+        scale = scale.replace(kin_epochs=kin_epochs)
+    if floor is None:
+        from .experiment import noise_floor_mse
+
+        floor = noise_floor_mse(scale.sim_noise, seed=scale.seed)
+    mean_mse = mean_image_mse(train_pairs, val_pairs)
+    settings = {"scale": scale.name, "data_key": pairs_key(train_pairs, val_pairs),
+                "kin_epochs": scale.kin_epochs, "seed": seed, "n_train": len(train_pairs.image_t),
+                "n_val": len(val_pairs.image_t)}
+    done: dict[str, dict] = {}
+    if out_path.exists():
+        try:
+            old = json.loads(out_path.read_text())
+            if old.get("settings") == settings:
+                done = {r["variant"]: r for r in old.get("rows", [])}
+        except (ValueError, KeyError, TypeError):
+            done = {}
+    rows = []
+    for v in variants or ablation_variants():
+        if v["variant"] in done:
+            rows.append(done[v["variant"]])
+            continue
+        sc = scale.replace(**v["scale"])
+        model, rec = fit(train_pairs, val_pairs, sc, model_config=v["config"], progress=progress,
+                         seed=seed, device="cpu", threads=threads)
+        mse = rec["best_val_loss"]
+        rows.append({
+            "variant": v["variant"], "change": v["change"], "arch": sc.model_arch,
+            "config": model.config.to_dict(), "val_mse": mse, "ratio_to_floor": mse / floor,
+            "ratio_to_mean_image": mse / mean_mse, "train_seconds": rec["seconds"],
+            "epochs": len(rec["history"]), "best_epoch": rec["best_epoch"],
+            "train_mse_last": rec["history"][-1]["train_loss"], "threads": rec["threads"],
+            "decode_ms_per_200": 1e3 * time_decoder(model, batch=200, repeats=50, threads=1),
+        })
+        _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
+                            "rows": rows}, out_path)
+    _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
+                        "rows": rows}, out_path)
+    return out_path

@@ -20,11 +20,19 @@ import torch
 from cablerepro import imaging, kinematics
 from cablerepro.config import QUICK
 from cablerepro.model import (
+    N_KIN_MAPS,
     CheckpointError,
     CheckpointNotFoundError,
     ForwardModel,
+    KinConfig,
+    KinematicForwardModel,
     ModelConfig,
     ModelInputError,
+    block_artefact_ratio,
+    build_model,
+    is_forward_model,
+    joints_to_cells,
+    kinematic_maps,
     layer_summary,
     layer_table,
     load_checkpoint,
@@ -90,7 +98,8 @@ def data() -> tuple[Pairs, Pairs]:
     return split(synthetic_pairs(1200, seed=1), 150)
 
 
-TINY = QUICK.replace(epochs=3, batch_size=64, patience=2)
+PAPER = QUICK.replace(model_arch="paper")  # the paper-architecture path of `fit`
+TINY = PAPER.replace(epochs=3, batch_size=64, patience=2)
 
 
 @pytest.fixture(scope="module")
@@ -246,7 +255,7 @@ def test_bad_training_pairs_raise(data):
 # --- training ----------------------------------------------------------------------------
 def test_training_reduces_validation_loss_and_keeps_the_best(data):
     tr, va = data
-    scale = QUICK.replace(epochs=10, batch_size=32, lr=3e-3, patience=10)
+    scale = PAPER.replace(epochs=10, batch_size=32, lr=3e-3, patience=10)
     model, rec = fit(tr, va, scale, device="cpu", progress=False, seed=0)
     h = rec["history"]
     assert len(h) == 10 and rec["stopped"] == "max_epochs"
@@ -264,7 +273,7 @@ def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
     from cablerepro.train import _tensors, evaluate
 
     tr, va = data
-    scale = QUICK.replace(epochs=30, batch_size=64, patience=2, lr=1e-5)  # barely moves
+    scale = PAPER.replace(epochs=30, batch_size=64, patience=2, lr=1e-5)  # barely moves
     model, rec = fit(tr, va, scale, device="cpu", progress=False, seed=0)
     h = rec["history"]
     assert rec["stopped"] == "plateau" and len(h) == rec["best_epoch"] + 2 < 30
@@ -276,7 +285,7 @@ def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
 def test_training_is_deterministic_for_a_seed(data):
     tr, va = data
     small = split(Pairs(*(getattr(tr, k)[:256] for k in Pairs.__dataclass_fields__)), 64)
-    scale = QUICK.replace(epochs=2, batch_size=64)
+    scale = PAPER.replace(epochs=2, batch_size=64)
     runs = [fit(*small, scale, device="cpu", progress=False, seed=7, threads=2)
             for _ in range(2)]
     assert [e["val_loss"] for e in runs[0][1]["history"]] == \
@@ -383,9 +392,13 @@ def test_default_model_path_is_keyed_by_configuration(tmp_path, monkeypatch):
     assert a.parent == tmp_path and a.name.startswith("model-quick-") and a.suffix == ".pt"
     assert default_model_path(QUICK, 0) == a
     assert default_model_path(QUICK, 1) != a
-    assert default_model_path(QUICK.replace(lr=3e-4), 0) != a
-    assert default_model_path(QUICK, 0, ModelConfig(hidden_size=128)) != a
+    assert default_model_path(PAPER.replace(lr=3e-4), 0) != a
+    assert default_model_path(PAPER, 0, ModelConfig(hidden_size=128)) != default_model_path(PAPER, 0)
+    assert default_model_path(QUICK, 0, KinConfig(features=16)) != a
+    assert default_model_path(PAPER, 0) != a  # the architecture is part of the key
     assert model_key(QUICK.replace(n_trials=5), 0) == model_key(QUICK, 0)  # planning only
+    with pytest.raises(ValueError, match="takes a KinConfig"):
+        default_model_path(QUICK, 0, ModelConfig())
 
 
 def test_cli_registers_train():
@@ -421,3 +434,166 @@ def test_training_and_loading_on_cuda(data, tmp_path):
     img, jt, jn = (t.cuda() for t in batch(2))
     with torch.inference_mode():
         assert model(img, jt, jn).device.type == "cuda"
+
+
+# --- the kinematic architecture ("kin") --------------------------------------------------
+def kin_model(seed: int = 0, **cfg) -> KinematicForwardModel:
+    torch.manual_seed(seed)
+    m = KinematicForwardModel(KinConfig(**cfg)).eval()
+    with torch.no_grad():  # weights large enough that every layer matters
+        for p in m.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    return m
+
+
+def test_kin_shapes_range_and_code():
+    m = kin_model()
+    img, jt, jn = batch(5)
+    with torch.inference_mode():
+        feat, skip = m.encode(img)
+        out = m(img, jt, jn)
+    assert feat.shape == (5, 21 * 32, KinConfig().features) and skip.shape == (5, 1, H, W)
+    assert out.shape == (5, 1, H, W) and out.dtype == torch.float32
+    assert float(out.min()) >= 0 and float(out.max()) <= 1
+    assert m.decode_broadcasts and m.arch == "kin" and is_forward_model(m)
+
+
+@pytest.mark.parametrize("n", [6, 60])  # 60 > DECODE_CHUNK: the chunked path
+def test_kin_broadcast_equals_explicit_batch(n):
+    m = kin_model()
+    img, jt, jn = batch(n)
+    with torch.inference_mode():
+        code = m.encode(img[:1])
+        one = m.decode(code, jt[:1], jn)  # one code and J_t, n candidates J_t+1
+        each = m.decode(tuple(c.expand(n, *c.shape[1:]) for c in code), jt[:1].expand(n, -1), jn)
+        full = m(img[:1].expand(n, -1, -1, -1), jt[:1].expand(n, -1), jn)
+    torch.testing.assert_close(one, each, rtol=0, atol=1e-5)
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    assert not torch.allclose(one[0], one[1])  # the candidates really differ
+    with torch.inference_mode():  # a per-candidate J_t against one code (chunked as well)
+        per = m.decode(code, jt, jn)
+        ref = torch.cat([m.decode(code, jt[i:i + 1], jn[i:i + 1]) for i in range(n)])
+    torch.testing.assert_close(per, ref, rtol=0, atol=1e-5)
+
+
+def test_kin_gradients_reach_the_joints_through_the_drawn_arm():
+    img, jt, jn = batch(3)
+    for m in (kin_model(), kin_model(draw_arm=False)):
+        j = jn.clone().requires_grad_(True)
+        code = m.encode(img[:1])
+        m.decode(code, jt[:1], j).square().mean().backward()
+        assert j.grad is not None and float(j.grad.abs().sum()) > 0
+    # the maps alone carry a gradient: zero the FiLM MLP's output layer
+    m = kin_model()
+    with torch.no_grad():
+        m.film[-1].weight.zero_()
+        m.film[-1].bias.zero_()
+    j = jn.clone().requires_grad_(True)
+    m.decode(m.encode(img[:1]), jt[:1], j).square().mean().backward()
+    assert float(j.grad.abs().sum()) > 0
+
+
+def test_forward_kinematics_in_torch_matches_kinematics():
+    rng = np.random.default_rng(0)
+    deg = np.stack([kinematics.random_target(rng) for _ in range(20)])
+    cols, rows = joints_to_cells(torch.tensor(kinematics.normalise(deg), dtype=torch.float32))
+    mm = kinematics.joint_positions(deg)
+    px = imaging.mm_to_px(mm) / imaging.CAMERA_PX_PER_CELL  # camera px -> grid cells
+    np.testing.assert_allclose(cols.numpy(), px[..., 0], atol=1e-3)
+    np.testing.assert_allclose(rows.numpy(), px[..., 1], atol=1e-3)
+
+
+def test_kinematic_maps_draw_the_end_effector_where_it_is():
+    m = KinematicForwardModel()
+    deg = np.array([[20.0, -30.0, 40.0], [-60.0, 10.0, 0.0]])
+    j = torch.tensor(kinematics.normalise(deg), dtype=torch.float32)
+    maps = kinematic_maps(j[:1], j, m.px, m.py, 1.5, 4)  # J_t batch 1 against 2 candidates
+    assert maps.shape == (2, 21 * 32, N_KIN_MAPS) and torch.isfinite(maps).all()
+    cols, rows = joints_to_cells(j)
+    for b in range(2):
+        k = int(maps[b, :, 3].argmax())  # channel 3: the end-effector at J_t+1
+        assert abs(float(m.px[k] - cols[b, 3])) <= 1.01 and abs(float(m.py[k] - rows[b, 3])) <= 1.01
+        k = int(maps[b, :, 5].argmax())  # channel 5: the end-effector at J_t (J_t is deg[0])
+        assert abs(float(m.px[k] - cols[0, 3])) <= 1.01 and abs(float(m.py[k] - rows[0, 3])) <= 1.01
+    assert torch.allclose(maps[0, :, 3], maps[0, :, 5])  # J_t = J_t+1 for the first candidate
+
+
+def test_kin_bad_inputs_raise():
+    m = kin_model()
+    img, jt, jn = batch(2)
+    code = m.encode(img)
+    with pytest.raises(ModelInputError, match="shape"):
+        m.encode(torch.zeros(2, 1, 64, 42))
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode(code[0], jt, jn)
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode((code[0][:, :10], code[1]), jt, jn)
+    nan = jn.clone()
+    nan[0, 1] = float("nan")
+    with pytest.raises(ModelInputError, match="joints_next contains NaN"):
+        m.decode(code, jt, nan)
+    with pytest.raises(ModelInputError, match="batch"):
+        m.decode(code, jt, torch.rand(3, 3))
+    with pytest.raises(ValueError, match="head_blocks"):
+        KinConfig(head_blocks=-1)
+    with pytest.raises(ValueError, match="draw_arm"):
+        KinConfig(draw_arm="yes")
+    with pytest.raises(ValueError, match="unknown forward-model architecture"):
+        build_model("unet")
+    with pytest.raises(ValueError, match="takes a KinConfig"):
+        build_model("kin", ModelConfig())
+
+
+def test_kin_checkpoint_round_trip_and_old_paper_checkpoints(tmp_path):
+    m = kin_model(head_blocks=1, features=16)
+    p = save_checkpoint(m, tmp_path / "kin.pt", scale=QUICK.to_dict())
+    again, meta = load_checkpoint(p, expect_model_config=KinConfig(head_blocks=1, features=16))
+    assert isinstance(again, KinematicForwardModel) and meta["arch"] == "kin"
+    img, jt, jn = batch(4)
+    with torch.inference_mode():
+        assert torch.equal(m(img, jt, jn), again(img, jt, jn))
+    with pytest.raises(CheckpointError, match="holds a 'kin' model"):
+        load_checkpoint(p, expect_model_config=ModelConfig())
+    with pytest.raises(CheckpointError, match="features: checkpoint 16 != expected 32"):
+        load_checkpoint(p, expect_model_config=KinConfig(head_blocks=1))
+    # a checkpoint written before the architecture was recorded is the paper's
+    old = save_checkpoint(ForwardModel(), tmp_path / "old.pt")
+    blob = torch.load(old, weights_only=True)
+    del blob["arch"]
+    torch.save(blob, old)
+    net, meta = load_checkpoint(old)
+    assert isinstance(net, ForwardModel) and meta["arch"] == "paper"
+
+
+def test_kin_time_decoder_runs():
+    assert time_decoder(kin_model(), batch=50, repeats=3) > 0
+
+
+# --- block artefacts ---------------------------------------------------------------------
+def test_block_artefact_ratio_on_constructed_images():
+    rng = np.random.default_rng(0)
+    smooth = cv2.GaussianBlur(rng.random((42, 64)).astype(np.float32), (0, 0), 3)[None]
+    blocky = np.kron(rng.random((6, 8)), np.ones((7, 8)))[None]
+    assert 0.8 < block_artefact_ratio(smooth, (7, 8)) < 1.25
+    assert block_artefact_ratio(blocky, (7, 8)) == float("inf")
+    assert block_artefact_ratio(blocky + 0.05 * smooth, (7, 8)) > 3
+    with pytest.raises(ValueError, match="shape"):
+        block_artefact_ratio(np.zeros((42, 64)), (7, 8))
+
+
+def test_the_kin_model_has_no_block_artefacts_and_the_paper_model_does(data):
+    """Trained briefly on the synthetic cable pairs; predictions on the validation set.
+    The paper model's 7 x 8 patches show as jumps across their boundaries; the kin
+    model's output changes as much across those boundaries (and across its own 2 x 2
+    sub-pixels) as inside them."""
+    tr, va = data
+    kin, _ = fit(tr, va, QUICK.replace(kin_epochs=4, batch_size=64), device="cpu",
+                 progress=False, seed=0)
+    paper, _ = fit(tr, va, PAPER.replace(epochs=4, batch_size=64, patience=4), device="cpu",
+                   progress=False, seed=0)
+    img, jt, jn = (torch.from_numpy(a) for a in (va.image_t[:, None], va.joints_t, va.joints_next))
+    with torch.inference_mode():
+        pk, pp = kin(img, jt, jn).numpy(), paper(img, jt, jn).numpy()
+    assert block_artefact_ratio(pp, (7, 8)) > 1.5
+    assert block_artefact_ratio(pk, (7, 8)) < 1.3
+    assert block_artefact_ratio(pk, (2, 2)) < 1.3

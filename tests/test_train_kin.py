@@ -1,0 +1,156 @@
+"""Training the kinematic forward model: mirrored pairs, the schedule, the ablation table."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from cablerepro import kinematics
+from cablerepro import train as T
+from cablerepro.config import FULL, QUICK
+from cablerepro.model import KinConfig, KinematicForwardModel
+from cablerepro.sim import SimRig, sim_config
+
+MOVES = ([30.0, -20.0, 40.0], [-50.0, 35.0, 10.0], [10.0, 60.0, -45.0])
+
+
+def _run(moves) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    rig = SimRig(config=sim_config("zero"), seed=0)
+    rig._lay_straight(np.zeros(3))  # a symmetric start: the cable straight out of the arm
+    images, joints, cables = [], [], []
+    for j in moves:
+        obs = rig.move(np.asarray(j))
+        images.append(obs.image.copy())
+        joints.append(obs.joints.copy())
+        cables.append(rig.cable_points())
+    return images, joints, cables
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return _run(MOVES), _run([[-v for v in j] for j in MOVES]), _run([MOVES[0], MOVES[2], MOVES[1]])
+
+
+def test_kinematics_is_mirror_symmetric_about_the_base_axis():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        j = kinematics.random_target(rng)
+        p, q = kinematics.joint_positions(j), kinematics.joint_positions(-j)
+        np.testing.assert_allclose(q[:, 0], kinematics.WORKSPACE_MM[0] - p[:, 0], atol=1e-9)
+        np.testing.assert_allclose(q[:, 1], p[:, 1], atol=1e-9)
+
+
+def test_the_simulator_is_mirror_symmetric(runs):
+    """Negated joint commands from a mirrored state give the mirrored cable and image, so a
+    mirrored training pair (`train.mirror_batch`) is one the rig could produce."""
+    (img_a, j_a, cab_a), (img_b, j_b, cab_b), (img_c, _, _) = runs
+    for a, b in zip(cab_a, cab_b, strict=True):
+        mirrored = np.stack([kinematics.WORKSPACE_MM[0] - a[:, 0], a[:, 1]], axis=1)
+        assert np.abs(mirrored - b).max() < 3.0  # mm, of a 250 mm cable
+    for a, b in zip(j_a, j_b, strict=True):
+        np.testing.assert_allclose(a, -b, atol=0.5)
+    for a, b in zip(img_a, img_b, strict=True):
+        flipped = a[:, ::-1]
+        assert np.mean(flipped != b) < 0.004  # a few cells on the cable's edge at most
+        assert a.sum() > 10
+    # and the comparison can fail: another motion's outcome is not the mirror image
+    assert np.mean(img_a[-1][:, ::-1] != img_c[-1]) > 0.01
+    # train.mirror_batch maps the rig's pair onto the mirrored rig's pair
+    f = lambda x: torch.as_tensor(np.ascontiguousarray(x), dtype=torch.float32)[None]  # noqa: E731
+    jt, jn = (f(kinematics.normalise(j)) for j in (j_a[0], j_a[1]))
+    it, inext = f(img_a[0])[None], f(img_a[1])[None]
+    mt, mjt, mjn, mn = T.mirror_batch(it, jt, jn, inext)
+    assert float((mt[0, 0] != f(img_b[0])[0]).float().mean()) < 0.004
+    assert float((mn[0, 0] != f(img_b[1])[0]).float().mean()) < 0.004
+    torch.testing.assert_close(mjt, f(kinematics.normalise(j_b[0])), atol=0.003, rtol=0)
+    torch.testing.assert_close(mjn, f(kinematics.normalise(j_b[1])), atol=0.003, rtol=0)
+
+
+def test_lr_schedule():
+    assert T._lr_factor("constant", 57, 100, 10) == 1.0
+    warm = [T._lr_factor("cosine", s, 100, 10) for s in range(10)]
+    assert warm[0] == pytest.approx(0.1) and warm[-1] == pytest.approx(1.0)
+    assert np.all(np.diff(warm) > 0)
+    decay = [T._lr_factor("cosine", s, 100, 10) for s in range(10, 100)]
+    assert decay[0] == pytest.approx(1.0) and decay[-1] < 0.01 and np.all(np.diff(decay) < 0)
+
+
+@dataclasses.dataclass
+class FakePairs:
+    image_t: np.ndarray
+    joints_t: np.ndarray
+    joints_next: np.ndarray
+    image_next: np.ndarray
+
+
+def fake_pairs(n: int, seed: int) -> FakePairs:
+    rng = np.random.default_rng(seed)
+    img = (rng.random((n, 42, 64)) > 0.97).astype(np.float32)
+    j = rng.random((n, 3)).astype(np.float32)
+    nxt = np.roll(img, 1, axis=2) * (j[:, :1, None] > 0.5)
+    return FakePairs(img, j, rng.random((n, 3)).astype(np.float32), nxt.astype(np.float32))
+
+
+def test_kin_fit_runs_its_epochs_and_keeps_the_best():
+    tr, va = fake_pairs(96, 0), fake_pairs(32, 1)
+    scale = QUICK.replace(kin_epochs=3, batch_size=32)
+    model, rec = T.fit(tr, va, scale, device="cpu", progress=False, seed=0)
+    assert isinstance(model, KinematicForwardModel) and rec["arch"] == "kin"
+    h = rec["history"]
+    assert len(h) == 3 and rec["stopped"] == "max_epochs"
+    assert rec["best_val_loss"] == min(e["val_loss"] for e in h)
+    assert h[-1]["train_loss"] < h[0]["train_loss"]
+    with pytest.raises(ValueError, match="kin_schedule"):
+        T.fit(tr, va, scale.replace(kin_schedule="step"), device="cpu", progress=False)
+    with pytest.raises(ValueError, match="unknown forward-model architecture"):
+        T.fit(tr, va, scale.replace(model_arch="unet"), device="cpu", progress=False)
+
+
+def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
+    tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
+
+    class FakeDataset:
+        def split(self, n_val):
+            return tr, va
+
+    import cablerepro.dataset as D
+
+    monkeypatch.setattr(D, "load_dataset", lambda path, scale=None: FakeDataset())
+    variants = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)},
+                {"variant": "paper", "change": "paper", "scale": {"model_arch": "paper", "epochs": 1},
+                 "config": None}]
+    out = T.ablation(QUICK.replace(kin_epochs=1, batch_size=32), "unused", tmp_path / "a.json",
+                     variants=variants, floor=0.002)
+    table = json.loads(out.read_text())
+    rows = {r["variant"]: r for r in table["rows"]}
+    assert set(rows) == {"kin", "paper"} and table["floor_mse"] == 0.002
+    mean = T.mean_image_mse(tr, va)
+    assert table["mean_image_mse"] == pytest.approx(mean)
+    for r in rows.values():
+        assert r["ratio_to_floor"] == pytest.approx(r["val_mse"] / 0.002)
+        assert r["ratio_to_mean_image"] == pytest.approx(r["val_mse"] / mean)
+        assert r["train_seconds"] > 0 and r["decode_ms_per_200"] > 0
+    assert rows["paper"]["arch"] == "paper" and rows["kin"]["config"]["features"] == 8
+
+    def no_training(*a, **k):
+        raise AssertionError("a finished variant was trained again")
+
+    monkeypatch.setattr(T, "fit", no_training)
+    again = json.loads(T.ablation(QUICK.replace(kin_epochs=1, batch_size=32), "unused",
+                                  tmp_path / "a.json", variants=variants, floor=0.002).read_text())
+    assert again["rows"] == table["rows"]
+
+
+def test_model_fields_key_every_new_setting():
+    from cablerepro import pipeline
+
+    for f in ("model_arch", "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"):
+        assert f in pipeline.MODEL_FIELDS and f in T.TRAIN_FIELDS
+    assert FULL.model_arch == QUICK.model_arch == "kin"
+    base = pipeline.key(FULL, pipeline.MODEL_FIELDS)
+    assert pipeline.key(FULL.replace(model_arch="paper"), pipeline.MODEL_FIELDS) != base
+    assert pipeline.key(FULL.replace(kin_mirror=False), pipeline.MODEL_FIELDS) != base
