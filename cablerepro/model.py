@@ -584,8 +584,8 @@ def predict(model: ForwardModel, image_t, joints_t_deg, joints_next_deg) -> np.n
 # --- description (book, Fig. 2) ------------------------------------------------------
 def _macs(module: nn.Module, inp: torch.Tensor, out: torch.Tensor) -> int:
     """Multiply-adds per sample of one layer."""
-    if isinstance(module, nn.Linear):
-        return module.in_features * module.out_features
+    if isinstance(module, nn.Linear):  # applied to every row of a (B, ..., in) input
+        return module.in_features * out[0].numel()
     if isinstance(module, nn.Conv2d):
         kh, kw = module.kernel_size
         return out.shape[2] * out.shape[3] * module.out_channels * module.in_channels * kh * kw
@@ -595,8 +595,8 @@ def _macs(module: nn.Module, inp: torch.Tensor, out: torch.Tensor) -> int:
     return 0
 
 
-def layer_table(model: ForwardModel) -> list[dict]:
-    """One row per layer of the real model (encoder, FC, decoder): name, type, output
+def layer_table(model: nn.Module) -> list[dict]:
+    """One row per layer of the real model (encoder, FC / FiLM, decoder): name, type, output
     shape for one sample, parameter count, and multiply-adds per sample."""
     cfg = model.config
     rows: list[dict] = []
@@ -607,8 +607,8 @@ def layer_table(model: ForwardModel) -> list[dict]:
 
         def hook(mod, args, out, name=name):
             rows.append({
-                "part": ("encoder" if name.startswith("encoder") else
-                         "fc" if name.startswith(("fc", "joint")) else "decoder"),
+                "part": ("encoder" if name.startswith(("encoder", "enc", "merge", "skip", "feat_in"))
+                         else "fc" if name.startswith(("fc", "joint", "film")) else "decoder"),
                 "name": name, "type": type(mod).__name__,
                 "output_shape": tuple(out.shape[1:]),
                 "params": sum(p.numel() for p in mod.parameters(recurse=False)),
@@ -620,7 +620,8 @@ def layer_table(model: ForwardModel) -> list[dict]:
         with torch.inference_mode():
             x = torch.zeros(1, 1, cfg.grid_h, cfg.grid_w, device=dev)
             j = torch.full((1, cfg.n_joints), 0.5, device=dev)
-            out = model.decode(model.encode(x), j, j, reference=True)
+            ref = {"reference": True} if isinstance(model, ForwardModel) else {}
+            out = model.decode(model.encode(x), j, j, **ref)
     finally:
         for hk in hooks:
             hk.remove()
@@ -629,7 +630,7 @@ def layer_table(model: ForwardModel) -> list[dict]:
     return rows
 
 
-def layer_summary(model: ForwardModel) -> str:
+def layer_summary(model: nn.Module) -> str:
     """A text table of `layer_table` with totals, for the book's Fig. 2 page."""
     rows = layer_table(model)
     lines = [f"{'layer':<16}{'type':<18}{'output':<18}{'params':>10}{'MACs':>12}"]

@@ -2,13 +2,17 @@
 
     theta* = argmin_theta 1/(2n) sum_i (I^i_t+1 - f_theta(I^i_t, J^i_t, J^i_t+1))^2
 
-Adam with the batch size, learning rate, epoch limit and patience of the scale; the
-validation pairs are the last `scale.n_val_pairs` of the dataset.  Training stops when the
-validation loss has not improved for `patience` epochs and keeps the best weights.  The
+The architecture is the scale's `model_arch`.  The paper's ("paper"): Adam with the batch
+size, learning rate, epoch limit and patience of the scale, stopped when the validation
+loss has not improved for `patience` epochs.  The kinematic model ("kin"): Adam for
+`kin_epochs` under a warm-up + cosine schedule peaking at `kin_lr`, a random half of every
+batch mirrored about the base's axis (`kin_mirror`).  The validation pairs are the last
+`scale.n_val_pairs` of the dataset; both keep the best validation epoch's weights.  The
 checkpoint holds the train and validation loss of every epoch, the model configuration,
 the scale, and a hash of the data it was trained on.
 
     cablerepro train --data PATH --out PATH [--scale quick|full] [--device cpu|cuda] [--seed S]
+                     [--arch kin|paper]
 """
 
 from __future__ import annotations
@@ -321,6 +325,8 @@ def _default_data_path(scale: Scale, seed: int) -> Path | None:
 
 def _train_cli(args) -> int:
     scale = get_scale(args.scale)
+    if getattr(args, "arch", None):
+        scale = scale.replace(model_arch=args.arch)
     data = Path(args.data) if args.data else _default_data_path(scale, args.seed)
     if data is None:
         print("give the dataset with --data PATH", file=sys.stderr)
@@ -345,6 +351,8 @@ def add_cli(sub) -> None:
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
                    help="default: cuda when available, else cpu")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--arch", default=None, choices=("kin", "paper"),
+                   help="forward-model architecture (default: the scale's model_arch, 'kin')")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)
 
@@ -476,6 +484,9 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         })
         _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
                             "rows": rows}, out_path)
+    paper = [r["decode_ms_per_200"] for r in rows if r["arch"] == "paper"]
+    for r in rows:  # decode times are only comparable within one run on one machine
+        r["decode_x_paper"] = r["decode_ms_per_200"] / paper[0] if paper else None
     _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
                         "rows": rows}, out_path)
     return out_path
