@@ -22,7 +22,15 @@ from . import dataset, experiment, kinematics, optimisers, pipeline, train
 from .config import Scale, get_scale
 from .imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, dilate, mm_to_px, to_grid
 from .kinematics import joint_positions
-from .model import ForwardModel, count_parameters, load_checkpoint, save_checkpoint, time_decoder
+from .model import (
+    ARCHS,
+    ForwardModel,
+    build_model,
+    count_parameters,
+    load_checkpoint,
+    save_checkpoint,
+    time_decoder,
+)
 from .sim import SimRig, sim_config
 
 # --- sim: the simulator (section IV-B) ------------------------------------------------------
@@ -65,6 +73,38 @@ def bench_sim(args=None) -> int:
     print(f"  projected full dataset ({full} frames): {full / fps:.0f} s "
           f"= {full / fps / 60:.1f} min (idle cores: {full / cpu_fps / 60:.1f} min)")
     print(f"  {fps:.0f} x the real rig's 1 frame/s ({full / 3600:.1f} h there)")
+    return 0
+
+
+# --- model: decode time of each forward-model architecture ----------------------------
+
+
+def bench_model(args=None) -> int:
+    """`cablerepro bench model`: decode time of every architecture for one MOBBO batch of
+    m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
+    after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
+    initialised (the time does not depend on the weights); `--data CHECKPOINT` adds a
+    trained checkpoint's row.  Target for the model the book uses: <= 25 ms."""
+    batch = 200
+    rows: list[tuple[str, torch.nn.Module]] = []
+    for arch in ARCHS:
+        torch.manual_seed(0)
+        rows.append((arch, build_model(arch).eval()))
+    path = getattr(args, "data", None) if args is not None else None
+    if path:
+        net, meta = load_checkpoint(path, device="cpu")
+        rows.append((f"{meta['arch']} ({Path(path).name})", net))
+    ms = {}
+    for name, net in rows:
+        time_decoder(net, batch=batch, repeats=20, threads=1)  # warm-up of the allocator
+        ms[name] = 1e3 * time_decoder(net, batch=batch, repeats=200, threads=1)
+    base = ms["paper"]
+    print(f"decode of {batch} candidates against one code, 1 thread, median of 200 runs")
+    print(f"{'model':<34}{'params':>10}{'ms / 200':>10}{'x paper':>9}")
+    for name, net in rows:
+        print(f"{name:<34}{count_parameters(net):>10,}{ms[name]:>10.2f}{ms[name] / base:>9.1f}")
+    print("target for the model the book uses: <= 25 ms (Ours plans 1000 trials x m = 200 in "
+          "<= 30 s)")
     return 0
 
 
@@ -204,6 +244,7 @@ def bench_evaluate(args) -> int:
 
 BENCHMARKS = {
     "sim": (bench_sim, "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
+    "model": (bench_model, "forward-model decode ms per batch of 200 on one thread, per architecture"),
     "train": (bench_train, "full-scale training time to a validation-loss plateau"),
     "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
     "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),

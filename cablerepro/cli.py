@@ -29,8 +29,11 @@ from .real.dynamixel import DEFAULT_BAUD, DEFAULT_PORT, DynamixelError
 
 
 def scale_of(args: Any) -> Scale:
-    """The scale `--scale` names, with `--seed` (when given) as its seed."""
-    return get_scale(args.scale, getattr(args, "seed", None))
+    """The scale `--scale` names, with `--seed` (when given) as its seed and `--arch` (when
+    given) as its forward-model architecture."""
+    scale = get_scale(args.scale, getattr(args, "seed", None))
+    arch = getattr(args, "arch", None)
+    return scale if arch is None else scale.replace(model_arch=arch)
 
 
 def _add_seed(p: Any) -> None:
@@ -122,6 +125,8 @@ def add_train(sub) -> None:
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
                    help="default: cuda when available, else cpu")
     _add_seed(p)
+    p.add_argument("--arch", default=None, choices=("kin", "paper"),
+                   help="forward-model architecture (default: the scale's model_arch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)
 

@@ -26,6 +26,16 @@ class Scale:
     batch_size: int = 128
     lr: float = 1e-3
     patience: int = 6  # epochs without validation improvement before stopping
+    # forward-model architecture: "paper" (`model.ForwardModel`, trained with epochs/lr/patience
+    # above) or "kin" (`model.KinematicForwardModel`, trained with the kin_* fields below).
+    # The book's results use "paper": "kin" predicts better (Fig. 2 page, ablation) but decodes
+    # a planning batch about 13 times slower, which puts the full robot experiment over its
+    # time budget (book/specification.md, section The forward model).
+    model_arch: str = "paper"
+    kin_epochs: int = 8  # "kin" trains this many epochs (no early stop; best kept)
+    kin_lr: float = 3e-3  # its peak learning rate
+    kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
+    kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)
@@ -78,6 +88,7 @@ QUICK = Scale(
     n_val_pairs=60,
     epochs=6,
     patience=3,
+    kin_epochs=6,
     n_trials=60,
     m_samples=200,
     grad_steps=60,

@@ -19,7 +19,8 @@ from . import paths, results
 from .config import Scale
 
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
-MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience")
+MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
+                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
@@ -41,9 +42,17 @@ def _sim_key() -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:8]
 
 
+#: Training fields that only one forward-model architecture reads: a key leaves out the other
+#: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
+ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
+               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror")}
+
+
 def key(scale: Scale, fields: tuple[str, ...]) -> str:
-    """The cache key of an artifact: the named Scale fields and the simulator's configuration."""
-    return f"{scale.key(*fields)}-{_sim_key()}"
+    """The cache key of an artifact: the named Scale fields (less those of the architecture
+    the scale does not use) and the simulator's configuration."""
+    unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
+    return f"{scale.key(*(f for f in fields if f not in unused))}-{_sim_key()}"
 
 
 def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:
