@@ -1,4 +1,4 @@
-"""One configuration object per scale (REPRODUCTION.md section 7).
+"""One configuration object per scale (book/specification.md, section Scales).
 
 `quick` runs the whole pipeline in minutes and proves the code runs; `full` has the
 paper's sizes and is what the book reports.  Every artifact stores the configuration
@@ -45,6 +45,9 @@ class Scale:
     n_episodes: int = 150
     episode_steps: int = 6  # random steps before planning
     target_step: int = 3  # the image after this step is I_target
+    oracle_trials: int = 100  # TPE trials of the oracle that searches the simulator itself
+    model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
+    seed_episodes: int = 50  # episodes evaluated with each further training seed
     # --- figures ---
     fig5_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 5
     fig5_starts: int = 3  # different (I_t, J_t) with the same target
@@ -87,6 +90,9 @@ QUICK = Scale(
     m_samples=200,
     grad_steps=60,
     n_episodes=4,
+    oracle_trials=8,
+    model_seeds=(0, 1),
+    seed_episodes=2,
     fig5_runs=6,
     fig5_starts=2,
     fig5_trials=40,
@@ -107,9 +113,16 @@ FULL = Scale(
 SCALES = {"quick": QUICK, "full": FULL}
 
 
-def get_scale(name: str) -> Scale:
-    """The configuration for `name` ('quick' or 'full'); a clear error otherwise."""
+def get_scale(name: str, seed: int | None = None) -> Scale:
+    """The configuration for `name` ('quick' or 'full'), with `seed` as its seed when given
+    (the one seed every step uses: it is part of every cache key and recorded in every
+    artifact); a clear error otherwise."""
     try:
-        return SCALES[name]
+        scale = SCALES[name]
     except KeyError:
         raise ValueError(f"unknown scale {name!r}; choose one of {sorted(SCALES)}") from None
+    if seed is None:
+        return scale
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    return scale.replace(seed=seed)

@@ -42,9 +42,8 @@ from cablerepro.model import (
 )
 from cablerepro.train import (
     check_pairs,
-    default_model_path,
+    default_config,
     fit,
-    model_key,
     pairs_key,
     train_on_pairs,
 )
@@ -386,28 +385,13 @@ def test_weights_that_do_not_fit_their_configuration(trained, tmp_path):
         load_checkpoint(bad)
 
 
-def test_default_model_path_is_keyed_by_configuration(tmp_path, monkeypatch):
-    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
-    a = default_model_path(QUICK, 0)
-    assert a.parent == tmp_path and a.name.startswith("model-quick-") and a.suffix == ".pt"
-    assert default_model_path(QUICK, 0) == a
-    assert default_model_path(QUICK, 1) != a
-    assert default_model_path(PAPER.replace(lr=3e-4), 0) != a
-    assert default_model_path(PAPER, 0, ModelConfig(hidden_size=128)) != default_model_path(PAPER, 0)
-    assert default_model_path(QUICK, 0, KinConfig(features=16)) != a
-    assert default_model_path(PAPER, 0) != a  # the architecture is part of the key
-    assert model_key(QUICK.replace(n_trials=5), 0) == model_key(QUICK, 0)  # planning only
+def test_the_scale_chooses_the_architecture():
+    assert default_config(QUICK) == KinConfig() and default_config(PAPER) == ModelConfig()
+    assert default_config(QUICK, KinConfig(features=16)) == KinConfig(features=16)
     with pytest.raises(ValueError, match="takes a KinConfig"):
-        default_model_path(QUICK, 0, ModelConfig())
-
-
-def test_cli_registers_train():
-    from cablerepro.cli import build_parser
-
-    args = build_parser().parse_args(["train", "--data", "d.npz", "--out", "m.pt",
-                                      "--scale", "quick", "--device", "cpu", "--seed", "4"])
-    assert (args.data, args.out, args.scale, args.device, args.seed) == \
-        ("d.npz", "m.pt", "quick", "cpu", 4)
+        default_config(QUICK, ModelConfig())
+    with pytest.raises(ValueError, match="unknown forward-model architecture"):
+        default_config(QUICK.replace(model_arch="unet"))
 
 
 def test_synthetic_data_is_not_trivial(data):

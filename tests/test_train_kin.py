@@ -149,7 +149,7 @@ def test_model_fields_key_every_new_setting():
     from cablerepro import pipeline
 
     for f in ("model_arch", "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"):
-        assert f in pipeline.MODEL_FIELDS and f in T.TRAIN_FIELDS
+        assert f in pipeline.MODEL_FIELDS
     assert FULL.model_arch == QUICK.model_arch == "kin"
     base = pipeline.key(FULL, pipeline.MODEL_FIELDS)
     assert pipeline.key(FULL.replace(model_arch="paper"), pipeline.MODEL_FIELDS) != base
