@@ -26,6 +26,13 @@ for a conventional 4 x 4 stride-2 transposed-CNN decoder (predicting the mean im
 at a tenth of the decoding time.  A planner that decodes in a loop should
 call `keep_freed_memory()` once (see there).
 
+Two architectures, named in checkpoints and chosen by `Scale.model_arch`: "paper"
+(`ForwardModel`, above) and "kin" (`KinematicForwardModel`): I_t's features computed once per
+plan, and per candidate a light head on the arm's forward kinematics at J_t and J_t+1 drawn as
+maps on the grid, modulated by FiLM from [J_t, J_t+1]; no cell structure, so no block
+artefacts (`block_artefact_ratio` measures them).  Both share `encode` / `decode` /
+`forward` and `decode_broadcasts`.
+
 Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
 they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.
 """
