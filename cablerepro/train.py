@@ -12,7 +12,6 @@ checkpoint holds the train and validation loss of every epoch, the model configu
 the scale, and a hash of the data it was trained on.
 
     cablerepro train --data PATH --out PATH [--scale quick|full] [--device cpu|cuda] [--seed S]
-                     [--arch kin|paper]
 """
 
 from __future__ import annotations
