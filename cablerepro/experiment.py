@@ -422,3 +422,68 @@ def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8
         p = np.mean(outcomes, axis=0)
         floors.append(float(np.mean(p * (1 - p))) * repeats / (repeats - 1))
     return float(np.mean(floors))
+
+
+@dataclass(frozen=True)
+class RepeatSpread:
+    """One command executed `repeats` times from one restored state (Fig. 1, section I: the
+    aleatory uncertainty of the cable).  `images`: (repeats, H, W) on the common grid; `w2`
+    (mm^2) and `w1` (mm): the EMD (`emd.emd_table`) of every pair of repeats; `identical`:
+    whether all repeats gave the very same image."""
+
+    noise: str
+    joints_start: np.ndarray  # deg
+    command: np.ndarray  # deg
+    images: np.ndarray
+    w2: np.ndarray
+    w1: np.ndarray
+    identical: bool
+
+    @property
+    def mean_w2(self) -> float:
+        """Mean W2^2 between repeats (mm^2); NaN where no pair has cable in both images."""
+        return float(np.nanmean(self.w2)) if np.isfinite(self.w2).any() else float("nan")
+
+    @property
+    def rms_mm(self) -> float:
+        """The RMS cable shift between repeats, sqrt(mean W2^2) (mm)."""
+        return float(np.sqrt(self.mean_w2))
+
+
+def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
+                  warmup_moves: int = 2) -> dict[str, RepeatSpread]:
+    """How far apart the same command lands from the same state, at each uncertainty level of
+    the simulator: one state (a seeded reset and `warmup_moves` random moves, at the default
+    level) is snapshotted, one random command is drawn, and for each level in `levels` the state
+    is restored `repeats` times and the command executed with fresh noise (the level's random
+    stream restored once, then running on).  Every level sees the same state and command."""
+    from .sim import NOISE_LEVELS, SimRig, sim_config
+
+    if repeats < 2:
+        raise ValueError(f"repeat_spread needs repeats >= 2, got {repeats}")
+    if warmup_moves < 0:
+        raise ValueError(f"warmup_moves must be >= 0, got {warmup_moves}")
+    levels = tuple(levels)
+    bad = [lv for lv in levels if lv not in NOISE_LEVELS]
+    if not levels or bad:
+        raise ValueError(f"unknown noise level(s) {bad}; choose from {list(NOISE_LEVELS)}")
+    rng = np.random.default_rng(episode_seed(seed, 0, 11))
+    rig0 = SimRig(config=sim_config("default"))
+    obs = rig0.reset(seed=episode_seed(seed, 0, 12))
+    for _ in range(warmup_moves):
+        obs = rig0.move(kinematics.random_target(rng))
+    snap, start = rig0.snapshot(), np.array(obs.joints, np.float64)
+    command = np.asarray(kinematics.random_target(rng), np.float64)
+    out = {}
+    for level in levels:
+        rig = SimRig(config=sim_config(level))
+        imgs = []
+        for k in range(repeats):
+            rig.restore(snap, stream=(k == 0))
+            imgs.append(np.asarray(emd_mask(rig.move(command)), np.float64))
+        pairs = [emd_mod.emd_table(imgs[i], imgs[j]) for i in range(repeats)
+                 for j in range(i + 1, repeats)]
+        out[level] = RepeatSpread(level, start, command, np.stack(imgs),
+                                  np.array([p["w2"] for p in pairs]), np.array([p["w1"] for p in pairs]),
+                                  all(np.array_equal(imgs[0], im) for im in imgs[1:]))
+    return out

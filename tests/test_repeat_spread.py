@@ -1,0 +1,43 @@
+"""experiment.repeat_spread: one command repeated from one restored state (Fig. 1)."""
+
+import numpy as np
+import pytest
+
+from cablerepro.experiment import repeat_spread
+
+
+@pytest.fixture(scope="module")
+def spread():
+    return repeat_spread(("zero", "high"), repeats=3, seed=4, warmup_moves=1)
+
+
+def test_zero_noise_repeats_are_identical(spread):
+    z = spread["zero"]
+    assert z.identical
+    assert z.images.shape[0] == 3 and z.w2.shape == (3,) and z.w1.shape == (3,)
+    np.testing.assert_allclose(z.w2, 0.0, atol=1e-6)
+    assert z.rms_mm == pytest.approx(0.0, abs=1e-3)
+
+
+def test_noise_makes_repeats_differ(spread):
+    h = spread["high"]
+    assert not h.identical
+    assert np.isfinite(h.w2).all() and (h.w2 >= 0).all()
+    assert h.mean_w2 > spread["zero"].mean_w2
+    # the RMS shift is the root of the mean W2^2, and W1 <= sqrt(W2^2) pair by pair
+    assert h.rms_mm == pytest.approx(np.sqrt(np.mean(h.w2)))
+    assert (h.w1 <= np.sqrt(h.w2) + 1e-6).all()
+
+
+def test_same_state_and_command_for_every_level(spread):
+    np.testing.assert_array_equal(spread["zero"].command, spread["high"].command)
+    np.testing.assert_array_equal(spread["zero"].joints_start, spread["high"].joints_start)
+
+
+@pytest.mark.parametrize("kwargs, word", [({"repeats": 1}, "repeats"),
+                                          ({"levels": ("loud",)}, "noise level"),
+                                          ({"levels": ()}, "noise level"),
+                                          ({"warmup_moves": -1}, "warmup")])
+def test_bad_input_named(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        repeat_spread(**kwargs)
