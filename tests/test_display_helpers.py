@@ -1,0 +1,37 @@
+"""Display helpers of the book's pages (cablerepro.figures): which members of a front are
+shown, which start is flagged as showing almost no cable, and the verdict table."""
+
+import numpy as np
+import pytest
+
+from cablerepro import figures, verdicts
+
+
+def test_spread_members_spread_over_the_values_not_the_count():
+    s2 = np.array([0.0, 0.001, 0.002, 0.003, 0.004, 0.25, 0.5])
+    pick = figures.spread_members(s2, 3)
+    assert list(pick) == [0, 5, 6]  # evenly along index would give [0, 3, 6]
+    assert len(set(figures.spread_members(np.array([0.1, 0.1, 0.1]), 3))) == 3
+    assert len(figures.spread_members(s2, 20)) == len(s2)
+    with pytest.raises(ValueError, match="k must"):
+        figures.spread_members(s2, 0)
+    with pytest.raises(ValueError, match="finite"):
+        figures.spread_members(np.array([0.1, np.nan]), 2)
+
+
+def test_little_cable_flags_an_image_with_almost_no_cable():
+    ref = np.zeros((42, 64))
+    ref[10, 10:42] = 1  # 32 cable cells
+    few = np.zeros((42, 64))
+    few[41, 5:8] = 1  # 3 cells
+    many = np.zeros((42, 64))
+    many[20, 0:30] = 1
+    assert list(figures.little_cable(np.stack([few, many]), ref)) == [True, False]
+    assert bool(figures.little_cable(few, ref))
+
+
+def test_verdict_table_keeps_small_numbers_and_drops_empty_columns():
+    v = verdicts.make_verdict("MSE: A < B", "less", 0.01118, 0.01125, -1e-4, -2e-5)
+    t = figures.verdict_table([v])
+    assert t.loc[0, "A value"] == "0.0112" and t.loc[0, "verdict"] == verdicts.HOLDS
+    assert "seed spread" not in t.columns  # NaN for a single model seed
