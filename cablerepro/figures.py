@@ -223,3 +223,21 @@ def spread_members(values, k: int) -> np.ndarray:
         if free:
             picks.append(int(free[0]))
     return np.array(sorted(picks, key=lambda i: (v[i], i)), dtype=int)
+
+
+#: Fewer successes (both methods together within the threshold) than this leave a comparison
+#: of shares without power [choice: about 5 a method].
+MIN_SUCCESSES = 10
+
+
+def share_power_note(successes_a: int, successes_b: int, n: int, verdict: str,
+                     labels: tuple[str, str] = ("A", "B"), threshold: str = "the threshold") -> str:
+    """A sentence for a page where a comparison of two shares rests on too few successes
+    (`MIN_SUCCESSES`): its interval then only says that few episodes came within the threshold,
+    so its verdict is no evidence either way.  An empty string where the successes suffice."""
+    if successes_a + successes_b >= MIN_SUCCESSES:
+        return ""
+    return (f"With {successes_a} ({labels[0]}) and {successes_b} ({labels[1]}) of {n} episodes "
+            f"within {threshold}, the share comparison has no power: its interval only says that "
+            f"few episodes came within the threshold, not that {labels[0]} and {labels[1]} would "
+            f"not differ with more, so its verdict ({verdict}) is no evidence either way.")

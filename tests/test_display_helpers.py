@@ -35,3 +35,9 @@ def test_verdict_table_keeps_small_numbers_and_drops_empty_columns():
     t = figures.verdict_table([v])
     assert t.loc[0, "A value"] == "0.0112" and t.loc[0, "verdict"] == verdicts.HOLDS
     assert "seed spread" not in t.columns  # NaN for a single model seed
+
+
+def test_share_power_note_only_where_successes_are_few():
+    note = figures.share_power_note(1, 2, 150, verdicts.DOES_NOT, ("Ours", "BBO"), '"175"')
+    assert "no power" in note and "1 (Ours) and 2 (BBO) of 150" in note
+    assert figures.share_power_note(30, 40, 150, verdicts.HOLDS) == ""
