@@ -242,14 +242,6 @@ def bench_evaluate(args) -> int:
     return 0
 
 
-def bench_model(args) -> int:
-    """`cablerepro bench model`: every architecture's decode of 200 candidates on one thread
-    (`model.benchmark`; `--data CHECKPOINT` adds a trained model's row)."""
-    from . import model
-
-    return model.benchmark(args)
-
-
 BENCHMARKS = {
     "sim": (bench_sim, "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
     "model": (bench_model, "forward-model decode ms per batch of 200 on one thread, per architecture"),
