@@ -396,11 +396,20 @@ def pareto_front(study: optuna.Study) -> list[FrozenTrial]:
 # ----------------------------------------------------------------------------- objectives
 
 
+def g1_batch(ctx: Context, mu01: torch.Tensor, sigma2: float, eps: torch.Tensor) -> torch.Tensor:
+    """eq. 3, the one objective of MOBBO (``plan("ours")`` and `g1` both call it): the mean
+    over the m rows of eps of MSE(f(I_t, J_t, mu + sigma^2 eps_i), I_target), for normalised
+    joints `mu01` (3,), as a 0-d tensor.  The m samples are one fused decode; the mean over
+    every pixel of the m images equals the mean of the m per-image MSEs."""
+    pred = ctx.decode(mu01 + sigma2 * eps)
+    return F.mse_loss(pred, ctx.target.expand_as(pred))
+
+
 def g1_values(ctx: Context, mu_deg, sigma2: float, eps: torch.Tensor) -> float:
-    """eq. 3: mean over the m rows of eps of MSE(f(I_t, J_t, mu + sigma^2 eps_i), I_target)."""
+    """eq. 3 for `mu_deg` in degrees: `g1_batch` on its normalised joints."""
     mu = torch.as_tensor(normalise(mu_deg), dtype=torch.float32, device=ctx.device)
     with torch.inference_mode():
-        return float(ctx.mse(ctx.decode(mu + float(sigma2) * eps)).mean())
+        return float(g1_batch(ctx, mu, float(sigma2), eps))
 
 
 def draw_eps(m: int, seed: int, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -535,7 +544,6 @@ def _plan_ours(ctx, scale, seed, n, band, storage, study_name, t0) -> Plan:
     digest = _inputs_digest(ctx, "ours", seed, lo, hi, s_lo, s_hi, m)
     study = open_study(study_name or f"ours-{digest}", ["minimize", "maximize"], seed, storage)
     deg2n = 1.0 / (2 * JOINT_LIMIT_DEG)
-    target_m = ctx.target.expand(m, -1, -1, -1)
 
     def objective(trial: optuna.Trial) -> tuple[float, float]:
         mu = [trial.suggest_int(f"mu{i + 1}", lo, hi) for i in range(N_JOINTS)]
@@ -543,7 +551,7 @@ def _plan_ours(ctx, scale, seed, n, band, storage, study_name, t0) -> Plan:
         t, c = time.perf_counter(), time.thread_time()
         mu01 = torch.tensor([(v + JOINT_LIMIT_DEG) * deg2n for v in mu], dtype=torch.float32,
                             device=ctx.device)
-        v = float(F.mse_loss(ctx.decode(mu01 + s2 * eps), target_m))  # one fused pass
+        v = float(g1_batch(ctx, mu01, s2, eps))  # eq. 3, one fused pass
         clock.add(t, c)
         return v, s2
 
