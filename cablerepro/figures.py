@@ -156,3 +156,62 @@ def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale
         "images_mu": f_mu[pick], "plan": p, "sigma2_range": tuple(scale.sigma2_pareto),
     }
 
+
+
+def gradient_far_near(model: torch.nn.Module, episodes: Iterable[Sequence[Any]], n_starts: int = 8,
+                      seed: int = 0, near_deg: float = 5.0, far_cells: float = 8.0,
+                      max_draws: int = 256) -> dict:
+    """Section V-A (Fig. 3): how much of the MSE gradient is left where the predicted cable
+    does not meet the target.
+
+    `episodes`: (image_t, joints_t, image_target, joints_near) tuples, joints_near a J whose
+    prediction lies on the target (e.g. a BBO solution).  Per episode, `n_starts` near starts
+    (joints_near + uniform +-`near_deg`, kept when the predicted cable, the cells at least half
+    as bright as the prediction's brightest, overlaps the target's) and `n_starts` far starts
+    (uniform random joints in the workspace whose predicted cable lies more than `far_cells`
+    cells from every target cable cell).  At each start, the
+    norm of d MSE / d J (`optimisers.joint_gradient`, normalised joints) and of the gradient of
+    the overlap term alone, -2 mean(P * I_target): the only part of the MSE that knows where
+    the target is (the rest, mean(P^2), moves with the prediction alone).  Returns the median
+    norms near and far, and the ratios near / far."""
+    from .kinematics import JOINT_LIMIT_DEG, normalise, random_target
+
+    rng = np.random.default_rng(seed)
+    norms: dict[str, list[list[float]]] = {"near": [], "far": []}
+    for image_t, joints_t, image_target, joints_near in episodes:
+        ctx = O._context(model, image_t, joints_t, image_target)
+        dist = O.distance_image(ctx.target_np)
+        tgt = ctx.target_np > 0.5
+
+        def both(j: np.ndarray, ctx=ctx, image_t=image_t, joints_t=joints_t,
+                 image_target=image_target) -> list[float]:
+            g = O.joint_gradient(model, image_t, joints_t, image_target, j, "mse")
+            x = torch.tensor(normalise(j), dtype=torch.float32, device=ctx.device).reshape(1, 3)
+            x.requires_grad_(True)
+            (gc,) = torch.autograd.grad(-2 * (ctx.decode(x) * ctx.target).mean(), x)
+            return [float(np.linalg.norm(g)), float(gc.norm())]
+
+        for kind in ("near", "far"):
+            found, draws = 0, 0
+            while found < n_starts and draws < max_draws:
+                if kind == "near":
+                    j = np.clip(np.asarray(joints_near, np.float64)
+                                + rng.uniform(-near_deg, near_deg, (32, 3)),
+                                -JOINT_LIMIT_DEG, JOINT_LIMIT_DEG)
+                else:
+                    j = np.stack([random_target(rng) for _ in range(32)])
+                draws += len(j)
+                for jk, img in zip(j, ctx.predict_deg(j), strict=True):
+                    pred = img >= 0.5 * img.max()  # the (blurry) predicted cable
+                    if found < n_starts and img.max() > 0.05 and (
+                            (pred & tgt).any() if kind == "near" else dist[pred].min() > far_cells):
+                        norms[kind].append(both(jk))
+                        found += 1
+    if not norms["near"] or not norms["far"]:
+        raise ValueError("no near or no far start found: more episodes or draws are needed")
+    near, far = np.asarray(norms["near"]), np.asarray(norms["far"])
+    mn, mf = np.median(near, axis=0), np.median(far, axis=0)
+    return {"near_mse": float(mn[0]), "far_mse": float(mf[0]), "ratio_mse": float(mn[0] / mf[0]),
+            "near_overlap": float(mn[1]), "far_overlap": float(mf[1]),
+            "ratio_overlap": float(mn[1] / mf[1]), "n_near": len(near), "n_far": len(far),
+            "near_norms": near, "far_norms": far}
