@@ -1,0 +1,145 @@
+"""Every writer of a result survives a crash between writing and renaming: a process killed
+there (or an `os.replace` that fails) leaves the previous file intact and readable."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cablerepro import dataset, experiment, pipeline, results
+from cablerepro.model import ForwardModel, save_checkpoint
+from cablerepro.real.calibration import Calibration
+
+_NET = None
+
+
+def _net() -> ForwardModel:
+    global _NET
+    if _NET is None:
+        torch.manual_seed(0)
+        _NET = ForwardModel()
+    return _NET
+
+
+def _shard(folder: Path, v: int) -> Path:
+    path = folder / dataset.shard_name(0, 0)
+    dataset._atomic_write(path, dataset._npz_bytes({"v": np.array(v)}))
+    return path
+
+
+def _read_shard(path: Path) -> int:
+    return int(dataset._read_shard(path)["v"])
+
+
+def _manifest(folder: Path, v: int) -> Path:
+    dataset._write_manifest(folder, {"v": v})
+    return folder / dataset.MANIFEST
+
+
+def _checkpoint(folder: Path, v: int) -> Path:
+    return save_checkpoint(_net(), folder / "model.pt", extra={"v": v})
+
+
+def _read_checkpoint(path: Path) -> int:
+    return json.loads(torch.load(path, weights_only=True)["extra"])["v"]
+
+
+def _episode(folder: Path, v: int) -> Path:
+    experiment._write_episode(folder, 0, {
+        "images": {"target": np.full((42, 64), 0.5)}, "joints_t": [float(v), 0.0, 0.0],
+        "joints_target": [0.0, 0.0, 0.0], "rows": [{"episode": 0, "v": v}]})
+    return experiment._episode_file(folder, 0)
+
+
+def _read_episode(path: Path) -> int:
+    with np.load(path) as z:
+        return json.loads(z["rows"].tobytes())[0]["v"]
+
+
+def _npz(folder: Path, v: int) -> Path:
+    path = folder / "fig.npz"
+    pipeline._save_npz(path, {"x": np.arange(v)}, {"v": v})
+    return path
+
+
+def _json(folder: Path, v: int) -> Path:
+    path = folder / "manifest.json"
+    results._write_json_atomic(path, {"v": v})
+    return path
+
+
+def _read_json(path: Path) -> int:
+    return json.loads(path.read_text())["v"]
+
+
+def _calibration(folder: Path, v: int) -> Path:
+    return Calibration(notes=f"version {v}").save(folder / "calibration.json")
+
+
+def _read_calibration(path: Path) -> int:
+    return int(Calibration.load(path).notes.split()[-1])
+
+
+WRITERS: dict[str, tuple[Callable[[Path, int], Path], Callable[[Path], int]]] = {
+    "dataset shard": (_shard, _read_shard),
+    "dataset manifest": (_manifest, _read_json),
+    "model checkpoint": (_checkpoint, _read_checkpoint),
+    "episode file": (_episode, _read_episode),
+    "pipeline npz": (_npz, lambda p: pipeline.load_npz(p)[1]["v"]),
+    "results manifest": (_json, _read_json),
+    "camera calibration": (_calibration, _read_calibration),
+}
+
+
+def _crash_before_rename(write, folder: Path, v: int) -> None:
+    def die(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    os.replace = die  # this process only (a forked child): killed just before the rename
+    write(folder, v)
+    os._exit(0)  # not reached when the writer renames
+
+
+@pytest.mark.parametrize("name", list(WRITERS))
+def test_killed_between_write_and_rename_keeps_the_old_file(name, tmp_path):
+    write, read = WRITERS[name]
+    path = write(tmp_path, 1)
+    before = path.read_bytes()
+    # fork is fast; torch's writer is run in a fresh interpreter (it can hang in a fork)
+    ctx = mp.get_context("spawn" if name == "model checkpoint" else "fork")
+    child = ctx.Process(target=_crash_before_rename, args=(write, tmp_path, 2))
+    child.start()
+    child.join(120)
+    if child.exitcode is None:
+        child.kill()
+        child.join()
+    assert child.exitcode == -signal.SIGKILL, f"{name}: the writer never renamed a temporary file"
+    assert path.read_bytes() == before
+    assert read(path) == 1
+    write(tmp_path, 3)  # what the crash left behind does not stop the next write
+    assert read(path) == 3
+
+
+@pytest.mark.parametrize("name", list(WRITERS))
+def test_failed_rename_keeps_the_old_file(name, tmp_path, monkeypatch):
+    write, read = WRITERS[name]
+    path = write(tmp_path, 1)
+
+    def fail(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        write(tmp_path, 2)
+    monkeypatch.undo()
+    assert read(path) == 1
+    write(tmp_path, 3)
+    assert read(path) == 3
