@@ -160,7 +160,9 @@ def test_mean_std_and_success_rates():
     assert r["rate"] == pytest.approx(40.0)
     assert r["mean"] == pytest.approx(40.0, abs=1.0)
     assert r["std"] == pytest.approx(np.sqrt(0.4 * 0.6 / 10) * 100, rel=0.1)  # binomial
-    assert S.success_rate(x, 125, n_boot=200, seed=3) == S.success_rate(x, 125, n_boot=200, seed=3)
+    a, b = S.success_rate(x, 125, n_boot=200, seed=3), S.success_rate(x, 125, n_boot=200, seed=4)
+    assert a == S.success_rate(x.copy(), 125, n_boot=200, seed=3)  # seeded: reproducible
+    assert a["rate"] == b["rate"] == 40.0 and a["mean"] != b["mean"]  # the seed picks the resamples
     half = S.success_rate(x, 125, n_boot=2000, seed=0, resample_size=5)
     assert half["std"] == pytest.approx(np.sqrt(0.4 * 0.6 / 5) * 100, rel=0.1)
     row = S.summarise(x, n_boot=100)

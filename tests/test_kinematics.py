@@ -35,8 +35,17 @@ def test_check_joints_accepts_limits_and_never_clips():
 
 
 def test_workspace_check():
-    assert k.in_workspace([0, 0, 0])
-    assert not k.in_workspace([90, 0, 0]) or k.end_effector([90, 0, 0])[1] >= 0
+    assert k.in_workspace([0, 0, 0])  # straight ahead: (392.5, 220) mm
+    assert not k.in_workspace([90, 90, 0])  # folded back behind the base: y = -140 mm
+    assert not k.in_workspace([0, 0, 0], margin_mm=221)  # 220 mm from the base edge
+    # against the rectangle, computed here from the link lengths
+    j = np.random.default_rng(0).uniform(-90, 90, (500, 3))
+    h = np.pi / 2 + np.cumsum(np.radians(j), axis=1)
+    x = k.BASE_MM[0] + (np.cos(h) * k.LINK_LENGTHS_MM).sum(1)
+    y = k.BASE_MM[1] + (np.sin(h) * k.LINK_LENGTHS_MM).sum(1)
+    inside = (x >= 0) & (x <= k.WORKSPACE_MM[0]) & (y >= 0) & (y <= k.WORKSPACE_MM[1])
+    assert 0 < inside.sum() < len(j)
+    assert np.array_equal(k.in_workspace(j), inside)
     with pytest.raises(k.JointTargetError, match="workspace"):
         k.check_joints([90, 90, 90], workspace=True)
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import io
 import json
 import pickle
-import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -400,9 +400,15 @@ def test_cli_registers_train():
 def test_synthetic_data_is_not_trivial(data):
     tr, _ = data
     assert 0.01 < tr.image_next.mean() < 0.3
-    t0 = time.perf_counter()
-    assert pairs_key(*data) == pairs_key(*data)
-    assert time.perf_counter() - t0 < 1
+    tr, va = data
+    key = pairs_key(tr, va)
+    assert len(key) == 16
+    copy = SimpleNamespace(**{k: np.array(getattr(tr, k), copy=True) for k in
+                              ("image_t", "joints_t", "joints_next", "image_next")})
+    assert pairs_key(copy, va) == key  # the key is of the content, not of the objects
+    copy.image_next[0, 0, 0] = 1 - copy.image_next[0, 0, 0]
+    assert pairs_key(copy, va) != key  # one pixel changes it
+    assert pairs_key(va, tr) != key  # and which part is training data
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error without CUDA")

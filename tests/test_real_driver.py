@@ -95,7 +95,11 @@ def test_hardware_error_is_named(emu, arm):
 
 def test_transient_alert_is_retried(emu, arm):
     emu.inject("alert", count=1, ids=[1])
-    arm.move_to([5.0, 0.0, 0.0], timeout_s=2.0)
+    reached = arm.move_to([5.0, 0.0, 0.0], timeout_s=2.0)
+    assert emu._peek_fault(1) is None  # the alert was met, and the move went on
+    goal = arm.deg_to_ticks([5.0, 0.0, 0.0])
+    assert emu.servos[1].get("goal_position") == goal[0]
+    assert np.allclose(reached, [5.0, 0.0, 0.0], atol=(arm.tolerance_ticks + 1) * 360 / 4096)
 
 
 def test_status_error_is_named(emu, arm):
