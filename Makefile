@@ -4,8 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 SCALE ?= full
 NB_TIMEOUT ?= 1800
+# The quick-scale book that `make test` checks (see below).
+QUICK_BOOK := _build/quick/.executed
+QUICK_SOURCES := _toc.yml _config.yml $(shell find book -name '*.ipynb' -o -name '*.md') \
+  $(shell find cablerepro -name '*.py')
+QUICK_RUN := $(BIN)/python -m cablerepro.bookbuild --scale quick --no-html --fresh-cache \
+  --timeout $(NB_TIMEOUT)
 
-.PHONY: setup book test notebooks-quick reproduce lint clean
+.PHONY: setup book test notebooks-quick reproduce lint mutate clean
 
 # A virtual environment from environment.lock (rebuilt when the lock changes), the
 # package itself, and Debian's libusb that pyrealsense2 links against.
@@ -27,12 +33,30 @@ setup: $(BIN)/.installed
 book: setup
 	$(BIN)/python -m cablerepro.bookbuild --scale $(SCALE) --timeout $(NB_TIMEOUT)
 
-test: setup
-	$(BIN)/python -m pytest -q
+# The suite, book checks included: tests/test_book.py checks the notebooks executed at quick
+# scale in _build/quick/src, so `make test` first executes them when they are missing or older
+# than the notebooks or the package (the stamp $(QUICK_BOOK)); CABLEREPRO_BOOK_CHECKS=1 makes
+# a missing executed notebook a failure instead of a skip.  CI runs `make notebooks-quick`
+# first, which leaves the stamp fresh, so `make test` does not execute the notebooks again.
+test: setup $(QUICK_BOOK)
+	CABLEREPRO_BOOK_CHECKS=1 $(BIN)/python -m pytest -q
 
 # What CI runs besides the tests: every notebook at quick scale from an empty cache.
+
 notebooks-quick: setup
-	$(BIN)/python -m cablerepro.bookbuild --scale quick --no-html --fresh-cache --timeout $(NB_TIMEOUT)
+	$(QUICK_RUN)
+	touch $(QUICK_BOOK)
+
+$(QUICK_BOOK): $(QUICK_SOURCES) $(BIN)/.installed
+	$(QUICK_RUN)
+	touch $@
+
+# Mutation testing (mutmut) of the modules that make the paper's numbers, each against the
+# tests that are about it (not in CI: tens of minutes).  MUTATE lists module=tests pairs; the
+# score and the surviving mutants are printed per module (tests/mutate.py).
+MUTATE ?= emd stats verdicts optimisers experiment dataset
+mutate: setup
+	$(BIN)/python tests/mutate.py $(MUTATE)
 
 # Regenerate every committed full-scale result from nothing (dataset, model, studies, evaluation).
 reproduce: setup

@@ -4,6 +4,7 @@ notebooks are checked, and the verdict rule of `cablerepro.verdicts`."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import nbformat
@@ -106,14 +107,17 @@ def test_check_executed_passes_a_papermill_run(tmp_path):
 
 
 STAGED = ROOT / "_build" / "quick" / "src"
+# `make test` sets this after executing the quick book: then a missing notebook fails.
+REQUIRE_BOOK = os.environ.get("CABLEREPRO_BOOK_CHECKS") == "1"
 
 
-@pytest.mark.skipif(not STAGED.exists(), reason="no executed quick book in _build/quick/src")
 @pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
 def test_executed_quick_notebooks_pass_the_check(rel):
     path = STAGED / (rel + ".ipynb")
     if not path.exists():
-        pytest.skip(f"{path} was not executed")
+        if REQUIRE_BOOK:
+            pytest.fail(f"{path} was not executed (make notebooks-quick)")
+        pytest.skip(f"{path} was not executed (`make test` executes the quick book first)")
     bookbuild.check_executed(path)
 
 
