@@ -38,6 +38,10 @@ def test_the_floor_is_strict_and_checked():
     left, right = _cable(c0=10, c1=20), _cable(c0=20, c1=30)
     assert E.emd(a, right, units="grid", floor=0.5) == pytest.approx(0.0, abs=1e-12)
     assert E.emd(a, left, units="grid", floor=0.5) > 1
+    x, w = E.signature(a)  # by default every cell with any mass counts
+    assert len(x) == 20 and np.isclose(w.sum(), 1.0) and np.isclose(w.max() / w.min(), 2.0)
+    pts = np.array([[0.0, 0.0], [3.0, 4.0]])
+    assert E.emd_points(pts[:1], np.ones(1), pts[1:], np.ones(1)) == pytest.approx(25.0)  # W2^2
     for bad in (1.0, -0.1, 1.5):
         with pytest.raises(ValueError, match="floor must be in"):
             E.signature(a, floor=bad)
