@@ -23,8 +23,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 MODULES: dict[str, list[str]] = {
     "emd": ["tests/test_emd.py", "tests/test_emd_checks.py", "tests/test_properties.py"],
-    "stats": ["tests/test_emd.py", "tests/test_mutants.py", "tests/test_table1.py"],
-    "verdicts": ["tests/test_book.py", "tests/test_mutants.py", "tests/test_table1.py"],
+    "stats": ["tests/test_emd.py", "tests/test_stats_checks.py", "tests/test_mutants.py",
+              "tests/test_table1.py"],
+    "verdicts": ["tests/test_book.py", "tests/test_table1.py",
+                 "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
+                 "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
     "optimisers": ["tests/test_optimisers.py", "tests/test_mutants.py"],
     "experiment": ["tests/test_experiment.py", "tests/test_mutants.py", "tests/test_atomic.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py"],
@@ -35,6 +38,9 @@ def _copy(work: Path, module: str) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
     for d in ("cablerepro", "tests"):
         shutil.copytree(ROOT / d, work / d, ignore=ignore)
+    shutil.copytree(ROOT / "book", work / "book", ignore=ignore)  # tests/test_book.py reads it
+    for f in ("_toc.yml", "_config.yml"):
+        shutil.copy2(ROOT / f, work / f)
     (work / "data").mkdir()
     shutil.copytree(ROOT / "data" / "results", work / "data" / "results")
     tests = MODULES[module]
@@ -44,7 +50,7 @@ def _copy(work: Path, module: str) -> None:
             f'only_mutate = ["cablerepro/{module}.py"]\n'
             f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
-            'also_copy = ["data"]\n')
+            'also_copy = ["data", "book", "_toc.yml", "_config.yml"]\n')
     (work / "pyproject.toml").write_text(cfg)
 
 
@@ -63,6 +69,9 @@ def run_module(module: str, keep: bool) -> dict:
         print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
         raise SystemExit(f"mutmut produced no results for {module} (in {work})")
     stats = json.loads(stats_file.read_text())
+    if stats.get("killed", 0) + stats.get("survived", 0) + stats.get("no_tests", 0) == 0:
+        print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
+        raise SystemExit(f"mutmut checked no mutant of {module} (did the tests fail unmutated? {work})")
     res = subprocess.run([sys.executable, "-m", "mutmut", "results"], cwd=work, env=env,
                          capture_output=True, text=True).stdout
     survivors = [ln.strip() for ln in res.splitlines() if ln.strip() and not ln.strip().endswith("killed")]
