@@ -52,9 +52,8 @@ $(QUICK_BOOK): $(QUICK_SOURCES) $(BIN)/.installed
 	touch $@
 
 # Mutation testing (mutmut) of the modules that make the paper's numbers, each against the
-# tests that are about it (not in CI: tens of minutes).  MUTATE names the modules (tests/mutate.py
-# maps each to its tests); the
-# score and the surviving mutants are printed per module (tests/mutate.py).
+# tests that are about it (not in CI: tens of minutes).  MUTATE names the modules; tests/mutate.py
+# maps each to its tests and prints the score and the surviving mutants per module.
 MUTATE ?= emd stats verdicts optimisers experiment dataset
 mutate: setup
 	$(BIN)/python tests/mutate.py $(MUTATE)
