@@ -62,7 +62,7 @@ def test_on_the_model_grid_camera_units_are_10_px_a_cell(patch, r, c, dx, dy):
     assert np.isclose(emd(a, b), 100.0 * (dx**2 + dy**2), atol=1e-6)
 
 
-joints = arrays(np.float64, 3, elements=st.floats(-90, 90, allow_nan=False))
+joints = arrays(np.float64, 3, elements=st.floats(-90, 90, allow_nan=False, allow_subnormal=False))
 
 
 @FAST
@@ -75,7 +75,7 @@ def test_normalise_round_trip_and_range(j):
 
 
 @FAST
-@given(arrays(np.float64, 3, elements=st.floats(0, 1, allow_nan=False)))
+@given(arrays(np.float64, 3, elements=st.floats(0, 1, allow_nan=False, allow_subnormal=False)))
 def test_denormalise_round_trip(n):
     assert np.allclose(K.normalise(K.denormalise(n)), n, atol=1e-12)
     assert np.all(np.abs(K.denormalise(n)) <= 90 + 1e-9)

@@ -1,0 +1,121 @@
+"""The verdict rule of `cablerepro.verdicts` on constructed data: every outcome, the fields of
+a Verdict, unpaired and multi-column samples, NaN statistics, ties with a threshold, and
+Table I's options."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cablerepro import verdicts as V
+
+
+def test_compare_to_reports_the_difference_and_its_settings():
+    x = np.random.default_rng(0).normal(5.0, 1.0, 200)
+    v = V.compare_to(x, 3.0, np.mean, "greater", claim="mean above 3", n_boot=300, seed=1, level=0.9)
+    assert v.a == pytest.approx(x.mean()) and v.b == 3.0
+    assert v.difference == pytest.approx(x.mean() - 3.0)
+    assert v.lo < v.difference < v.hi and v.lo > 0
+    assert (v.claim, v.direction, v.level, v.n_boot, v.verdict) == ("mean above 3", "greater", 0.9, 300,
+                                                                     V.HOLDS)
+    assert "holds" in v.sentence and "90 %" in v.sentence
+    assert V.compare_to(x, 3.0, np.mean, "less", n_boot=300).verdict == V.DOES_NOT
+    assert V.compare_to(x, x.mean() - 0.01, np.mean, "greater", n_boot=300).verdict == V.PARTLY
+
+
+@pytest.mark.parametrize("paired", [True, False])
+def test_compare_every_outcome(paired):
+    rng = np.random.default_rng(1)
+    a = rng.normal(0.0, 1.0, 150)
+    far = a - 1.0 + rng.normal(0, 0.1, 150)
+    near = rng.normal(0, 1.0, 150)
+    near += a.mean() - 0.05 - near.mean()  # 0.05 below a: the right way, but well inside the noise
+    assert V.compare(a, far, np.mean, "greater", paired=paired, n_boot=400).verdict == V.HOLDS
+    assert V.compare(a, near, np.mean, "greater", paired=paired, n_boot=400).verdict == V.PARTLY
+    assert V.compare(a, far, np.mean, "less", paired=paired, n_boot=400).verdict == V.DOES_NOT
+
+
+def test_unpaired_samples_may_differ_in_length_and_resample_apart():
+    rng = np.random.default_rng(2)
+    a, b = rng.normal(1.0, 1.0, 80), rng.normal(0.0, 1.0, 50)
+    v = V.compare(a, b, np.mean, "greater", paired=False, n_boot=2000, seed=0)
+    assert v.difference == pytest.approx(a.mean() - b.mean())
+    se = np.sqrt(a.var(ddof=1) / 80 + b.var(ddof=1) / 50)  # independent samples
+    assert (v.hi - v.lo) / (2 * 1.96) == pytest.approx(se, rel=0.15)
+    with pytest.raises(ValueError, match="same length"):
+        V.compare(a, b, np.mean, "greater", paired=True)
+
+
+def test_bad_arguments_are_named():
+    a = np.ones(5)
+    for level in (0.0, 1.0, 2.0):
+        with pytest.raises(ValueError, match=r"level must be in \(0, 1\)"):
+            V.compare(a, a, np.mean, "greater", level=level)
+    with pytest.raises(ValueError, match="direction must be one of"):
+        V.compare(a, a, np.mean, "bigger")
+    with pytest.raises(ValueError, match="direction must be one of"):
+        V.decide(1.0, 0.5, 1.5, "bigger")
+    with pytest.raises(ValueError, match="a is empty"):
+        V.compare([], a, np.mean, "greater", paired=False)
+    with pytest.raises(ValueError, match="b is empty"):
+        V.compare(a, [], np.mean, "greater", paired=False)
+
+
+def test_a_statistic_over_several_columns():
+    """Fig. 5's spread of (runs, 3) joint solutions: the statistic reduces the runs only."""
+    rng = np.random.default_rng(3)
+    wide, tight = rng.normal(0, 10, (60, 3)), rng.normal(0, 2, (60, 3))
+    v = V.compare(wide, tight, V.spread, "greater", paired=False, n_boot=300)
+    assert v.a == pytest.approx(V.spread(wide)) and v.b == pytest.approx(V.spread(tight))
+    assert v.a == pytest.approx(np.sqrt(np.var(wide, axis=0).sum()))
+    assert v.verdict == V.HOLDS
+    r = np.stack([np.arange(30.0), np.arange(30.0) ** 2], axis=1)
+    assert V.spearman(r) == pytest.approx(1.0)
+    assert V.spearman(r * [1, -1]) == pytest.approx(-1.0)
+    assert V.spearman(np.stack([r, r * [1, -1]]), axis=1) == pytest.approx([1.0, -1.0])
+
+
+def test_nan_statistics_and_edges_of_the_interval():
+    x = np.full(10, np.nan)
+    v = V.compare_to(x, 0.0, V.nanmean, "greater", n_boot=50)
+    assert np.isnan(v.lo) and np.isnan(v.hi) and v.verdict == V.DOES_NOT
+    one = V.compare_to(np.array([2.0, 2.0]), 1.0, np.mean, "greater", n_boot=1)
+    assert one.lo == one.hi == pytest.approx(1.0) and one.verdict == V.HOLDS
+    assert V.decide(1.0, 0.0, 2.0, "greater") == V.PARTLY  # an interval touching 0
+    assert V.decide(-1.0, -2.0, 0.0, "less") == V.PARTLY
+    assert V.decide(-1.0, -2.0, -0.5, "less") == V.HOLDS
+
+
+def test_within_counts_ties_and_nan_and_reduces_one_axis():
+    w = V.within(125.0)
+    assert w(np.array([125.0, 200.0, np.nan, 10.0])) == 50.0
+    assert w(np.array([[125.0, 300.0], [1.0, 2.0]]), axis=1).tolist() == [50.0, 100.0]
+    assert w.__name__ == "within_125"
+    assert V.nanmean(np.array([[1.0, np.nan], [np.nan, np.nan]]), axis=1)[0] == 1.0
+    assert V.as_misses([np.nan, 3]).tolist() == [V.MISS, 3.0]
+
+
+def _df(n: int, nan_all: bool = False) -> pd.DataFrame:
+    rng = np.random.default_rng(4)
+    rows = []
+    for ep in range(n):
+        for m in V.TABLE1_METHODS:
+            rows.append({"episode": ep, "method": m, **{
+                f"emd_{a}_{b}": np.nan if nan_all and m == "bbo" else float(rng.lognormal(5, 1))
+                for a, b in V.TABLE1_PAIRS}})
+    return pd.DataFrame(rows)
+
+
+def test_table1_passes_seed_and_resample_size_and_names_an_empty_column():
+    df = _df(80)
+    full = V.table1_ours(df, n_boot=2000, seed=0)
+    half = V.table1_ours(df, n_boot=2000, seed=0, resample_size=20)
+    other = V.table1_ours(df, n_boot=2000, seed=5)
+    for f, h, o in zip(full, half, other, strict=True):
+        assert h["w125_std"] > 1.6 * f["w125_std"]  # sqrt(80 / 20) = 2 in theory
+        assert o["w125_mean"] != f["w125_mean"] or o["w175_mean"] != f["w175_mean"]
+    rows = V.table1_ours(_df(10, nan_all=True), n_boot=100)
+    bbo = [r for r in rows if r["method"] == "BBO"]
+    assert all(np.isnan(r["emd_mean"]) and np.isnan(r["emd_std"]) and r["n_missing"] == 10
+               and r["w175_mean"] == 0.0 for r in bbo)
