@@ -25,7 +25,7 @@ MODULES: dict[str, list[str]] = {
     "emd": ["tests/test_emd.py", "tests/test_emd_checks.py", "tests/test_properties.py"],
     "stats": ["tests/test_emd.py", "tests/test_stats_checks.py", "tests/test_mutants.py",
               "tests/test_table1.py"],
-    "verdicts": ["tests/test_book.py", "tests/test_table1.py",
+    "verdicts": ["tests/test_book.py", "tests/test_table1.py", "tests/test_verdicts_checks.py",
                  "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
                  "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
     "optimisers": ["tests/test_optimisers.py", "tests/test_mutants.py"],
