@@ -215,7 +215,7 @@ class StepRig:
     def observe(self):
         return self._obs()
 
-    def move(self, target_deg):
+    def move(self, target_deg, unit: str = "deg"):
         K.check_joints(target_deg)
         self.step += 1
         self.seen.append(self.step)
