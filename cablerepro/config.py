@@ -50,7 +50,7 @@ class Scale:
     target_step: int = 3  # the image after this step is I_target
     oracle_trials: int = 100  # TPE trials of the oracle that searches the simulator itself
     model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
-    seed_episodes: int = 50  # episodes evaluated with each further training seed
+    seed_episodes: int = 20  # episodes evaluated with each further training seed (the first ones)
     # --- figures ---
     fig5_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 5
     fig5_starts: int = 3  # different (I_t, J_t) with the same target

@@ -208,13 +208,15 @@ def _executed() -> list[Path]:
 
 
 def _outputs_text(nb_path: Path) -> str:
+    """The prose an executed page shows: printed text and glued Markdown (tables are data,
+    where a column of verdicts or method names legitimately repeats a word)."""
     nb = nbformat.read(nb_path, as_version=4)
     parts = []
     for c in nb.cells:
         for o in c.get("outputs", []):
             if "text" in o:
                 parts.append(o["text"] if isinstance(o["text"], str) else "".join(o["text"]))
-            for key in ("text/plain", "text/markdown"):
+            for key in ("text/markdown",):
                 v = o.get("data", {}).get(key)
                 if v:
                     parts.append(v if isinstance(v, str) else "".join(v))
@@ -237,7 +239,7 @@ def _html() -> list[Path]:
 @pytest.mark.parametrize("path", _html(), ids=lambda p: p.stem)
 def test_built_pages_text(path):
     html = path.read_text(errors="replace")
-    html = re.sub(r"<(script|style)\b.*?</\1>", " ", html, flags=re.DOTALL)
+    html = re.sub(r"<(script|style|table)\b.*?</\1>", " ", html, flags=re.DOTALL)
     text = re.sub(r"<[^>]+>", " ", html)
     assert repeats_itself(text) == []
     assert zero_durations(text) == []

@@ -18,7 +18,7 @@ import pytest
 import torch
 from torch import nn
 
-from cablerepro import experiment, stats, verdicts
+from cablerepro import experiment, imaging, stats, verdicts
 from cablerepro import kinematics as K
 from cablerepro import optimisers as O
 from cablerepro.config import FULL, QUICK
@@ -194,6 +194,13 @@ def test_cdf_band_covers_the_true_cdf():
 # ------------------------------------------------------------------ the episode (section V-D)
 
 
+def step_mask(step: int) -> np.ndarray:
+    """A camera mask whose cable band is as wide as the step number says."""
+    mask = np.zeros((420, 640), np.uint8)
+    mask[:, : 60 * step] = 255
+    return mask
+
+
 class StepRig:
     """A rig whose image after step k is filled with k / 10 (joints = k), so which step an
     image came from can be read off it."""
@@ -204,7 +211,7 @@ class StepRig:
 
     def _obs(self) -> Observation:
         img = np.full(GRID_SHAPE, self.step / 10, np.float32)
-        mask = np.full((420, 640), 25 * self.step, np.uint8)
+        mask = step_mask(self.step)
         return Observation(rgb=np.zeros((420, 640, 3), np.uint8), image=img,
                            joints=np.full(3, float(self.step)), mask=mask)
 
@@ -233,7 +240,7 @@ def test_target_is_the_image_after_target_step(target_step):
     assert rig.seen == list(range(1, scale.episode_steps + 1))
     assert np.all(ep.image_target == np.float32(target_step / 10))
     assert np.all(ep.joints_target == target_step)
-    assert np.allclose(ep.target_mask, 25 * target_step / 255)
+    assert np.array_equal(ep.target_mask, imaging.to_grid(step_mask(target_step)))
     assert np.all(ep.image_t == np.float32(scale.episode_steps / 10))  # I_t after the last step
     assert np.all(ep.joints_t == scale.episode_steps)
 
