@@ -1,6 +1,7 @@
 format: jb-book
 root: book/intro
 chapters:
+  - file: book/notebooks/summary
   - file: book/specification
   - file: book/simulator
   - file: book/notebooks/fig1_rig_and_images
