@@ -50,9 +50,14 @@ def _changed(scale: Scale, field: str) -> Scale:
 @pytest.mark.parametrize("field", FIELDS)
 def test_a_field_changes_the_key_exactly_when_it_is_one_of_the_artifacts(artifact, field):
     fields = ARTIFACTS[artifact]
-    for base in (QUICK, FULL):
-        same = P.key(base, fields) == P.key(_changed(base, field), fields)
-        assert same == (field not in fields), (artifact, field)
+    for base in (QUICK, FULL, QUICK.replace(model_arch="kin")):
+        # a training field of the other forward-model architecture is not read (P.ARCH_FIELDS)
+        other = {f for arch, fs in P.ARCH_FIELDS.items() if arch != base.model_arch for f in fs}
+        changed = _changed(base, field)
+        if field == "model_arch":
+            changed = base.replace(model_arch="kin" if base.model_arch == "paper" else "paper")
+        same = P.key(base, fields) == P.key(changed, fields)
+        assert same == (field not in fields or field in other), (artifact, field, base.model_arch)
 
 
 def test_keys_of_different_scales_differ():
@@ -118,6 +123,9 @@ def _reads_and_calls(fn: ast.AST, mod: str, imports: dict[str, str], funcs) -> t
     return reads, calls
 
 
+# The key function itself reads the architecture only to leave out the other architecture's
+# training fields (P.ARCH_FIELDS); that read makes no content, so the walk does not enter it.
+KEY_FUNCTIONS = {"cablerepro.pipeline:key"}
 # Fields read with getattr over a list (e.g. dataset.collection_config).
 DYNAMIC = {"cablerepro.dataset:collection_config": ("cablerepro.dataset", "COLLECTION_FIELDS")}
 
@@ -131,7 +139,7 @@ def fields_read(entry: str) -> set[str]:
     while todo:
         name = todo.pop()
         mod, fn_name = name.split(":")
-        if name in seen or mod not in mods or fn_name not in mods[mod][0]:
+        if name in seen or name in KEY_FUNCTIONS or mod not in mods or fn_name not in mods[mod][0]:
             continue
         seen.add(name)
         funcs, imports = mods[mod]
