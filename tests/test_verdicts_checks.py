@@ -21,7 +21,12 @@ def test_compare_to_reports_the_difference_and_its_settings():
                                                                      V.HOLDS)
     assert "holds" in v.sentence and "90 %" in v.sentence
     assert V.compare_to(x, 3.0, np.mean, "less", n_boot=300).verdict == V.DOES_NOT
-    assert V.compare_to(x, x.mean() - 0.01, np.mean, "greater", n_boot=300).verdict == V.PARTLY
+    # 0.01 above the reference, with the default claimed effect (10 % of 5, 0.5) excluded
+    close = V.compare_to(x, x.mean() - 0.01, np.mean, "greater", n_boot=300)
+    assert (close.verdict, close.reason) == (V.DOES_NOT, "no effect")
+    # no claimed effect: an interval about 0 cannot tell
+    none = V.compare_to(x, x.mean() - 0.01, np.mean, "greater", n_boot=300, effect=0.0)
+    assert (none.verdict, none.reason) == (V.UNDECIDED, "no power")
 
 
 @pytest.mark.parametrize("paired", [True, False])
@@ -32,8 +37,14 @@ def test_compare_every_outcome(paired):
     near = rng.normal(0, 1.0, 150)
     near += a.mean() - 0.05 - near.mean()  # 0.05 below a: the right way, but well inside the noise
     assert V.compare(a, far, np.mean, "greater", paired=paired, n_boot=400).verdict == V.HOLDS
-    assert V.compare(a, near, np.mean, "greater", paired=paired, n_boot=400).verdict == V.PARTLY
+    # the claimed effect (10 % of |b|, about 0.005) lies inside the interval: no power
+    assert V.compare(a, near, np.mean, "greater", paired=paired, n_boot=400).verdict == V.UNDECIDED
+    # a claimed effect of 1.0 the interval excludes: the data rule the claim out
+    v = V.compare(a, near, np.mean, "greater", paired=paired, n_boot=400, effect=1.0)
+    assert (v.verdict, v.reason) == (V.DOES_NOT, "no effect")
     assert V.compare(a, far, np.mean, "less", paired=paired, n_boot=400).verdict == V.DOES_NOT
+    # partly belongs to a claim of several parts
+    assert V.combine([V.HOLDS, V.UNDECIDED]) == V.PARTLY
 
 
 def test_unpaired_samples_may_differ_in_length_and_resample_apart():
@@ -79,11 +90,12 @@ def test_a_statistic_over_several_columns():
 def test_nan_statistics_and_edges_of_the_interval():
     x = np.full(10, np.nan)
     v = V.compare_to(x, 0.0, V.nanmean, "greater", n_boot=50)
-    assert np.isnan(v.lo) and np.isnan(v.hi) and v.verdict == V.DOES_NOT
+    assert np.isnan(v.lo) and np.isnan(v.hi) and (v.verdict, v.reason) == (V.UNDECIDED, "no data")
     one = V.compare_to(np.array([2.0, 2.0]), 1.0, np.mean, "greater", n_boot=1)
     assert one.lo == one.hi == pytest.approx(1.0) and one.verdict == V.HOLDS
-    assert V.decide(1.0, 0.0, 2.0, "greater") == V.PARTLY  # an interval touching 0
-    assert V.decide(-1.0, -2.0, 0.0, "less") == V.PARTLY
+    assert V.decide(1.0, 0.0, 2.0, "greater") == V.UNDECIDED  # an interval touching 0
+    assert V.decide(-1.0, -2.0, 0.0, "less") == V.UNDECIDED
+    assert V.decide(0.1, 0.0, 0.2, "greater", effect=0.5) == V.DOES_NOT
     assert V.decide(-1.0, -2.0, -0.5, "less") == V.HOLDS
 
 
@@ -96,26 +108,14 @@ def test_within_counts_ties_and_nan_and_reduces_one_axis():
     assert V.as_misses([np.nan, 3]).tolist() == [V.MISS, 3.0]
 
 
-def _df(n: int, nan_all: bool = False) -> pd.DataFrame:
-    rng = np.random.default_rng(4)
-    rows = []
-    for ep in range(n):
-        for m in V.TABLE1_METHODS:
-            rows.append({"episode": ep, "method": m, **{
-                f"emd_{a}_{b}": np.nan if nan_all and m == "bbo" else float(rng.lognormal(5, 1))
-                for a, b in V.TABLE1_PAIRS}})
-    return pd.DataFrame(rows)
-
-
-def test_table1_passes_seed_and_resample_size_and_names_an_empty_column():
-    df = _df(80)
-    full = V.table1_ours(df, n_boot=2000, seed=0)
-    half = V.table1_ours(df, n_boot=2000, seed=0, resample_size=20)
-    other = V.table1_ours(df, n_boot=2000, seed=5)
-    for f, h, o in zip(full, half, other, strict=True):
-        assert h["w125_std"] > 1.6 * f["w125_std"]  # sqrt(80 / 20) = 2 in theory
-        assert o["w125_mean"] != f["w125_mean"] or o["w175_mean"] != f["w175_mean"]
-    rows = V.table1_ours(_df(10, nan_all=True), n_boot=100)
-    bbo = [r for r in rows if r["method"] == "BBO"]
-    assert all(np.isnan(r["emd_mean"]) and np.isnan(r["emd_std"]) and r["n_missing"] == 10
-               and r["w175_mean"] == 0.0 for r in bbo)
+def test_table1_options_are_checked():
+    """Table I's own options (its agreement with a plain recomputation is in test_table1)."""
+    df = pd.DataFrame([{"episode": e, "method": m, "model": "main", "model_seed": 0,
+                        **{f"emd_{a}_{b}_w2": 1000.0 + e for a, b in V.TABLE1_PAIRS}}
+                       for e in range(5) for m in V.TABLE1_METHODS])
+    with pytest.raises(ValueError, match="width_px must be a positive number"):
+        V.table1_ours(df, width_px=-1.0)
+    with pytest.raises(ValueError, match="cost must be one of"):
+        V.table1_ours(df, cost="w3", width_px=200.0)
+    rows = V.table1_ours(df, width_px=200.0, n_boot=50)
+    assert {r["method"] for r in rows} == set(V.TABLE1_METHOD_LABELS.values())
