@@ -43,13 +43,10 @@ import json
 import math
 import multiprocessing as mp
 import os
-import platform
 import queue
 import signal
 import sys
 import traceback
-import zipfile
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
+from . import store
 from .config import Scale
 from .imaging import GRID_SHAPE
 from .kinematics import N_JOINTS, normalise, random_target
@@ -76,7 +73,6 @@ COLLECTION_FIELDS = ("n_chains", "frames_per_chain", "sim_noise")
 IDENTITY_FIELDS = ("format", "format_version", "collection", "seed", "rig", "rig_options",
                    "sim_config", "shard_frames", "rgb_frames", "image_shape", "versions")
 _TAG_RESET, _TAG_TARGET = 1, 2  # keep the reset and target streams apart
-_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # fixed member times: shard bytes depend on content only
 _SHARD_KEYS = ("images", "joints", "targets", "link", "frame", "chain", "identity",
                "rgb", "rgb_frame")
 
@@ -124,19 +120,8 @@ def collection_config(scale: Scale) -> dict:
     return {f: getattr(scale, f) for f in COLLECTION_FIELDS}
 
 
-def package_versions() -> dict[str, str | None]:
-    """Versions of everything the collected bytes depend on."""
-    import cv2
-
-    try:
-        import pymunk
-
-        pymunk_version: str | None = pymunk.version
-    except ImportError:  # pragma: no cover - pymunk is a dependency
-        pymunk_version = None
-    return {"python": platform.python_version(), "numpy": np.__version__,
-            "pymunk": pymunk_version, "opencv": cv2.__version__,
-            "zlib": zlib.ZLIB_RUNTIME_VERSION, "cablerepro": __version__}
+#: Versions of everything the collected bytes depend on (one list for every artifact).
+package_versions = store.package_versions
 
 
 def _sim_config_record(rig: str, noise: str) -> dict | None:
@@ -184,33 +169,10 @@ def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    """Write to a temporary file beside `path`, fsync, and `os.replace` it into place."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    dfd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dfd)
-    finally:
-        os.close(dfd)
+_atomic_write = store.atomic_write_bytes
 
 
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
-    """An .npz archive (readable by `np.load`) whose bytes depend only on the arrays."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, arr in arrays.items():
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
-            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue())
-    return buf.getvalue()
+_npz_bytes = store.npz_bytes
 
 
 def shard_name(chain: int, index: int) -> str:

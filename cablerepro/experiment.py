@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import emd as emd_mod
-from . import imaging, kinematics, oracle
+from . import imaging, kinematics, oracle, store
 from .config import Scale
 
 TABLE_METHODS = ("gradient", "bbo", "ours")
@@ -215,13 +215,8 @@ def _write_episode(folder: Path, index: int, result: dict) -> None:
     arrays["joints_target"] = np.asarray(result["joints_target"], np.float64)
     for k, v in result.get("arrays", {}).items():
         arrays[f"arr_{k}"] = np.asarray(v, np.float64)
-    arrays["rows"] = np.frombuffer(json.dumps(result["rows"]).encode(), np.uint8)
-    tmp = folder / f".episode-{index:04d}.tmp.npz"
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, _episode_file(folder, index))
+    arrays["rows"] = store.json_array(result["rows"])
+    store.save_npz(_episode_file(folder, index), arrays)
 
 
 _MODEL = None
@@ -277,7 +272,7 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
             raise ValueError(f"{out} holds an evaluation of another configuration; "
                              "use another folder or remove it")
     else:
-        cfg_file.write_text(json.dumps(config, indent=1))
+        store.atomic_write_json(cfg_file, config, sort_keys=False)
     todo = [i for i in range(n_episodes) if not _episode_file(out, i).exists()]
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = tqdm(total=n_episodes, initial=n_episodes - len(todo), desc="episodes",

@@ -40,8 +40,8 @@ they are read with `torch.load(weights_only=True)`, so loading never unpickles o
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
-import os
 import pickle
 import time
 from dataclasses import dataclass
@@ -52,6 +52,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from . import store
 from .imaging import GRID_H, GRID_W
 from .kinematics import (
     BASE_MM,
@@ -760,14 +761,9 @@ def save_checkpoint(model: nn.Module, path: str | Path, *, scale: dict | None = 
         "extra": json.dumps(extra or {}, sort_keys=True, default=str),
         "torch_version": str(torch.__version__),
     }
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    try:
-        torch.save(blob, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    buf = io.BytesIO()
+    torch.save(blob, buf)
+    return store.atomic_write_bytes(path, buf.getvalue())
 
 
 def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = None,

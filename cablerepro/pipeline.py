@@ -1,7 +1,7 @@
 """Every expensive result the book reads, computed on demand and cached by configuration.
 
 `dataset(scale)` -> `model(scale)` -> `evaluation(scale)` and the figure studies; each is an
-artifact of `cablerepro.results` keyed by exactly the configuration values it depends on.
+artifact of `cablerepro.store` keyed by exactly the configuration values it depends on.
 `reproduce(scale, into=data/results)` makes all of them from nothing.
 """
 
@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import paths, results
+from . import paths, store
 from .config import Scale
+from .store import load_npz  # noqa: F401 - the figure files' reader, used by the notebooks
 
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
@@ -63,12 +64,12 @@ def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) 
     def compute(work: Path) -> None:
         collect(scale, scale.seed, work, rig="sim", workers=workers, progress=progress)
 
-    return results.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
+    return store.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
 
 
 def existing_dataset(scale: Scale) -> Path:
     """Where the dataset for `scale` is (made or not), without collecting it."""
-    return paths.cache_dir() / results.artifact_name("dataset", scale, key(scale, DATA_FIELDS))
+    return paths.cache_dir() / store.artifact_name("dataset", scale, key(scale, DATA_FIELDS))
 
 
 def _seed_suffix(scale: Scale, train_seed: int | None) -> str:
@@ -88,13 +89,13 @@ def model(scale: Scale, into: Path | None = None, train_seed: int | None = None,
         train(scale, dataset(scale, progress=progress), work, seed=seed, device=device,
               progress=progress)
 
-    return results.artifact("model", scale, key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed),
+    return store.artifact("model", scale, key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed),
                             compute, suffix=".pt", into=into)
 
 
 def existing_model(scale: Scale) -> Path:
     """Where the model for `scale` is (committed or cached), without training one."""
-    name = results.artifact_name("model", scale, key(scale, MODEL_FIELDS), ".pt")
+    name = store.artifact_name("model", scale, key(scale, MODEL_FIELDS), ".pt")
     committed = paths.RESULTS / name
     return committed if committed.exists() else paths.cache_dir() / name
 
@@ -111,7 +112,7 @@ def evaluation(scale: Scale, into: Path | None = None, workers: int | None = Non
     def compute(work: Path) -> None:
         evaluate(scale, ckpt, work, workers=workers, progress=progress)
 
-    return results.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
+    return store.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
 
 
 def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
@@ -128,7 +129,7 @@ def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
         evaluate(scale, ckpt, work, workers=workers, model_seed=int(train_seed), references=False,
                  ablation=False, n_episodes=min(scale.seed_episodes, scale.n_episodes))
 
-    return results.artifact("evaluation", scale, key(scale, SEED_EVAL_FIELDS) +
+    return store.artifact("evaluation", scale, key(scale, SEED_EVAL_FIELDS) +
                             _seed_suffix(scale, train_seed), compute, into=into)
 
 
@@ -160,24 +161,6 @@ def load_model(scale: Scale):
     net, meta = load_checkpoint(model(scale))
     net.eval()
     return net, meta
-
-
-def _save_npz(work: Path, arrays: dict, meta: dict) -> None:
-    arrays = dict(arrays)
-    arrays["meta"] = np.frombuffer(json.dumps(meta, default=str).encode(), np.uint8)
-    tmp = work.with_name(work.name + ".tmp.npz")
-    with open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, work)
-
-
-def load_npz(path: Path) -> tuple[dict, dict]:
-    with np.load(path) as z:
-        arrays = {k: z[k] for k in z.files if k != "meta"}
-        meta = json.loads(z["meta"].tobytes().decode()) if "meta" in z.files else {}
-    return arrays, meta
 
 
 FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step")
@@ -218,9 +201,9 @@ def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
         arrays, meta = fig4_arrays(net, scale, n_cases)
-        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
+        store.save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
-    return results.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
+    return store.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
                             suffix=".npz", into=into)
 
 
@@ -282,9 +265,9 @@ def fig5(scale: Scale, into: Path | None = None) -> Path:
 
     def compute(work: Path) -> None:
         arrays, meta = fig5_arrays(scale)
-        _save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
+        store.save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
-    return results.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
+    return store.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
@@ -299,10 +282,10 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
         study = d.pop("plan").trace
         arrays = {k: np.asarray(v) for k, v in d.items()}
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
-        _save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
+        store.save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
                                  "n_trials": len(study.trials)})
 
-    return results.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
+    return store.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
@@ -315,6 +298,6 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
                  fig6(scale, into=into)]
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
         keep = {p.name for p in produced}
-        keep |= {n for n, e in results.read_manifest().items() if e["scale"] != scale.name}
-        results.remove_stale(keep)
+        keep |= {n for n, e in store.read_manifest().items() if e["scale"] != scale.name}
+        store.remove_stale(keep)
     return produced

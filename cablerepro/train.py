@@ -30,6 +30,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from . import store
 from .config import Scale
 from .model import ModelConfig, build_model, model_classes, save_checkpoint, time_decoder
 
@@ -318,12 +319,6 @@ def ablation_variants() -> list[dict]:
     ]
 
 
-def _write_json_atomic(obj, path: Path) -> None:
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, default=str) + "\n")
-    os.replace(tmp, path)
-
-
 def mean_image_mse(train_pairs: PairsLike, val_pairs: PairsLike) -> float:
     """MSE of predicting the training set's mean next image for every validation pair."""
     mean = train_pairs.image_next.mean(axis=0, dtype=np.float64)
@@ -385,11 +380,12 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
             "train_mse_last": rec["history"][-1]["train_loss"], "threads": rec["threads"],
             "decode_ms_per_200": 1e3 * time_decoder(model, batch=200, repeats=50, threads=1),
         })
-        _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
-                            "rows": rows}, out_path)
+        store.atomic_write_json(out_path, {"settings": settings, "floor_mse": floor,
+                                           "mean_image_mse": mean_mse, "rows": rows},
+                                sort_keys=False)
     paper = [r["decode_ms_per_200"] for r in rows if r["arch"] == "paper"]
     for r in rows:  # decode times are only comparable within one run on one machine
         r["decode_x_paper"] = r["decode_ms_per_200"] / paper[0] if paper else None
-    _write_json_atomic({"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse,
-                        "rows": rows}, out_path)
+    store.atomic_write_json(out_path, {"settings": settings, "floor_mse": floor,
+                                       "mean_image_mse": mean_mse, "rows": rows}, sort_keys=False)
     return out_path

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from cablerepro import dataset, experiment, pipeline, results
+from cablerepro import dataset, experiment, pipeline, store
 from cablerepro.model import ForwardModel, save_checkpoint
 from cablerepro.real.calibration import Calibration
 
@@ -66,13 +66,13 @@ def _read_episode(path: Path) -> int:
 
 def _npz(folder: Path, v: int) -> Path:
     path = folder / "fig.npz"
-    pipeline._save_npz(path, {"x": np.arange(v)}, {"v": v})
+    store.save_npz(path, {"x": np.arange(v)}, {"v": v})
     return path
 
 
 def _json(folder: Path, v: int) -> Path:
     path = folder / "manifest.json"
-    results._write_json_atomic(path, {"v": v})
+    store.atomic_write_json(path, {"v": v})
     return path
 
 
@@ -94,7 +94,7 @@ WRITERS: dict[str, tuple[Callable[[Path, int], Path], Callable[[Path], int]]] = 
     "model checkpoint": (_checkpoint, _read_checkpoint),
     "episode file": (_episode, _read_episode),
     "pipeline npz": (_npz, lambda p: pipeline.load_npz(p)[1]["v"]),
-    "results manifest": (_json, _read_json),
+    "store manifest (JSON)": (_json, _read_json),
     "camera calibration": (_calibration, _read_calibration),
 }
 
@@ -143,3 +143,46 @@ def test_failed_rename_keeps_the_old_file(name, tmp_path, monkeypatch):
     assert read(path) == 1
     write(tmp_path, 3)
     assert read(path) == 3
+
+
+def test_npz_bytes_depend_on_the_arrays_only():
+    a = store.npz_bytes({"x": np.arange(5)}, {"v": 1})
+    assert a == store.npz_bytes({"x": np.arange(5)}, {"v": 1})  # no time stamps inside
+    assert a != store.npz_bytes({"x": np.arange(6)}, {"v": 1})
+    assert store.npz_bytes({"x": np.arange(5)}) == dataset._npz_bytes({"x": np.arange(5)})
+
+
+def test_a_failed_write_leaves_no_temporary_file(tmp_path, monkeypatch):
+    store.atomic_write_bytes(tmp_path / "f.bin", b"old")
+    monkeypatch.setattr(os, "replace", lambda *a, **k: (_ for _ in ()).throw(OSError("disk full")))
+    with pytest.raises(OSError, match="disk full"):
+        store.atomic_write_bytes(tmp_path / "f.bin", b"new")
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["f.bin"]
+    assert (tmp_path / "f.bin").read_bytes() == b"old"
+
+
+def test_only_the_store_renames_files_into_place():
+    """Every writer of the package goes through `cablerepro.store`: no other module calls
+    os.replace / os.rename, np.savez or torch.save on a path, or Path.write_text/write_bytes."""
+    import ast
+
+    root = Path(store.__file__).parent
+    banned = {("os", "replace"), ("os", "rename"), ("np", "savez"), ("np", "savez_compressed"),
+              ("torch", "save")}
+    found = []
+    for f in sorted(root.rglob("*.py")):
+        if f.name == "store.py":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)):
+                continue
+            fn = node.func
+            if isinstance(fn.value, ast.Name) and (fn.value.id, fn.attr) in banned:
+                to_buffer = fn.attr == "save" and node.args[1:2] and isinstance(
+                    node.args[1], ast.Name) and node.args[1].id == "buf"
+                if not to_buffer:
+                    found.append(f"{f.relative_to(root)}:{node.lineno} {fn.value.id}.{fn.attr}")
+            elif fn.attr in ("write_text", "write_bytes"):
+                found.append(f"{f.relative_to(root)}:{node.lineno} .{fn.attr}")
+    assert not found, f"writes outside cablerepro.store: {found}"

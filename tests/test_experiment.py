@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from cablerepro import paths, results
+from cablerepro import paths, store
 from cablerepro.config import QUICK
 from cablerepro.emd import emd_table
 from cablerepro.experiment import (
@@ -167,17 +167,17 @@ def test_artifact_computes_once_and_checks_committed_hashes(tmp_path, monkeypatc
         calls.append(work)
         work.write_text("42")
 
-    p1 = results.artifact("thing", TINY, "k1", compute, suffix=".txt")
-    p2 = results.artifact("thing", TINY, "k1", compute, suffix=".txt")
+    p1 = store.artifact("thing", TINY, "k1", compute, suffix=".txt")
+    p2 = store.artifact("thing", TINY, "k1", compute, suffix=".txt")
     assert p1 == p2 and len(calls) == 1 and p1.read_text() == "42"
     # computing into the results folder records it in the manifest with its hash
-    p3 = results.artifact("thing", TINY, "k2", compute, suffix=".txt", into=paths.RESULTS)
-    entry = results.read_manifest()[p3.name]
-    assert entry["sha256"] == results.sha256(p3) and entry["config"]["n_trials"] == TINY.n_trials
-    assert results.artifact("thing", TINY, "k2", compute, suffix=".txt") == p3
+    p3 = store.artifact("thing", TINY, "k2", compute, suffix=".txt", into=paths.RESULTS)
+    entry = store.read_manifest()[p3.name]
+    assert entry["sha256"] == store.sha256(p3) and entry["config"]["n_trials"] == TINY.n_trials
+    assert store.artifact("thing", TINY, "k2", compute, suffix=".txt") == p3
     p3.write_text("43")  # a corrupted committed result is refused, never silently used
-    with pytest.raises(results.ResultError, match="SHA-256"):
-        results.artifact("thing", TINY, "k2", compute, suffix=".txt")
+    with pytest.raises(store.ResultError, match="SHA-256"):
+        store.artifact("thing", TINY, "k2", compute, suffix=".txt")
     m = json.loads((paths.RESULTS / "manifest.json").read_text())
     assert set(m) == {p3.name}
 

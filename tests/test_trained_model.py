@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cablerepro import paths, results
+from cablerepro import paths, store
 from cablerepro.config import FULL
 from cablerepro.experiment import make_episode
 from cablerepro.model import load_checkpoint
@@ -13,7 +13,7 @@ from cablerepro.sim import SimRig, sim_config
 
 @pytest.fixture(scope="module")
 def trained():
-    names = [n for n, e in results.read_manifest().items()
+    names = [n for n, e in store.read_manifest().items()
              if e["kind"] == "model" and e["scale"] == "full"]
     assert names, "no committed full-scale model in data/results (make reproduce)"
     net, meta = load_checkpoint(paths.RESULTS / names[0])

@@ -1,4 +1,10 @@
-"""Expensive results, cached and keyed by the configuration that made them.
+"""The one store: atomic writes, npz files with metadata, SHA-256, package versions, the
+manifest of committed results, and the cache of expensive artifacts keyed by configuration.
+
+Every file the package writes goes through `atomic_write_bytes` / `atomic_write_text` /
+`atomic_write_json` / `save_npz` (a temporary file beside the target, fsync, `os.replace`,
+fsync of the folder), so an interrupted write leaves either the old file or the new one,
+never a torn one.
 
 An artifact is named `<kind>-<scale>-<key><suffix>`, where the key hashes every
 configuration value it depends on.  It is looked up first in the committed results
@@ -12,13 +18,18 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import io
 import json
 import os
 import platform
 import shutil
 import subprocess
+import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 from . import paths
 from .config import Scale
@@ -32,15 +43,108 @@ class ResultError(RuntimeError):
 
 
 def package_versions() -> dict[str, str]:
+    """Versions of Python, this package and every package the stored bytes depend on."""
+    import zlib
     from importlib.metadata import PackageNotFoundError, version
 
-    out = {"python": platform.python_version()}
-    for name in _PACKAGES:
+    out = {"python": platform.python_version(), "zlib": zlib.ZLIB_RUNTIME_VERSION}
+    for name in ("cablerepro", *_PACKAGES):
         try:
             out[name] = version(name)
         except PackageNotFoundError:
             out[name] = "missing"
     return out
+
+
+# --------------------------------------------------------------------------- atomic writes
+
+
+def _fsync_dir(folder: Path) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # pragma: no cover - a platform without directory fds
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write `data` to `path` atomically: a temporary file in the same folder, fsync,
+    `os.replace`, fsync of the folder.  An interruption leaves the old file (or none) and
+    no temporary file behind."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode())
+
+
+def atomic_write_json(path: str | os.PathLike, data, *, indent: int = 1,
+                      sort_keys: bool = True) -> Path:
+    """`data` as JSON (non-JSON values through `str`), written atomically."""
+    return atomic_write_text(path, json.dumps(data, indent=indent, sort_keys=sort_keys,
+                                              default=str) + "\n")
+
+
+#: Fixed member times: an npz file's bytes depend on its arrays only.
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: dict, meta: dict | None = None) -> bytes:
+    """A compressed .npz archive (readable by `np.load`) of `arrays`, with `meta` (JSON) as the
+    uint8 array "meta"; its bytes depend only on the arrays (fixed member times), so the same
+    result always has the same SHA-256."""
+    arrays = dict(arrays)
+    if meta is not None:
+        arrays["meta"] = json_array(meta)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(arr), allow_pickle=False)
+            info = zipfile.ZipInfo(name + ".npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def save_npz(path: str | os.PathLike, arrays: dict, meta: dict | None = None) -> Path:
+    """`npz_bytes(arrays, meta)` written atomically."""
+    return atomic_write_bytes(path, npz_bytes(arrays, meta))
+
+
+def load_npz(path: str | os.PathLike) -> tuple[dict, dict]:
+    """(arrays, meta) of a file written by `save_npz`."""
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files if k != "meta"}
+        meta = json.loads(z["meta"].tobytes().decode()) if "meta" in z.files else {}
+    return arrays, meta
+
+
+def json_array(obj) -> np.ndarray:
+    """`obj` as JSON in a uint8 array (how an npz file carries rows and metadata)."""
+    return np.frombuffer(json.dumps(obj, default=str).encode(), np.uint8)
 
 
 def git_commit() -> str:
@@ -81,12 +185,6 @@ def read_manifest(folder: Path | None = None) -> dict:
         return json.loads(f.read_text())
     except json.JSONDecodeError as e:
         raise ResultError(f"{f} is not valid JSON: {e}") from e
-
-
-def _write_json_atomic(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
-    os.replace(tmp, path)
 
 
 def artifact_name(kind: str, scale: Scale, key: str, suffix: str = "") -> str:
@@ -135,7 +233,7 @@ def record(path: Path, *, kind: str, scale: Scale, key: str, config: dict | None
         "bytes": size_bytes(path), "sha256": sha256(path),
     }
     paths.RESULTS.mkdir(parents=True, exist_ok=True)
-    _write_json_atomic(paths.RESULTS / MANIFEST, manifest)
+    atomic_write_json(paths.RESULTS / MANIFEST, manifest)
 
 
 def remove_stale(names_kept: set[str]) -> list[str]:
@@ -149,5 +247,5 @@ def remove_stale(names_kept: set[str]) -> list[str]:
         elif p.exists():
             p.unlink()
         del manifest[n]
-    _write_json_atomic(paths.RESULTS / MANIFEST, manifest)
+    atomic_write_json(paths.RESULTS / MANIFEST, manifest)
     return gone
