@@ -26,14 +26,14 @@ import numpy as np
 from . import emd as emd_mod
 from . import imaging, kinematics, oracle, store
 from .config import Scale
+from .paper import TABLE1_METHODS as TABLE_METHODS
+from .paper import TABLE1_PAIRS as EMD_PAIRS
 
-TABLE_METHODS = ("gradient", "bbo", "ours")
 # Every EMD of the evaluation is computed on ONE common grid, the model's 64 x 42 grid: the
 # rig's images come to it through `imaging.to_grid` (as the training images did), the model's
 # output is on it already, with cells at or below EMD_FLOOR carrying no mass.  Both costs are
 # recorded, in table units: W2^2 in mm^2 (`emd_<pair>_w2`) and W1 in mm (`emd_<pair>_w1`).
 EMD_FLOOR = emd_mod.FLOOR
-EMD_PAIRS = (("target", "inferred"), ("target", "robot"), ("robot", "inferred"))
 EMD_COSTS = tuple(emd_mod.COSTS)  # ("w2", "w1")
 ABLATION_LEVELS = ("zero", "default", "high")
 

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-PAPER_THRESHOLDS = (125.0, 175.0)
+from .paper import TABLE1_THRESHOLDS as PAPER_THRESHOLDS
 
 
 def _values(x, name: str = "values") -> np.ndarray:

@@ -147,3 +147,15 @@ def test_a_module_that_does_not_parse_is_an_error(tmp_path, source):
     _write(tmp_path, {"__init__.py": "", "a.py": source + "\n"})
     with pytest.raises(SyntaxError):
         violations(tmp_path, "pkg", set())
+
+
+def test_each_concept_is_defined_once():
+    """Names kept in several modules for their callers are one object, not copies."""
+    from cablerepro import dataset, experiment, paper, stats, store, verdicts
+
+    assert experiment.TABLE_METHODS is paper.TABLE1_METHODS is verdicts.TABLE1_METHODS
+    assert experiment.EMD_PAIRS is paper.TABLE1_PAIRS is verdicts.TABLE1_PAIRS
+    assert stats.PAPER_THRESHOLDS is paper.TABLE1_THRESHOLDS is verdicts.TABLE1_THRESHOLDS
+    assert dataset.package_versions is store.package_versions
+    assert dataset._atomic_write is store.atomic_write_bytes
+    assert dataset._npz_bytes is store.npz_bytes
