@@ -40,15 +40,18 @@ def mean_std(x, ddof: int = 1) -> tuple[float, float]:
     return float(a.mean()), std
 
 
-def bootstrap_indices(n: int, n_boot: int, seed: int,
+def bootstrap_indices(n: int, n_boot: int, seed: int | np.random.Generator,
                       resample_size: int | None = None) -> np.ndarray:
-    """(n_boot, resample_size) indices drawn with replacement, seeded."""
+    """(n_boot, resample_size) indices drawn with replacement, from `seed` (an int, or a
+    Generator to draw several index sets from one stream).  The package's one bootstrap over
+    episodes (`verdicts.compare` draws through it; `hierarchical_counts` is the two-level one)."""
     if n_boot < 1:
         raise ValueError("n_boot must be >= 1")
     size = n if resample_size is None else int(resample_size)
     if size < 1:
         raise ValueError("resample_size must be >= 1")
-    return np.random.default_rng(seed).integers(0, n, size=(n_boot, size))
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    return rng.integers(0, n, size=(n_boot, size))
 
 
 def success_rate(x, threshold: float, n_boot: int = 1000, seed: int = 0,

@@ -296,8 +296,8 @@ def compare(a, b, statistic: Callable[..., np.ndarray], direction: str, *, claim
     rng = np.random.default_rng(seed)
     with np.errstate(all="ignore"):
         sa, sb = float(statistic(xa, axis=0)), float(statistic(xb, axis=0))
-    ia = rng.integers(0, xa.shape[0], size=(n_boot, xa.shape[0]))
-    ib = ia if paired else rng.integers(0, xb.shape[0], size=(n_boot, xb.shape[0]))
+    ia = stats.bootstrap_indices(xa.shape[0], n_boot, rng)
+    ib = ia if paired else stats.bootstrap_indices(xb.shape[0], n_boot, rng)
     with np.errstate(all="ignore"):
         boot = np.asarray(statistic(xa[ia], axis=1), np.float64) - np.asarray(
             statistic(xb[ib], axis=1), np.float64)
@@ -316,7 +316,7 @@ def compare_to(a, reference: float, statistic: Callable[..., np.ndarray], direct
     rng = np.random.default_rng(seed)
     with np.errstate(all="ignore"):
         sa = float(statistic(xa, axis=0))
-    idx = rng.integers(0, xa.shape[0], size=(n_boot, xa.shape[0]))
+    idx = stats.bootstrap_indices(xa.shape[0], n_boot, rng)
     with np.errstate(all="ignore"):
         boot = np.asarray(statistic(xa[idx], axis=1), np.float64) - reference
     lo, hi = _interval(boot, level)
