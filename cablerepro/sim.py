@@ -255,7 +255,14 @@ class SimRig(SnapshotRig):
     State: the cable's segment poses and velocities, the arm's joints, and the random stream,
     which is counter-based: the noise of move k is drawn from `default_rng([seed, k])`, so the
     stream's whole state is (seed, k) and travels in `snapshot()`.
+
+    Targets are validated by `Rig.move` against the joint range only: the simulated table
+    has an open base edge, and the planners clip their plans to the joint range, not to the
+    workspace, so some of the commands the robot experiment executes put the end-effector
+    beyond the workspace (the real rig refuses those).
     """
+
+    check_workspace = False
 
     def __init__(self, config: SimConfig | None = None, seed: int | None = 0):
         self.config = config or SimConfig()
@@ -290,7 +297,7 @@ class SimRig(SnapshotRig):
         self._lay_straight(np.zeros(3))
         layout = np.random.default_rng([self.seed, (1 << 63) - 1])
         for _ in range(self.config.reset_moves):
-            self._move(kinematics.random_target(layout), None)
+            self._step_to(kinematics.random_target(layout), None)
         self._obs = None
         return self.observe()
 
@@ -361,18 +368,18 @@ class SimRig(SnapshotRig):
 
     # --- motion ----------------------------------------------------------------------------
 
-    def move(self, target_deg, duration_s: float | None = None, *, unit: str = "deg") -> Observation:
-        """Validate `target_deg` (kinematics.check_joints: shape (3,), finite, within [-90, 90]
-        deg) before anything moves, move the arm along a fast smooth trajectory (the config's
-        `move_duration_s`, or `duration_s`, e.g. 5 s for a slow move), simulate until the cable is
-        at rest (or `settle_cap_s` has passed) and observe (section IV-B).  `last_move` tells
-        how long it took to settle.  `unit="normalised"` takes [0, 1] joints instead."""
-        target = kinematics.check_joints(target_deg, unit=unit)
+    def _move(self, target_deg: np.ndarray, duration_s: float | None = None) -> Observation:
+        """The hook of `Rig.move`, which has validated `target_deg` (shape (3,), finite, within
+        [-90, 90] deg; the simulator does not check the workspace: the open base edge lets the
+        end-effector pass beyond it).  Moves the arm along a fast smooth trajectory (the
+        config's `move_duration_s`, or `duration_s`, e.g. 5 s for a slow move), simulates
+        until the cable is at rest (or `settle_cap_s` has passed) and observes (section
+        IV-B).  `last_move` tells how long it took to settle."""
         if duration_s is not None:
             duration_s = float(duration_s)
             if not (math.isfinite(duration_s) and duration_s > 0):
                 raise ValueError(f"duration_s must be positive and finite, got {duration_s}")
-        self._move(target, duration_s)
+        self._step_to(target_deg, duration_s)
         self._obs = None
         return self.observe()
 
@@ -466,7 +473,8 @@ class SimRig(SnapshotRig):
         space.add(*springs, *chain)
         return space, links, segs
 
-    def _move(self, target: np.ndarray, duration_s: float | None) -> None:
+    def _step_to(self, target: np.ndarray, duration_s: float | None) -> None:
+        """Simulate the move to a validated target; updates the state and `last_move`."""
         c = self.config
         rng = np.random.default_rng([self.seed, self.n_moves])
         self.n_moves += 1

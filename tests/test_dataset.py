@@ -55,8 +55,7 @@ class _FakeDynamics:
         rgb[0, 0] = self.step % 256
         return Observation(rgb=rgb, image=image, joints=self.joints.copy())
 
-    def move(self, target_deg, *, unit: str = "deg") -> Observation:
-        target = kinematics.check_joints(target_deg, unit=unit)
+    def _move(self, target: np.ndarray) -> Observation:  # validated by Rig.move
         if self.delay_s:
             time.sleep(self.delay_s)
         rng = np.random.default_rng([self.seed, self.step])
@@ -88,11 +87,11 @@ class FakeRealRig(_FakeDynamics, Rig):
     moves = 0
     fail_after: int | None = None
 
-    def move(self, target_deg, *, unit: str = "deg") -> Observation:
+    def _move(self, target: np.ndarray) -> Observation:
         FakeRealRig.moves += 1
         if FakeRealRig.fail_after is not None and FakeRealRig.moves > FakeRealRig.fail_after:
             raise KeyboardInterrupt
-        return super().move(target_deg, unit=unit)
+        return super()._move(target)
 
 
 SMALL = QUICK.replace(n_chains=2, frames_per_chain=45, n_val_pairs=20)

@@ -23,7 +23,7 @@ from cablerepro import kinematics as K
 from cablerepro import optimisers as O
 from cablerepro.config import FULL, QUICK
 from cablerepro.imaging import GRID_H, GRID_SHAPE, GRID_W
-from cablerepro.rig import Observation
+from cablerepro.rig import Observation, Rig
 
 SCALE = QUICK.replace(n_trials=25, m_samples=64)
 ROOT = Path(__file__).resolve().parents[1]
@@ -201,7 +201,7 @@ def step_mask(step: int) -> np.ndarray:
     return mask
 
 
-class StepRig:
+class StepRig(Rig):
     """A rig whose image after step k is filled with k / 10 (joints = k), so which step an
     image came from can be read off it."""
 
@@ -222,8 +222,7 @@ class StepRig:
     def observe(self):
         return self._obs()
 
-    def move(self, target_deg, unit: str = "deg"):
-        K.check_joints(target_deg)
+    def _move(self, target_deg):  # validated by Rig.move
         self.step += 1
         self.seen.append(self.step)
         return self._obs()

@@ -1,9 +1,9 @@
 """`RealRig`: the Dynamixel arm and the RealSense camera behind the `Rig` interface.
 
-Safety: `move(target, unit="deg")` (or unit="normalised") validates the target with
-`kinematics.check_joints(..., workspace=True)` before any packet is sent (the driver checks
-it and the ticks again); the unit must be named, so normalised joints cannot reach the arm
-as degrees.  Torque goes off on
+Safety: `move(target, unit="deg")` (or unit="normalised") validates the target in
+`Rig.validate_target` (the joint range and, for this rig, the workspace) before any packet is
+sent (the driver checks it and the ticks again); the unit must be named, so normalised joints
+cannot reach the arm as degrees.  Torque goes off on
 `close()`, on any exception while the rig works (the exception is then re-raised) and on
 Ctrl-C; SIGTERM and SIGHUP are turned into KeyboardInterrupt while the rig is open, so a
 `kill` also switches torque off.  A process that exits without closing still switches
@@ -21,7 +21,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from ..kinematics import JointTargetError, check_joints
+from ..kinematics import JOINT_LIMIT_DEG
 from ..rig import Observation, Rig
 from .camera import Camera
 from .dynamixel import ArmDriver, DynamixelError, log, torque_report
@@ -29,13 +29,6 @@ from .dynamixel import ArmDriver, DynamixelError, log, torque_report
 
 class RigFaultError(RuntimeError):
     """The rig stopped (torque off) after a fault; `reset()` re-arms it."""
-
-
-def _check_unit(unit: str | None) -> str:
-    if unit is None:
-        raise JointTargetError("say which unit the target is in: move(target, unit='deg') "
-                               "for degrees or unit='normalised' for [0, 1] joints")
-    return unit
 
 
 def _interrupt(signum, frame):  # noqa: ARG001 - signal handler signature
@@ -63,15 +56,22 @@ class RealRig(Rig):
     """The paper's rig.  Moves are fast (the servo profile), then the rig waits until the
     servos report the goal reached, waits `settle_s` for the cable, and observes no sooner
     than `cadence_s` after the command started (1 s: the paper's 1 Hz).  With `camera=None`
-    the rig is arm-only (calibration steps): `move_joints` works, `move`/`observe` refuse."""
+    the rig is arm-only (calibration steps): `move_joints` works, `move`/`observe` refuse.
+
+    Targets must name their unit and keep the end-effector inside the workspace; the range
+    of motion is the driver's (at most [-90, 90] deg per joint)."""
+
+    check_workspace = True
+    default_unit = None
 
     def __init__(self, arm: ArmDriver, camera: Camera | None, *, settle_s: float = 0.5,
                  cadence_s: float = 1.0, motion_timeout_s: float = 5.0,
                  home_deg: Sequence[float] = (0.0, 0.0, 0.0), handle_signals: bool = True) -> None:
         self.arm, self.camera = arm, camera
+        self.joint_limit_deg = min(JOINT_LIMIT_DEG, float(arm.limit_deg))
         self.settle_s, self.cadence_s = float(settle_s), float(cadence_s)
         self.motion_timeout_s = float(motion_timeout_s)
-        self.home_deg = check_joints(home_deg, workspace=True, unit="deg")
+        self.home_deg = self.validate_target(home_deg, unit="deg")
         self.handle_signals = handle_signals
         self._old_handlers: dict[int, object] = {}
         self._open = False
@@ -180,25 +180,23 @@ class RealRig(Rig):
             joints = self.arm.present_deg()
             return camera.observe(joints)
 
-    def move(self, target, *, unit: str | None = None) -> Observation:
-        """Validate, move, wait for the arm and the cable, observe.  `unit` is required:
-        "deg" (degrees, the rig interface's unit) or "normalised" ([0, 1] joints); a target
-        without it, or of any type but real numbers, raises `JointTargetError` before any
-        packet."""
-        target_deg = check_joints(target, workspace=True, unit=_check_unit(unit))
+    def _move(self, target_deg) -> Observation:
+        """The hook of `Rig.move` (which has validated the target and its unit: a target
+        without the unit, or of any type but real numbers, never gets here): move, wait for
+        the arm and the cable, observe."""
         camera = self._need_camera()
-        self._move(target_deg)
+        self._drive(target_deg)
         with self._guard():
             return camera.observe(self.arm.present_deg())
 
     def move_joints(self, target, *, unit: str | None = None) -> np.ndarray:
         """The arm part of `move` (no camera): validate, move, wait `settle_s`; returns the
         measured joint angles (deg)."""
-        target_deg = check_joints(target, workspace=True, unit=_check_unit(unit))
-        self._move(target_deg)
+        target_deg = self.validate_target(target, unit)
+        self._drive(target_deg)
         return self.joints
 
-    def _move(self, target_deg: np.ndarray) -> None:
+    def _drive(self, target_deg: np.ndarray) -> None:
         if self._faulted:
             raise RigFaultError("the rig stopped after a fault; call reset() first")
         with self._guard():
