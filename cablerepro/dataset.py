@@ -405,7 +405,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
             last = out / shard_name(task.chain, task.done_shards - 1)
             z = _read_shard(last, task.last_sha256)
             snap = {n[len(SNAP_PREFIX):]: v for n, v in z.items() if n.startswith(SNAP_PREFIX)}
-            if isinstance(rig, SnapshotRig):
+            if rig.supports_snapshot:
                 if not snap:
                     raise DatasetError(f"shard {last} holds no rig snapshot to resume from")
                 rig.reset(task.reset_seed)
@@ -418,7 +418,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
             if buf.frames and (k % S == 0 or k == task.frames):
                 arrays = buf.arrays(task)
                 snap_arrays: dict[str, np.ndarray] = {}
-                if isinstance(rig, SnapshotRig):
+                if rig.supports_snapshot:
                     snap_arrays = _snapshot_arrays(rig)
                     arrays.update({SNAP_PREFIX + n: v for n, v in snap_arrays.items()})
                 data = _npz_bytes(arrays)
@@ -427,7 +427,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
                 report("shard", {"file": shard_name(task.chain, index),
                                  "first_frame": buf.frames[0], "n_frames": len(buf.frames),
                                  "sha256": hashlib.sha256(data).hexdigest()})
-                if isinstance(rig, SnapshotRig):  # the path a resumed chain takes, always
+                if rig.supports_snapshot:  # the path a resumed chain takes, always
                     rig.restore({n: v.copy() for n, v in snap_arrays.items()})
                 buf = _ShardBuffer()
             if k >= task.frames:

@@ -81,7 +81,7 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
             target, joints_target, mask = obs.image.copy(), obs.joints.copy(), emd_mask(obs)
     if target is None:
         raise ValueError(f"target_step {scale.target_step} is not within {scale.episode_steps} steps")
-    snap = rig.snapshot() if hasattr(rig, "snapshot") else None
+    snap = rig.snapshot() if rig.supports_snapshot else None
     return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), snap, mask)
 
 
@@ -119,10 +119,9 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
     rig that cannot restore its state."""
     from .optimisers import plan
-    from .rig import SnapshotRig
 
     rig = rig if rig is not None else _sim_rig(scale.sim_noise)
-    replay = not isinstance(rig, SnapshotRig)
+    replay = not rig.supports_snapshot
     model_seed = scale.seed if model_seed is None else int(model_seed)
     ep = make_episode(rig, scale, index)
     others = {}

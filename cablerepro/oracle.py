@@ -32,7 +32,7 @@ from . import emd as emd_mod
 from . import kinematics
 from .config import Scale
 from .optimisers import make_sampler
-from .rig import SnapshotRig
+from .rig import Rig, SnapshotRig
 
 FLOOR_METHODS = ("nothing", "random", "target_joints")
 CEILING_METHODS = ("oracle",)
@@ -60,7 +60,7 @@ def target_cost(image_target, image) -> float:
 def oracle_plan(rig: SnapshotRig, snapshot: dict, image_target, scale: Scale, seed: int,
                 n_trials: int | None = None) -> OraclePlan:
     """TPE over J on the simulator itself from `snapshot` (module docstring)."""
-    if not isinstance(rig, SnapshotRig):
+    if not (isinstance(rig, Rig) and rig.supports_snapshot):
         raise TypeError("the oracle needs a rig that restores snapshots (the simulator); a real "
                         "rig cannot repeat an action from the same state")
     n = scale.oracle_trials if n_trials is None else int(n_trials)
