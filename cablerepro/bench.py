@@ -31,14 +31,14 @@ from .model import (
     save_checkpoint,
     time_decoder,
 )
-from .sim import SimRig, sim_config
+from .rigfactory import make_rig
 
 # --- sim: the simulator (section IV-B) ------------------------------------------------------
 
 
 def _bench_worker(job: tuple[int, int, str]) -> tuple[int, float, float, int]:
     seed, frames, noise = job
-    rig = SimRig(sim_config(noise), seed=seed)
+    rig = make_rig(f"sim:{noise}", seed=seed)
     rng = np.random.default_rng(seed)
     t0, c0 = time.perf_counter(), time.process_time()
     capped = 0

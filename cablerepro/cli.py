@@ -140,9 +140,9 @@ def _cli_evaluate(args) -> int:
         if not (args.calibration and args.model and args.out):
             raise SystemExit("evaluate --rig real needs --calibration FILE, --model CHECKPOINT "
                              "(trained on data from that rig) and --out FOLDER")
-        from .real import make_rig
+        from .rigfactory import make_rig
 
-        with make_rig(args.calibration) as rig:
+        with make_rig(f"real:{args.calibration}") as rig:
             experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet)
         print(args.out)
         return 0

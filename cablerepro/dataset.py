@@ -37,7 +37,6 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import hashlib
-import importlib
 import io
 import json
 import math
@@ -62,6 +61,7 @@ from .config import Scale
 from .imaging import GRID_SHAPE
 from .kinematics import N_JOINTS, normalise, random_target
 from .rig import Observation, Rig, SnapshotRig
+from .rigfactory import make_rig
 
 FORMAT = "cablerepro-dataset"
 FORMAT_VERSION = 1
@@ -157,24 +157,26 @@ def _identity(scale: Scale, seed: int, rig: str, rig_options: dict, shard_frames
             "image_shape": list(GRID_SHAPE), "versions": package_versions()}
 
 
-def _make_rig(rig: str, options: dict, sim_noise: str) -> Rig:
-    """'sim' (cablerepro.sim), 'real' (cablerepro.real.make_rig) or 'module:factory'."""
+def _rig_spec(rig: str, options: dict, sim_noise: str) -> tuple[str, dict]:
+    """The `rigfactory.make_rig` spec and options of a collection's rig, which the manifest
+    records as 'sim' (at the scale's noise level), 'real' (the calibration file in
+    `options`) or 'module:factory'."""
+    opts = dict(options)
     if rig == "sim":
-        from .sim import SimRig, sim_config
-
-        return SimRig(config=sim_config(sim_noise), **options)
+        return f"sim:{sim_noise}", opts
     if rig == "real":
-        from .real import make_rig
-
-        opts = dict(options)
         calibration = opts.pop("calibration", None)
         if calibration is None:
             raise DatasetError("the real rig needs a calibration file (--calibration FILE)")
-        return make_rig(calibration, **opts)
+        return f"real:{calibration}", opts
     if ":" in rig:
-        module, _, attr = rig.partition(":")
-        return getattr(importlib.import_module(module), attr)(**options)
-    raise DatasetError(f"unknown rig {rig!r}; choose 'sim' or 'real'")
+        return f"import:{rig}", opts
+    raise DatasetError(f"unknown rig {rig!r}; choose 'sim', 'real' or 'module:factory'")
+
+
+def _open_rig(rig: str, options: dict, sim_noise: str) -> Rig:
+    spec, opts = _rig_spec(rig, options, sim_noise)
+    return make_rig(spec, **opts)
 
 
 # --- files ----------------------------------------------------------------------------------
@@ -392,7 +394,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
     """Collect the rest of one chain, writing a shard every `shard_frames` frames."""
     own = rig is None
     if rig is None:
-        rig = _make_rig(task.rig, task.rig_options, task.sim_noise)
+        rig = _open_rig(task.rig, task.rig_options, task.sim_noise)
     try:
         out, S = Path(task.out), task.shard_frames
         k = task.done_shards * S  # the next frame to record
@@ -666,7 +668,7 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             if not tasks:  # every shard was there; only the final record was missing
                 pass
             elif rig == "real" or n_workers <= 1:
-                shared = _make_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
+                shared = _open_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
                 try:
                     for task in tasks:
                         _run_chain(task, lambda kind, *p, c=task.chain: on_message(kind, c, *p),

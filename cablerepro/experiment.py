@@ -86,9 +86,9 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
 
 
 def _sim_rig(noise: str):
-    from .sim import SimRig, sim_config
+    from .rigfactory import make_rig
 
-    return SimRig(config=sim_config(noise))
+    return make_rig(f"sim:{noise}")
 
 
 def _emd_columns(images: dict, prefix: str = "emd") -> dict:
@@ -341,11 +341,9 @@ def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8
     `n_states` random (state, command) pairs the command is executed `repeats` times from the
     same state with fresh noise, and the best prediction, the per-pixel mean of the outcomes,
     misses them by the per-pixel variance (unbiased over the repeats), averaged."""
-    from .sim import SimRig, sim_config
-
     if n_states < 1 or repeats < 2:
         raise ValueError("noise_floor_mse needs n_states >= 1 and repeats >= 2")
-    rig = SimRig(config=sim_config(noise))
+    rig = _sim_rig(noise)
     rng = np.random.default_rng(episode_seed(seed, 0, 7))
     floors = []
     for k in range(n_states):
@@ -395,7 +393,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     level) is snapshotted, one random command is drawn, and for each level in `levels` the state
     is restored `repeats` times and the command executed with fresh noise (the level's random
     stream restored once, then running on).  Every level sees the same state and command."""
-    from .sim import NOISE_LEVELS, SimRig, sim_config
+    from .sim import NOISE_LEVELS
 
     if repeats < 2:
         raise ValueError(f"repeat_spread needs repeats >= 2, got {repeats}")
@@ -406,7 +404,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     if not levels or bad:
         raise ValueError(f"unknown noise level(s) {bad}; choose from {list(NOISE_LEVELS)}")
     rng = np.random.default_rng(episode_seed(seed, 0, 11))
-    rig0 = SimRig(config=sim_config("default"))
+    rig0 = _sim_rig("default")
     obs = rig0.reset(seed=episode_seed(seed, 0, 12))
     for _ in range(warmup_moves):
         obs = rig0.move(kinematics.random_target(rng))
@@ -414,7 +412,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     command = np.asarray(kinematics.random_target(rng), np.float64)
     out = {}
     for level in levels:
-        rig = SimRig(config=sim_config(level))
+        rig = _sim_rig(level)
         imgs = []
         for k in range(repeats):
             rig.restore(snap, stream=(k == 0))

@@ -186,9 +186,9 @@ FIG_EPISODE_OFFSET = 100_000  # figure episodes are drawn apart from the robot e
 
 def _figure_episode(scale: Scale, index: int):
     from .experiment import make_episode
-    from .sim import SimRig, sim_config
+    from .rigfactory import make_rig
 
-    return make_episode(SimRig(config=sim_config(scale.sim_noise)), scale, FIG_EPISODE_OFFSET + index)
+    return make_episode(make_rig(f"sim:{scale.sim_noise}"), scale, FIG_EPISODE_OFFSET + index)
 
 
 def fig4_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
@@ -229,9 +229,9 @@ def fig5_starts(scale: Scale, index: int = 0):
     target is taken (step 3), each start continues with its own random steps."""
     from . import kinematics
     from .experiment import episode_seed, make_episode
-    from .sim import SimRig, sim_config
+    from .rigfactory import make_rig
 
-    rig = SimRig(config=sim_config(scale.sim_noise))
+    rig = make_rig(f"sim:{scale.sim_noise}")
     ep = make_episode(rig, scale.replace(episode_steps=scale.target_step), FIG_EPISODE_OFFSET + 50 + index)
     starts = []
     for s in range(scale.fig5_starts):

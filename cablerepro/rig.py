@@ -1,8 +1,9 @@
 """One rig interface for the pymunk simulator and the real arm + camera (Gymnasium-style).
 
 Every notebook and command talks to a `Rig`; `SimRig` (cablerepro.sim) and `RealRig`
-(cablerepro.real) implement it.  Joint angles are degrees; images are the model grid
-produced by `cablerepro.imaging`.
+(cablerepro.real) implement it, and `cablerepro.rigfactory.make_rig` builds either from a
+spec string.  Joint angles are degrees; images are the model grid produced by
+`cablerepro.imaging`.
 
 `Rig.move` validates every target itself, the same way for every rig, before the rig's own
 `_move` runs: a target that is not three finite real numbers inside the rig's range of

@@ -20,7 +20,7 @@ from cablerepro.experiment import (
 )
 from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
 from cablerepro.oracle import REFERENCE_METHODS
-from cablerepro.sim import SimRig, sim_config
+from cablerepro.rigfactory import make_rig
 
 TINY = QUICK.replace(n_trials=8, grad_steps=5, n_episodes=2, m_samples=16, oracle_trials=6)
 
@@ -34,11 +34,11 @@ def checkpoint(tmp_path_factory):
 
 
 def test_episode_is_reproducible_and_target_precedes_start():
-    a = make_episode(SimRig(config=sim_config("default")), TINY, 3)
-    b = make_episode(SimRig(config=sim_config("default")), TINY, 3)
+    a = make_episode(make_rig("sim:default"), TINY, 3)
+    b = make_episode(make_rig("sim:default"), TINY, 3)
     assert np.array_equal(a.image_target, b.image_target) and np.array_equal(a.image_t, b.image_t)
     assert not np.array_equal(a.image_target, a.image_t)  # three more steps moved the cable
-    c = make_episode(SimRig(config=sim_config("default")), TINY, 4)
+    c = make_episode(make_rig("sim:default"), TINY, 4)
     assert not np.array_equal(a.image_t, c.image_t)
 
 
@@ -51,7 +51,7 @@ def test_every_method_executes_from_the_identical_state(checkpoint):
     assert set(rows) == set(TABLE_METHODS) | set(REFERENCE_METHODS)
     # the same command executed from the restored snapshot gives the same robot image, for
     # the planners, the random floor, the target's joints and the oracle alike
-    rig = SimRig(config=sim_config("default"))
+    rig = make_rig("sim:default")
     ep = make_episode(rig, TINY, 0)
     for m in (*TABLE_METHODS, "random", "target_joints", "oracle"):
         rig.restore(ep.snapshot)
@@ -85,7 +85,7 @@ def test_every_method_executes_from_the_identical_state(checkpoint):
 def test_oracle_refuses_a_rig_without_snapshots_and_an_empty_budget():
     from cablerepro.oracle import oracle_plan
 
-    rig = SimRig(config=sim_config("zero"))
+    rig = make_rig("sim:zero")
     ep = make_episode(rig, TINY, 0)
     with pytest.raises(TypeError, match="restores snapshots"):
         oracle_plan(object(), ep.snapshot, ep.image_target, TINY, seed=0)
@@ -98,7 +98,7 @@ def test_oracle_search_finds_a_known_command_on_the_noiseless_simulator():
     reachable exactly: the oracle gets close to it, far below the random floor."""
     from cablerepro.oracle import oracle_plan, target_cost
 
-    rig = SimRig(config=sim_config("zero"))
+    rig = make_rig("sim:zero")
     scale = TINY.replace(oracle_trials=40)
     ep = make_episode(rig, scale, 1)
     rig.restore(ep.snapshot)

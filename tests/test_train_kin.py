@@ -13,7 +13,7 @@ from cablerepro import kinematics
 from cablerepro import train as T
 from cablerepro.config import FULL, QUICK
 from cablerepro.model import KinConfig, KinematicForwardModel
-from cablerepro.sim import SimRig, sim_config
+from cablerepro.rigfactory import make_rig
 
 KIN_QUICK = QUICK.replace(model_arch="kin")
 
@@ -21,7 +21,7 @@ MOVES = ([30.0, -20.0, 40.0], [-50.0, 35.0, 10.0], [10.0, 60.0, -45.0])
 
 
 def _run(moves) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-    rig = SimRig(config=sim_config("zero"), seed=0)
+    rig = make_rig("sim:zero", seed=0)
     rig._lay_straight(np.zeros(3))  # a symmetric start: the cable straight out of the arm
     images, joints, cables = [], [], []
     for j in moves:

@@ -8,7 +8,7 @@ from cablerepro.config import FULL
 from cablerepro.experiment import make_episode
 from cablerepro.model import load_checkpoint
 from cablerepro.optimisers import g1, plan
-from cablerepro.sim import SimRig, sim_config
+from cablerepro.rigfactory import make_rig
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def test_training_improved_the_validation_loss(trained):
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_g1_grows_with_sigma2_for_a_fixed_mu(trained, index):
     net, _ = trained
-    ep = make_episode(SimRig(config=sim_config("default")), FULL, 50_000 + index)
+    ep = make_episode(make_rig("sim:default"), FULL, 50_000 + index)
     mu = plan("bbo", net, ep.image_t, ep.joints_t, ep.image_target, FULL, seed=index,
               n_trials=150).joints_deg
     values = [g1(net, ep.image_t, ep.joints_t, ep.image_target, mu, s2, m=200, seed=0)
