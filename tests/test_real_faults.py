@@ -22,35 +22,9 @@ from cablerepro.real import (
 from cablerepro.real import tables as T
 from cablerepro.real.dynamixel import ArmDriver
 from cablerepro.real.emulator import INST_WRITE, BusEmulator
-from cablerepro.real.synthetic import EmulatedSetup
+from cablerepro.real.synthetic import EMULATED_DIRECTION, EMULATED_ZERO_TICKS, allowed_ticks
 
-ZERO = (2048, 2100, 2000)
-DIRECTION = (1, -1, 1)
-ALLOWED = {1: (1024, 3072), 2: (1076, 3124), 3: (976, 3024)}
-
-
-@pytest.fixture
-def emu():
-    e = BusEmulator((1, 2, 3), allowed=ALLOWED, speed_scale=20.0,
-                    start_ticks=dict(zip((1, 2, 3), ZERO, strict=True))).start()
-    yield e
-    assert e.violations == []
-    e.stop()
-
-
-@pytest.fixture
-def arm(emu):
-    a = ArmDriver(emu.port, 57600, (1, 2, 3), zero_ticks=ZERO, direction=DIRECTION, retries=3)
-    a.open()
-    yield a
-    a.close()
-
-
-@pytest.fixture
-def setup(tmp_path):
-    with EmulatedSetup(tmp_path) as s:
-        yield s
-        assert s.emulator.violations == []
+ZERO, DIRECTION, ALLOWED = EMULATED_ZERO_TICKS, EMULATED_DIRECTION, allowed_ticks()
 
 
 @pytest.fixture

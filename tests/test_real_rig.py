@@ -15,14 +15,7 @@ import pytest
 
 from cablerepro.kinematics import JointTargetError
 from cablerepro.real import CalibrationError, CameraError, RigFaultError, make_rig
-from cablerepro.real.synthetic import EmulatedSetup, expected_grid
-
-
-@pytest.fixture
-def setup(tmp_path):
-    with EmulatedSetup(tmp_path) as s:
-        yield s
-        assert s.emulator.violations == []
+from cablerepro.real.synthetic import expected_grid
 
 
 @pytest.fixture

@@ -22,6 +22,18 @@ from .camera import SensorSource
 
 CABLE_LENGTH_MM = 250.0
 FLOOR_RGB = (110, 110, 110)  # outside the workspace
+# The emulated arm: servo IDs, the ticks at 0 deg and the turning direction of each servo,
+# and the range the emulator accepts, +-90 deg (1024 ticks) around zero.
+EMULATED_IDS = (1, 2, 3)
+EMULATED_ZERO_TICKS = (2048, 2100, 2000)
+EMULATED_DIRECTION = (1, -1, 1)
+SPAN_TICKS = 1024
+
+
+def allowed_ticks(zero_ticks=EMULATED_ZERO_TICKS, ids=EMULATED_IDS) -> dict[int, tuple[int, int]]:
+    """Per servo ID, the goal ticks the emulator accepts: +-90 deg around its zero."""
+    return {i: (int(z) - SPAN_TICKS, int(z) + SPAN_TICKS)
+            for i, z in zip(ids, zero_ticks, strict=True)}
 
 
 def example_corners(frame_size: tuple[int, int] = (848, 480)) -> tuple[tuple[float, float], ...]:
@@ -144,8 +156,8 @@ class EmulatedSetup:
     """The whole rig without hardware: emulated servos on a pty, a software camera that
     renders what the emulated servos report, and a calibration file in `directory`."""
 
-    def __init__(self, directory, *, zero_ticks: tuple[int, ...] = (2048, 2100, 2000),
-                 direction: tuple[int, ...] = (1, -1, 1), frame_size: tuple[int, int] = (848, 480),
+    def __init__(self, directory, *, zero_ticks: tuple[int, ...] = EMULATED_ZERO_TICKS,
+                 direction: tuple[int, ...] = EMULATED_DIRECTION, frame_size: tuple[int, int] = (848, 480),
                  threshold: int = imaging.DEFAULT_THRESHOLD, speed_scale: float = 20.0,
                  fps: float = 100.0) -> None:
         from pathlib import Path
@@ -153,13 +165,12 @@ class EmulatedSetup:
         from .calibration import ArmCalibration, BusSettings, Calibration
         from .emulator import BusEmulator
 
-        self.ids = (1, 2, 3)
+        self.ids = EMULATED_IDS
         self.zero = np.asarray(zero_ticks)
         self.direction = np.asarray(direction)
-        span = 1024  # 90 deg
         pairs = list(zip(self.ids, map(int, zero_ticks), strict=True))
         self.emulator = BusEmulator(
-            self.ids, allowed={i: (z - span, z + span) for i, z in pairs},
+            self.ids, allowed=allowed_ticks(zero_ticks, self.ids),
             speed_scale=speed_scale, start_ticks=dict(pairs))
         self.calibration = Calibration(
             CameraCalibration(example_corners(frame_size), frame_size, threshold),
