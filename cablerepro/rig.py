@@ -1,8 +1,9 @@
 """One rig interface for the pymunk simulator and the real arm + camera (Gymnasium-style).
 
 Every notebook and command talks to a `Rig`; `SimRig` (cablerepro.sim) and `RealRig`
-(cablerepro.real) implement it, and `cablerepro.rigfactory.make_rig` builds either from a
-spec string.  Joint angles are degrees; images are the model grid produced by
+(cablerepro.real) implement it, `cablerepro.rigfactory.make_rig` builds either from a spec
+string, and `cablerepro.rigcheck.check_rig` checks that a rig (a lab's own too) keeps this
+contract.  Joint angles are degrees; images are the model grid produced by
 `cablerepro.imaging`.
 
 `Rig.move` validates every target itself, the same way for every rig, before the rig's own
