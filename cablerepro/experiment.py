@@ -81,14 +81,14 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
             target, joints_target, mask = obs.image.copy(), obs.joints.copy(), emd_mask(obs)
     if target is None:
         raise ValueError(f"target_step {scale.target_step} is not within {scale.episode_steps} steps")
-    snap = rig.snapshot() if hasattr(rig, "snapshot") else None
+    snap = rig.snapshot() if rig.supports_snapshot else None
     return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), snap, mask)
 
 
 def _sim_rig(noise: str):
-    from .sim import SimRig, sim_config
+    from .rigfactory import make_rig
 
-    return SimRig(config=sim_config(noise))
+    return make_rig(f"sim:{noise}")
 
 
 def _emd_columns(images: dict, prefix: str = "emd") -> dict:
@@ -119,10 +119,9 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
     rig that cannot restore its state."""
     from .optimisers import plan
-    from .rig import SnapshotRig
 
     rig = rig if rig is not None else _sim_rig(scale.sim_noise)
-    replay = not isinstance(rig, SnapshotRig)
+    replay = not rig.supports_snapshot
     model_seed = scale.seed if model_seed is None else int(model_seed)
     ep = make_episode(rig, scale, index)
     others = {}
@@ -337,11 +336,9 @@ def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8
     `n_states` random (state, command) pairs the command is executed `repeats` times from the
     same state with fresh noise, and the best prediction, the per-pixel mean of the outcomes,
     misses them by the per-pixel variance (unbiased over the repeats), averaged."""
-    from .sim import SimRig, sim_config
-
     if n_states < 1 or repeats < 2:
         raise ValueError("noise_floor_mse needs n_states >= 1 and repeats >= 2")
-    rig = SimRig(config=sim_config(noise))
+    rig = _sim_rig(noise)
     rng = np.random.default_rng(episode_seed(seed, 0, 7))
     floors = []
     for k in range(n_states):
@@ -391,7 +388,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     level) is snapshotted, one random command is drawn, and for each level in `levels` the state
     is restored `repeats` times and the command executed with fresh noise (the level's random
     stream restored once, then running on).  Every level sees the same state and command."""
-    from .sim import NOISE_LEVELS, SimRig, sim_config
+    from .sim import NOISE_LEVELS
 
     if repeats < 2:
         raise ValueError(f"repeat_spread needs repeats >= 2, got {repeats}")
@@ -402,7 +399,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     if not levels or bad:
         raise ValueError(f"unknown noise level(s) {bad}; choose from {list(NOISE_LEVELS)}")
     rng = np.random.default_rng(episode_seed(seed, 0, 11))
-    rig0 = SimRig(config=sim_config("default"))
+    rig0 = _sim_rig("default")
     obs = rig0.reset(seed=episode_seed(seed, 0, 12))
     for _ in range(warmup_moves):
         obs = rig0.move(kinematics.random_target(rng))
@@ -410,7 +407,7 @@ def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
     command = np.asarray(kinematics.random_target(rng), np.float64)
     out = {}
     for level in levels:
-        rig = SimRig(config=sim_config(level))
+        rig = _sim_rig(level)
         imgs = []
         for k in range(repeats):
             rig.restore(snap, stream=(k == 0))
