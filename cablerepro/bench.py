@@ -31,6 +31,7 @@ from .model import (
     save_checkpoint,
     time_decoder,
 )
+from .optimisers.planners import PlanProblem, get_planner
 from .sim import SimRig, sim_config
 
 # --- sim: the simulator (section IV-B) ------------------------------------------------------
@@ -198,7 +199,8 @@ def bench_mobbo(args) -> int:
     t0, c0 = time.perf_counter(), time.thread_time()
     study.optimize(trivial, n_trials=n)
     alone, alone_cpu = time.perf_counter() - t0, time.thread_time() - c0
-    p = optimisers.plan("ours", model, image_t, jt, target, scale, seed=scale.seed, n_trials=n)
+    problem = PlanProblem(image_t, jt, target, model=model)
+    p = get_planner("ours", scale, n_trials=n).plan(problem, seed=scale.seed)
     q = p.meta
     rows = [("sampler alone (trivial objective)", alone, alone_cpu),
             ("real MOBBO run (Optuna loop)", q["study_seconds"], q["study_cpu_seconds"]),

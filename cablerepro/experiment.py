@@ -36,6 +36,9 @@ EMD_FLOOR = emd_mod.FLOOR
 EMD_PAIRS = (("target", "inferred"), ("target", "robot"), ("robot", "inferred"))
 EMD_COSTS = tuple(emd_mod.COSTS)  # ("w2", "w1")
 ABLATION_LEVELS = ("zero", "default", "high")
+#: The seed stream (`episode_seed`) of each reference planner; the floors other than
+#: ``random`` draw nothing.
+REFERENCE_STREAMS = {"nothing": 20, "random": 20, "target_joints": 20, "oracle": 30}
 
 
 @dataclass
@@ -60,12 +63,6 @@ def emd_mask(obs) -> np.ndarray:
     training images; for the simulator this is `obs.image` exactly."""
     mask = obs.mask if obs.mask is not None else imaging.process(obs.rgb).dilated
     return imaging.to_grid(mask)
-
-
-def random_command(scale: Scale, index: int, seed: int | None = None) -> np.ndarray:
-    """The seeded random command of episode `index` (the ``random`` floor)."""
-    seed = scale.seed if seed is None else seed
-    return kinematics.random_target(np.random.default_rng(episode_seed(seed, index, 20)))
 
 
 def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Episode:
@@ -118,9 +115,10 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     With `references`, the episode also records the floors and the ceiling of
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
     rig that cannot restore its state."""
-    from .optimisers import plan
+    from .optimisers.planners import PlanProblem, get_planner
     from .rig import SnapshotRig
 
+    planners = [get_planner(m, scale) for m in methods]
     rig = rig if rig is not None else _sim_rig(scale.sim_noise)
     replay = not isinstance(rig, SnapshotRig)
     model_seed = scale.seed if model_seed is None else int(model_seed)
@@ -147,10 +145,10 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
             row[f"emd_target_robot_{lvl}_w2"] = emd_mod.emd_table(ep.target_mask, emd_mask(obs),
                                                                   EMD_FLOOR)["w2"]
 
-    for m_i, method in enumerate(methods):
+    for m_i, (method, planner) in enumerate(zip(methods, planners, strict=True)):
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
-        p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
-                 seed=episode_seed(scale.seed, index, 10 + m_i))
+        problem = PlanProblem(ep_m.image_t, ep_m.joints_t, ep_m.image_target, model=model)
+        p = planner.plan(problem, seed=episode_seed(scale.seed, index, 10 + m_i))
         obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
@@ -168,32 +166,33 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
             images[f"{method}_target"] = ep_m.image_target
             images[f"{method}_start"] = ep_m.image_t
     if references:
-        refs: dict[str, np.ndarray | None] = {
-            "random": random_command(scale, index), "target_joints": ep.joints_target}
-        oracle_s = float("nan")
-        if not replay:
-            t0 = time.perf_counter()
-            o = oracle.oracle_plan(rig, ep.snapshot, ep.target_mask, scale,
-                                   seed=episode_seed(scale.seed, index, 30))
-            oracle_s = time.perf_counter() - t0
-            refs["oracle"] = o.joints_deg
-            arrays["oracle_costs"] = o.costs
-        for method in ("nothing", *refs):
-            if method == "nothing":  # I_robot is I_t itself
-                robot, joints, exec_s = np.asarray(ep.image_t, np.float64), ep.joints_t, 0.0
-                robot_img = ep.image_t
+        # All reference plans come first: the oracle searches on `rig`, and the floors are
+        # then executed from the restored snapshot like every method.  The references score
+        # against I_target on the common EMD grid; the oracle needs a rig that restores.
+        problem = PlanProblem(ep.image_t, ep.joints_t, ep.target_mask,
+                              rig=None if replay else rig, snapshot=ep.snapshot,
+                              joints_target_deg=ep.joints_target)
+        budget = {"oracle": {"n_trials": scale.oracle_trials}}  # a robot-experiment field
+        plans = {method: get_planner(method, scale, **budget.get(method, {})).plan(
+                     problem, seed=episode_seed(scale.seed, index, REFERENCE_STREAMS[method]))
+                 for method in oracle.REFERENCE_METHODS if not (replay and method == "oracle")}
+        if "oracle" in plans:
+            arrays["oracle_costs"] = plans["oracle"].trace
+        for method, p in plans.items():
+            joints = p.executed_deg
+            if not p.execute:  # `nothing`: I_robot is I_t itself
+                robot, exec_s, robot_img = np.asarray(ep.image_t, np.float64), 0.0, ep.image_t
             else:
-                joints = np.asarray(refs[method], np.float64)
                 if replay:
                     make_episode(rig, scale, index)
                 obs, robot, exec_s = execute(ep, joints)
                 robot_img = obs.image
             row = {"episode": index, "method": method, "model": "none", "model_seed": -1,
                    **{f"j{k + 1}": float(joints[k]) for k in range(3)},
-                   "clipped": False, "plan_s": oracle_s if method == "oracle" else 0.0,
+                   "clipped": bool(p.clipped), "plan_s": float(p.seconds),
                    "exec_s": exec_s,
                    **_emd_columns({"target": ep.target_mask, "inferred": None, "robot": robot})}
-            if method != "nothing":
+            if p.execute:
                 ablate(row, joints)
             rows.append(row)
             images[f"{method}_robot"] = robot_img

@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from optuna.trial import TrialState
 
 from . import optimisers as O
 from .config import Scale
-from .kinematics import approximate_ik, denormalise, end_effector
+from .kinematics import approximate_ik, end_effector
+from .optimisers.planners import PlanProblem, get_planner
 
 Episode = Mapping[str, Any] | Sequence[Any]
 
@@ -48,8 +48,9 @@ def fig4_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
         row: dict[str, Any] = {"target": O.check_image(target, "image_target"),
                                "image_t": O.check_image(image_t, "image_t"),
                                "joints_t": np.asarray(joints_t, dtype=np.float64), "seed": s}
+        problem = PlanProblem(image_t, joints_t, target, model=model)
         for method in ("gradient", "gradient_dt"):
-            p = O.plan(method, model, image_t, joints_t, target, scale, s)
+            p = get_planner(method, scale).plan(problem, seed=s)
             init_img = O.predict(model, image_t, joints_t, p.init_deg)
             row[method] = {
                 "init_deg": p.init_deg, "init_image": init_img,
@@ -57,16 +58,11 @@ def fig4_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
                 "joints_deg": p.joints_deg, "executed_deg": p.executed_deg,
                 "clipped": p.clipped, "image": p.inferred, "mse": p.mse,
                 "loss_history": np.asarray(p.trace), "seconds": p.seconds}
-        p = O.plan("bbo", model, image_t, joints_t, target, scale, s, n_trials=n_trials)
+        p = get_planner("bbo", scale, n_trials=n_trials).plan(problem, seed=s)
         row["bbo"] = {"joints_deg": p.joints_deg, "image": p.inferred, "mse": p.mse,
-                      "best_value_history": _best_so_far(p.trace), "seconds": p.seconds}
+                      "best_value_history": np.minimum.accumulate(p.trace), "seconds": p.seconds}
         rows.append(row)
     return rows
-
-
-def _best_so_far(study) -> np.ndarray:
-    vals = [t.value for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))]
-    return np.minimum.accumulate(np.asarray(vals, dtype=np.float64))
 
 
 def fig5_data(model: torch.nn.Module, image_target, target_joints_deg,
@@ -85,49 +81,34 @@ def fig5_data(model: torch.nn.Module, image_target, target_joints_deg,
     runs = scale.fig5_runs if runs is None else int(runs)
     n_trials = scale.fig5_trials if bbo_trials is None else int(bbo_trials)
     target = O.check_image(image_target, "image_target")
-    tj = O._check_joints(target_joints_deg, "target_joints")
+    tj = O.check_plan_joints(target_joints_deg, "target_joints")
     ee = end_effector(tj)
     out: dict[str, Any] = {"target": target, "target_joints": tj, "target_ee_mm": ee,
                            "ik": approximate_ik(ee, delta_mm=delta_mm, step_deg=step_deg),
                            "delta_mm": delta_mm, "runs": runs, "bbo_trials": n_trials,
                            "starts": []}
+    gradient = get_planner("gradient", scale)
+    bbo_planner = get_planner("bbo", scale, n_trials=n_trials)
     for si, (image_t, joints_t) in enumerate(starts):
-        t0 = time.perf_counter()
-        ctx = O._context(model, image_t, joints_t, target)
+        problem = PlanProblem(image_t, joints_t, target, model=model)
         rng = np.random.default_rng(np.random.SeedSequence([seed, si, 5]))
-        init01 = rng.uniform(0.0, 1.0, (runs, 3))
-        was = bool(getattr(model, "training", False))
-        model.eval()
-        try:
-            with O.torch_threads(O.PLAN_TORCH_THREADS):
-                final01, hist = O.gradient_descent(ctx, init01, scale.grad_steps, scale.grad_lr)
-        finally:
-            model.train(was)
-        grad = denormalise(final01)
-        g_exec = np.clip(grad, -90.0, 90.0)
-        g_mse = _mse_many(model, ctx, g_exec)
-        t_grad = time.perf_counter() - t0
+        g = gradient.plan_batch(problem, rng.uniform(0.0, 1.0, (runs, 3)))
         bbo = np.zeros((runs, 3))
         b_mse = np.zeros(runs)
         t1 = time.perf_counter()
         for r in range(runs):
-            p = O.plan("bbo", model, image_t, joints_t, target, scale, seed + r,
-                       n_trials=n_trials)
+            p = bbo_planner.plan(problem, seed=seed + r)
             bbo[r], b_mse[r] = p.joints_deg, p.mse
             if progress is not None:
                 progress(f"start {si + 1}/{len(starts)} bbo", r + 1, runs)
         out["starts"].append({
-            "image_t": ctx.image_t, "joints_t": np.asarray(joints_t, dtype=np.float64),
-            "gradient_init": denormalise(init01), "gradient": grad, "gradient_executed": g_exec,
-            "gradient_clipped": np.any(g_exec != grad, axis=1), "gradient_mse": g_mse,
-            "gradient_final_loss": hist[-1], "bbo": bbo, "bbo_mse": b_mse,
-            "seconds_gradient": t_grad, "seconds_bbo": time.perf_counter() - t1})
+            "image_t": g.image_t, "joints_t": np.asarray(joints_t, dtype=np.float64),
+            "gradient_init": g.init_deg, "gradient": g.joints_deg,
+            "gradient_executed": g.executed_deg, "gradient_clipped": g.clipped,
+            "gradient_mse": g.mse, "gradient_final_loss": g.final_loss, "bbo": bbo,
+            "bbo_mse": b_mse, "seconds_gradient": g.seconds,
+            "seconds_bbo": time.perf_counter() - t1})
     return out
-
-
-def _mse_many(model, ctx: O.Context, joints_deg: np.ndarray) -> np.ndarray:
-    imgs = ctx.predict_deg(joints_deg)
-    return np.mean((imgs - ctx.target_np[None]) ** 2, axis=(1, 2)).astype(np.float64)
 
 
 def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale: Scale,
@@ -136,11 +117,12 @@ def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale
     """Fig. 6: one MOBBO study (eqs. 3-4) with sigma^2 in `scale.sigma2_pareto`; all trials
     (g1, sigma^2, mu), the Pareto front sorted by sigma^2, and f(I_t, J_t, mu) for
     `n_images` front members spread evenly along it."""
-    p = O.plan("ours", model, image_t, joints_t_deg, image_target, scale, seed,
-               sigma2_range=scale.sigma2_pareto, n_trials=n_trials, storage=storage)
-    trials = p.trace.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    planner = get_planner("ours", scale, sigma2_range=scale.sigma2_pareto, n_trials=n_trials,
+                            storage=storage)
+    p = planner.plan(PlanProblem(image_t, joints_t_deg, image_target, model=model), seed=seed)
+    trials = O.complete_trials(p.study)
     mu = np.array([[t.params[f"mu{i}"] for i in (1, 2, 3)] for t in trials], dtype=np.float64)
-    front = sorted(O.pareto_front(p.trace), key=lambda t: t.params["sigma2"])
+    front = sorted(O.pareto_front(p.study), key=lambda t: t.params["sigma2"])
     f_mu = np.array([[t.params[f"mu{i}"] for i in (1, 2, 3)] for t in front], dtype=np.float64)
     k = min(n_images, len(front))
     pick = np.unique(np.linspace(0, len(front) - 1, k).round().astype(int))
@@ -264,7 +246,7 @@ def gradient_far_near(model: torch.nn.Module, episodes: Iterable[Sequence[Any]],
     rng = np.random.default_rng(seed)
     norms: dict[str, list[list[float]]] = {"near": [], "far": []}
     for image_t, joints_t, image_target, joints_near in episodes:
-        ctx = O._context(model, image_t, joints_t, image_target)
+        ctx = O.make_context(model, image_t, joints_t, image_target)
         dist = O.distance_image(ctx.target_np)
         tgt = ctx.target_np > 0.5
 

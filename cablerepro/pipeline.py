@@ -296,7 +296,7 @@ def fig6(scale: Scale, into: Path | None = None) -> Path:
         net, _ = load_model(scale)
         ep = _figure_episode(scale, 99)
         d = figures.fig6_data(net, ep.image_t, ep.joints_t, ep.image_target, scale, seed=scale.seed)
-        study = d.pop("plan").trace
+        study = d.pop("plan").study
         arrays = {k: np.asarray(v) for k, v in d.items()}
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
         _save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,

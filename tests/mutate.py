@@ -34,6 +34,13 @@ MODULES: dict[str, list[str]] = {
 }
 
 
+def mutated_files(module: str) -> str:
+    """The files mutmut mutates for `module`: the module's file, or every file of a package."""
+    if (ROOT / "cablerepro" / module).is_dir():
+        return f"cablerepro/{module}/*"
+    return f"cablerepro/{module}.py"
+
+
 def _copy(work: Path, module: str) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
     for d in ("cablerepro", "tests"):
@@ -47,7 +54,7 @@ def _copy(work: Path, module: str) -> None:
     cfg = (ROOT / "pyproject.toml").read_text()
     cfg += ("\n[tool.mutmut]\n"
             'source_paths = ["cablerepro"]\n'
-            f'only_mutate = ["cablerepro/{module}.py"]\n'
+            f'only_mutate = ["{mutated_files(module)}"]\n'
             f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
             'also_copy = ["data", "book", "_toc.yml", "_config.yml"]\n')

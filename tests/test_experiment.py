@@ -83,34 +83,40 @@ def test_every_method_executes_from_the_identical_state(checkpoint):
 
 
 def test_oracle_refuses_a_rig_without_snapshots_and_an_empty_budget():
-    from cablerepro.oracle import oracle_plan
+    from cablerepro.optimisers import PlanInputError, PlanProblem, get_planner
 
     rig = SimRig(config=sim_config("zero"))
     ep = make_episode(rig, TINY, 0)
-    with pytest.raises(TypeError, match="restores snapshots"):
-        oracle_plan(object(), ep.snapshot, ep.image_target, TINY, seed=0)
+    oracle = get_planner("oracle", TINY)
+    with pytest.raises(PlanInputError, match="restores snapshots"):
+        oracle.plan(PlanProblem(ep.image_t, ep.joints_t, ep.image_target, rig=object(),
+                                snapshot=ep.snapshot), seed=0)
+    with pytest.raises(PlanInputError, match="snapshot"):
+        oracle.plan(PlanProblem(ep.image_t, ep.joints_t, ep.image_target, rig=rig), seed=0)
     with pytest.raises(ValueError, match="at least one trial"):
-        oracle_plan(rig, ep.snapshot, ep.image_target, TINY, seed=0, n_trials=0)
+        get_planner("oracle", TINY, n_trials=0)
 
 
 def test_oracle_search_finds_a_known_command_on_the_noiseless_simulator():
     """Without noise, the target made by a known command from the episode's own state is
     reachable exactly: the oracle gets close to it, far below the random floor."""
-    from cablerepro.oracle import oracle_plan, target_cost
+    from cablerepro.optimisers import PlanProblem, get_planner
+    from cablerepro.oracle import target_cost
 
     rig = SimRig(config=sim_config("zero"))
     scale = TINY.replace(oracle_trials=40)
     ep = make_episode(rig, scale, 1)
     rig.restore(ep.snapshot)
     goal = rig.move([30.0, -40.0, 20.0]).image
-    o = oracle_plan(rig, ep.snapshot, goal, scale, seed=0)
+    o = get_planner("oracle", scale).plan(
+        PlanProblem(ep.image_t, ep.joints_t, goal, rig=rig, snapshot=ep.snapshot), seed=0)
     rng = np.random.default_rng(0)
     floor = []
     for _ in range(8):
         rig.restore(ep.snapshot)
         floor.append(target_cost(goal, rig.move(rng.uniform(-80, 80, 3)).image))
-    assert o.best_cost == o.costs.min() and o.costs.size == 40
-    assert o.best_cost < 0.25 * np.median(floor)
+    assert o.meta["best_cost"] == o.trace.min() and o.trace.size == 40
+    assert o.meta["best_cost"] < 0.25 * np.median(floor)
 
 
 def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint, tmp_path):

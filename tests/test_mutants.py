@@ -69,7 +69,7 @@ def test_plan_ours_records_the_public_g1_of_its_trials():
     model = SpotModel()
     target = spot(model, [20.0, -10.0, 30.0])
     p = O.plan("ours", model, I_T, J_T, target, SCALE, seed=3)
-    trials = p.trace.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    trials = p.study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
     # the selected trial: plan's recorded g1 is g1() recomputed at (J*, sigma^2) with the same eps
     again = O.g1(model, I_T, J_T, target, p.joints_deg, p.sigma2, m=SCALE.m_samples, seed=3)
     assert p.meta["g1"] == pytest.approx(again, rel=1e-5, abs=1e-9)

@@ -154,11 +154,11 @@ def test_bbo_and_ours_stay_in_the_searched_range(blob):
     seen = torch.cat(blob.calls[:-1]).numpy()  # the last call is I_inferred
     assert len(seen) == SCALE.n_trials
     assert np.all((seen >= lo - 1e-6) & (seen <= hi + 1e-6))
-    for t in p.trace.trials:
+    for t in p.study.trials:
         assert all(-80 <= v <= 80 and float(v).is_integer() for v in t.params.values())
     q = O.plan("ours", blob, I_T, J_T, target, SCALE, 0)
-    assert len(q.trace.trials) == SCALE.n_trials
-    for t in q.trace.trials:
+    assert len(q.study.trials) == SCALE.n_trials
+    for t in q.study.trials:
         assert all(-80 <= t.params[f"mu{i}"] <= 80 for i in (1, 2, 3))
         assert 0.03 <= t.params["sigma2"] <= 0.05
     assert not p.clipped and not q.clipped
@@ -169,11 +169,11 @@ def test_ours_selects_lowest_g1_in_band_and_front_is_non_dominated(blob):
     target = blob_image(blob, [30.0, -20.0, 10.0])
     p = O.plan("ours", blob, I_T, J_T, target, SCALE.replace(n_trials=40), 2,
                sigma2_range=(0.0, 0.5))
-    trials = p.trace.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
+    trials = p.study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))
     best = min(trials, key=lambda t: t.values[0])
     assert p.sigma2 == best.params["sigma2"]
     assert np.array_equal(p.joints_deg, [best.params[f"mu{i}"] for i in (1, 2, 3)])
-    front = O.pareto_front(p.trace)
+    front = O.pareto_front(p.study)
     assert front
     for f in front:  # nobody dominates a front member (min g1, max sigma^2)
         for t in trials:
@@ -183,7 +183,7 @@ def test_ours_selects_lowest_g1_in_band_and_front_is_non_dominated(blob):
     for t in trials:  # and every other trial is dominated by one
         if t.number not in ids:
             assert any(f.values[0] <= t.values[0] and f.values[1] >= t.values[1] for f in front)
-    assert ids == {t.number for t in p.trace.best_trials}
+    assert ids == {t.number for t in p.study.best_trials}
 
 
 def test_g1_grows_with_sigma2_for_fixed_mu():
@@ -200,8 +200,8 @@ def test_study_is_reproducible(blob):
     target = blob_image(blob, [30.0, -20.0, 10.0])
     a = O.plan("ours", blob, I_T, J_T, target, SCALE, 5)
     b = O.plan("ours", blob, I_T, J_T, target, SCALE, 5)
-    assert [t.params for t in a.trace.trials] == [t.params for t in b.trace.trials]
-    assert [t.values for t in a.trace.trials] == [t.values for t in b.trace.trials]
+    assert [t.params for t in a.study.trials] == [t.params for t in b.study.trials]
+    assert [t.values for t in a.study.trials] == [t.values for t in b.study.trials]
 
 
 def test_journal_storage_resumes_with_only_the_missing_trials(blob, tmp_path):
@@ -218,7 +218,7 @@ def test_journal_storage_resumes_with_only_the_missing_trials(blob, tmp_path):
     q = O.plan("bbo", blob, I_T, J_T, target, SCALE, 0, storage=path, n_trials=12)
     assert q.meta["trials_before"] == 8 and q.meta["trials_run"] == 4
     assert len(blob.calls) == 4 + 1  # 4 trials + I_inferred
-    states = [t.state for t in q.trace.trials]
+    states = [t.state for t in q.study.trials]
     assert states.count(optuna.trial.TrialState.COMPLETE) == 12
     assert states.count(optuna.trial.TrialState.FAIL) == 1
     r = O.plan("bbo", blob, I_T, J_T, target, SCALE, 0, storage=path, n_trials=12)
@@ -315,7 +315,7 @@ def test_with_the_forward_model():
         assert 0 <= p.inferred.min() and p.inferred.max() <= 1
     # the broadcast fast path equals the plain forward pass, and g1 matches a manual batch
     q = O.plan("ours", model, it, J_T, tg, SCALE.replace(n_trials=3), 7)
-    t = q.trace.trials[-1]
+    t = q.study.trials[-1]
     mu = np.array([t.params[f"mu{i}"] for i in (1, 2, 3)], dtype=np.float64)
     eps = O.draw_eps(SCALE.m_samples, 7)
     jn = torch.as_tensor(K.normalise(mu), dtype=torch.float32) + t.params["sigma2"] * eps
