@@ -28,7 +28,7 @@ MODULES: dict[str, list[str]] = {
     "verdicts": ["tests/test_book.py", "tests/test_table1.py", "tests/test_verdicts_checks.py",
                  "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
                  "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
-    "optimisers": ["tests/test_optimisers.py", "tests/test_mutants.py"],
+    "optimisers": ["tests/test_optimisers.py", "tests/test_planners.py", "tests/test_mutants.py"],
     "experiment": ["tests/test_experiment.py", "tests/test_mutants.py", "tests/test_atomic.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py"],
 }
