@@ -28,10 +28,17 @@ MODULES: dict[str, list[str]] = {
     "verdicts": ["tests/test_book.py", "tests/test_table1.py", "tests/test_verdicts_checks.py",
                  "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
                  "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
-    "optimisers": ["tests/test_optimisers.py", "tests/test_mutants.py"],
+    "optimisers": ["tests/test_optimisers.py", "tests/test_planners.py", "tests/test_mutants.py"],
     "experiment": ["tests/test_experiment.py", "tests/test_mutants.py", "tests/test_atomic.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py"],
 }
+
+
+def mutated_files(module: str) -> str:
+    """The files mutmut mutates for `module`: the module's file, or every file of a package."""
+    if (ROOT / "cablerepro" / module).is_dir():
+        return f"cablerepro/{module}/*"
+    return f"cablerepro/{module}.py"
 
 
 def _copy(work: Path, module: str) -> None:
@@ -47,7 +54,7 @@ def _copy(work: Path, module: str) -> None:
     cfg = (ROOT / "pyproject.toml").read_text()
     cfg += ("\n[tool.mutmut]\n"
             'source_paths = ["cablerepro"]\n'
-            f'only_mutate = ["cablerepro/{module}.py"]\n'
+            f'only_mutate = ["{mutated_files(module)}"]\n'
             f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
             'also_copy = ["data", "book", "_toc.yml", "_config.yml"]\n')
