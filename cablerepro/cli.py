@@ -143,19 +143,21 @@ def _cli_evaluate(args) -> int:
         from .real import make_rig
 
         with make_rig(args.calibration) as rig:
-            experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet)
+            experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet,
+                                journals=args.keep_journals)
         print(args.out)
         return 0
     if args.out:
         model_path = args.model or pipeline.model(scale, progress=not args.quiet)
         out = experiment.evaluate(scale, model_path, args.out, workers=args.workers,
-                                  progress=not args.quiet)
+                                  progress=not args.quiet, journals=args.keep_journals)
     elif args.model:
         print("error: --model needs --out (the default results are those of the scale's own "
               "model)", file=sys.stderr)
         return 2
     else:  # the pipeline's evaluation of the pipeline's model (each made if missing)
-        out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet)
+        out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet,
+                                  journals=args.keep_journals)
     print(out)
     return 0
 
@@ -172,6 +174,10 @@ def add_evaluate(sub) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
+    p.add_argument("--keep-journals", action="store_true",
+                   help="plan BBO and Ours into Optuna journals kept in the results folder "
+                   "(journals/episode-NNNN-METHOD.log, for `cablerepro dashboard`) for the "
+                   "episodes run now; the results and the cache key are the same")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli_evaluate)
 

@@ -104,9 +104,16 @@ def _emd_columns(images: dict, prefix: str = "emd") -> dict:
     return out
 
 
+def journal_file(folder: str | Path, index: int, method: str) -> Path:
+    """The Optuna journal of `method`'s study on episode `index` in journals folder `folder`
+    (`evaluate(..., journals=True)` keeps them in `<results>/journals/`)."""
+    return Path(folder) / f"episode-{index:04d}-{method}.log"
+
+
 def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
                 ablation: bool = True, rig=None, *, model_label: str = "main",
-                model_seed: int | None = None, references: bool = True) -> dict:
+                model_seed: int | None = None, references: bool = True,
+                journals: str | Path | None = None) -> dict:
     """Plan with every method on one episode and execute each plan.
 
     On the simulator (or any `SnapshotRig`) every method's J* is executed from the restored
@@ -117,7 +124,12 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     Rows carry `model` (`model_label`) and `model_seed` (the forward model's training seed).
     With `references`, the episode also records the floors and the ceiling of
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
-    rig that cannot restore its state."""
+    rig that cannot restore its state.
+
+    With `journals` (a folder), the studies of BBO and Ours are planned into the journal files
+    `journal_file(journals, index, method)` instead of in memory: the same trials, so the same
+    results, kept for inspection (`cablerepro dashboard`).  A journal left by an interrupted
+    run of this episode is removed first, so the episode is planned afresh as without one."""
     from .optimisers import plan
     from .rig import SnapshotRig
 
@@ -128,6 +140,9 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     others = {}
     if ablation and not replay:
         others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
+    if journals is not None:
+        for f in Path(journals).glob(f"episode-{index:04d}-*.log*"):
+            f.unlink()
     rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
     arrays: dict[str, np.ndarray] = {}
 
@@ -149,8 +164,9 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
 
     for m_i, method in enumerate(methods):
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
+        storage = None if journals is None else journal_file(journals, index, method)
         p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
-                 seed=episode_seed(scale.seed, index, 10 + m_i))
+                 seed=episode_seed(scale.seed, index, 10 + m_i), storage=storage)
         obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
@@ -242,14 +258,17 @@ def _worker(job) -> tuple[int, dict]:
 def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
              methods=TABLE_METHODS, progress: bool = True, rig=None, model_label: str = "main",
              model_seed: int | None = None, references: bool = True, ablation: bool = True,
-             n_episodes: int | None = None) -> Path:
+             n_episodes: int | None = None, journals: bool = False) -> Path:
     """Run (or continue) the robot experiment into folder `out`; one file per episode.
 
     Simulated episodes run in `workers` processes (default: all cores); with `rig` (e.g. the
     real arm from `cablerepro.real.make_rig`) they run one after another on that rig.
     `model_label`/`model_seed` name the forward model in every row; `references` adds the
     floors and the oracle (`run_episode`); `n_episodes` runs the first n episodes of the scale
-    (the same episodes, e.g. for a further training seed on fewer episodes)."""
+    (the same episodes, e.g. for a further training seed on fewer episodes).  `journals` keeps
+    the Optuna studies of the episodes run now as journal files in `out/journals/`
+    (`journal_file`); the results are the same with or without them, so it is no part of the
+    folder's configuration."""
     import multiprocessing as mp
 
     from tqdm import tqdm
@@ -274,6 +293,8 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     else:
         store.atomic_write_json(cfg_file, config, sort_keys=False)
     todo = [i for i in range(n_episodes) if not _episode_file(out, i).exists()]
+    if journals:
+        options = {**options, "journals": str(out / "journals")}
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = tqdm(total=n_episodes, initial=n_episodes - len(todo), desc="episodes",
                disable=not progress)

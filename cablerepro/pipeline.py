@@ -101,18 +101,27 @@ def existing_model(scale: Scale) -> Path:
 
 
 def evaluation(scale: Scale, into: Path | None = None, workers: int | None = None, *,
-               progress: bool = True) -> Path:
+               progress: bool = True, journals: bool = False) -> Path:
     """The robot experiment of section V-D with the book's forward model: every method on
     every episode, with the floors, the oracle and the ablation (one file per episode,
-    resumable)."""
+    resumable).  `journals` keeps the Optuna studies of the episodes computed now in
+    `<evaluation>/journals/` (`experiment.journal_file`); results and key are the same."""
     from .experiment import evaluate
 
     ckpt = model(scale, into=into, progress=progress)
 
     def compute(work: Path) -> None:
-        evaluate(scale, ckpt, work, workers=workers, progress=progress)
+        evaluate(scale, ckpt, work, workers=workers, progress=progress, journals=journals)
 
     return store.artifact("evaluation", scale, key(scale, EVAL_FIELDS), compute, into=into)
+
+
+def existing_evaluation(scale: Scale) -> Path:
+    """Where the evaluation for `scale` is (committed or cached, made or not), without
+    computing it."""
+    name = store.artifact_name("evaluation", scale, key(scale, EVAL_FIELDS))
+    committed = paths.RESULTS / name
+    return committed if committed.exists() else paths.cache_dir() / name
 
 
 def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,

@@ -187,3 +187,45 @@ def test_noise_floor_is_zero_without_noise_and_positive_with_it():
 
     assert noise_floor_mse("zero", n_states=2, repeats=3) == 0.0
     assert noise_floor_mse("default", n_states=3, repeats=4) > 0.0
+
+
+def _journal_study(path):
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return optuna.load_study(study_name=None, storage=JournalStorage(JournalFileBackend(str(path))))
+
+
+def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_path):
+    """`evaluate(journals=True)` plans BBO and Ours into journal files under the results folder:
+    the same rows and configuration as in memory; a journal an interrupted run left for an
+    episode not yet written is not resumed (the episode is planned afresh)."""
+    from cablerepro.experiment import journal_file
+
+    one = TINY.replace(n_episodes=1)
+    opts = {"workers": 1, "progress": False, "references": False, "ablation": False}
+    a = evaluate(one, checkpoint, tmp_path / "a", **opts)
+    b = evaluate(one, checkpoint, tmp_path / "b", journals=True, **opts)
+    df_a, df_b = load_evaluation(a)[0], load_evaluation(b)[0]
+    cols = [c for c in df_a.columns if not c.endswith("_s")]  # timings differ
+    assert df_a[cols].equals(df_b[cols])
+    assert (a / "config.json").read_bytes() == (b / "config.json").read_bytes()
+    assert sorted(p.name for p in (b / "journals").iterdir()) == [
+        "episode-0000-bbo.log", "episode-0000-ours.log"]
+    for method in ("bbo", "ours"):
+        study = _journal_study(journal_file(b / "journals", 0, method))
+        assert len(study.trials) == one.n_trials
+        row = df_b[df_b.method == method].iloc[0]
+        if method == "bbo":
+            assert [row.j1_planned, row.j2_planned, row.j3_planned] == \
+                [study.best_params[f"j{k}"] for k in (1, 2, 3)]
+    # an interrupted run: the first part of a BBO journal left behind, no episode file
+    c = tmp_path / "c"
+    lines = journal_file(b / "journals", 0, "bbo").read_text().splitlines(keepends=True)
+    journal_file(c / "journals", 0, "bbo").parent.mkdir(parents=True)
+    journal_file(c / "journals", 0, "bbo").write_text("".join(lines[:len(lines) // 2]))
+    assert 0 < len(_journal_study(journal_file(c / "journals", 0, "bbo")).trials) < one.n_trials
+    evaluate(one, checkpoint, c, journals=True, **opts)
+    assert load_evaluation(c)[0][cols].equals(df_a[cols])
+    assert len(_journal_study(journal_file(c / "journals", 0, "bbo")).trials) == one.n_trials
