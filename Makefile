@@ -11,7 +11,7 @@ QUICK_SOURCES := _toc.yml _config.yml $(shell find book -name '*.ipynb' -o -name
 QUICK_RUN := $(BIN)/python -m cablerepro.bookbuild --scale quick --no-html --fresh-cache \
   --timeout $(NB_TIMEOUT)
 
-.PHONY: setup book test notebooks-quick reproduce lint mutate clean
+.PHONY: setup book test notebooks-quick reproduce lint mutate lab clean
 
 # A virtual environment from environment.lock (rebuilt when the lock changes), the
 # package itself, and Debian's libusb that pyrealsense2 links against.
@@ -61,6 +61,13 @@ mutate: setup
 # Regenerate every committed full-scale result from nothing (dataset, model, studies, evaluation).
 reproduce: setup
 	$(BIN)/cablerepro reproduce --scale full
+
+# JupyterLab on the book's notebooks with the project's kernel, on loopback, at port PORT;
+# LAB_ARGS adds options of `cablerepro lab` (e.g. LAB_ARGS=--no-browser).
+PORT ?= 8888
+LAB_ARGS ?=
+lab: setup
+	$(BIN)/python -m cablerepro lab --port $(PORT) $(LAB_ARGS)
 
 lint: setup
 	$(BIN)/ruff check cablerepro tests
