@@ -10,6 +10,7 @@ and no domain module imports them (or argparse).
     cablerepro bench      benchmarks that print figures
     cablerepro calibrate  the real rig's calibration file
     cablerepro arm        arm-only steps of the real rig (direction check, reboot)
+    cablerepro sweep      a grid of configurations computed by Dask, each cell in the store
     cablerepro lab        JupyterLab on the book's notebooks (what `make lab` runs)
     cablerepro dashboard  optuna-dashboard on the Optuna journal of one plan
 """
@@ -22,7 +23,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from . import bench, dataset, experiment, paths, pipeline, servers, train
+from . import bench, dataset, experiment, paths, pipeline, servers, sweep, train
 from .config import Scale, get_scale
 from .real import armcli
 from .real import calibrate as real_calibrate
@@ -326,6 +327,84 @@ def add_arm(sub) -> None:
     r.set_defaults(action=armcli.reboot)
 
 
+# --- sweep -------------------------------------------------------------------------------
+
+
+def _list_of(kind):
+    def parse(text: str) -> list:
+        try:
+            return [kind(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a comma-separated list of {kind.__name__}: "
+                                             f"{text!r}") from None
+    return parse
+
+
+def sweep_cells(args: Any) -> list[sweep.Cell]:
+    """The grid the options of `cablerepro sweep` name."""
+    scale = scale_of(args)
+    seeds = args.train_seeds if args.train_seeds is not None else scale.model_seeds
+    return sweep.grid(scale, sim_noise=args.noise, train_seeds=seeds, n_chains=args.n_chains,
+                      frames_per_chain=args.frames_per_chain, n_episodes=args.n_episodes)
+
+
+def _sweep(args: Any) -> int:
+    try:
+        cells = sweep_cells(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.list:
+        for c in cells:
+            where = c.find()
+            print(f"{c.name}  {' '.join(f'{k}={v}' for k, v in c.params().items())}  "
+                  f"{'done' if where else 'missing'}")
+        return 0
+    n_found = sum(c.find() is not None for c in cells)
+    where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
+    print(f"{len(cells)} cell(s), {n_found} in the store; computing the rest on {where}",
+          file=sys.stderr)
+
+    def report(summary: dict, done: int, total: int) -> None:
+        w2 = ", ".join(f"{m} {d['emd_target_robot_w2_mean']:.0f}"
+                       for m, d in summary["methods"].items())
+        print(f"[{done}/{total}] {summary['cell']}: val MSE {summary['val_mse']:.5f}; mean W2 "
+              f"target-robot (mm^2) {w2}", file=sys.stderr)
+
+    result = sweep.run(cells, scheduler=args.scheduler, n_workers=args.workers, out=args.out,
+                       on_cell=report)
+    print(result.path)
+    return 0
+
+
+def add_sweep(sub) -> None:
+    """Register `cablerepro sweep`."""
+    p = sub.add_parser("sweep", help="a grid over noise, training seed, data size and episodes, "
+                       "computed by Dask (resumable)", description=sweep.__doc__.split("\n\n")[0])
+    p.add_argument("--scale", default="quick", choices=("quick", "full"),
+                   help="the configuration every cell starts from (default quick)")
+    _add_seed(p)
+    p.add_argument("--noise", type=_list_of(str), default=None,
+                   help="simulator uncertainty levels, e.g. zero,default,high (default: the scale's)")
+    p.add_argument("--train-seeds", type=_list_of(int), default=None,
+                   help="training seeds of the model, e.g. 0,1,2 (default: the scale's model_seeds)")
+    p.add_argument("--n-chains", type=_list_of(int), default=None,
+                   help="collection chains (default: the scale's)")
+    p.add_argument("--frames-per-chain", type=_list_of(int), default=None,
+                   help="frames per chain (default: the scale's)")
+    p.add_argument("--n-episodes", type=_list_of(int), default=None,
+                   help="episodes of the robot experiment (default: the scale's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler "
+                   "(tcp://HOST:PORT) instead of a local cluster; its workers need this package "
+                   "and the same cache folder (CABLEREPRO_CACHE)")
+    p.add_argument("--out", default=None, help="the table (CSV; default: the cache's "
+                   "sweep-<scale>-<hash>.csv)")
+    p.add_argument("--list", action="store_true", help="list the cells and whether each is done")
+    p.set_defaults(func=_sweep)
+
+
 # --- lab ---------------------------------------------------------------------------------
 
 
@@ -410,7 +489,8 @@ def add_dashboard(sub) -> None:
 
 COMMANDS = {"collect": add_collect, "train": add_train, "evaluate": add_evaluate,
             "bench": add_bench, "calibrate": add_calibrate, "arm": add_arm,
-            "reproduce": add_reproduce, "lab": add_lab, "dashboard": add_dashboard}
+            "reproduce": add_reproduce, "sweep": add_sweep, "lab": add_lab,
+            "dashboard": add_dashboard}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -76,6 +76,11 @@ def _seed_suffix(scale: Scale, train_seed: int | None) -> str:
     return "" if train_seed is None or int(train_seed) == scale.seed else f"-s{int(train_seed)}"
 
 
+def model_key(scale: Scale, train_seed: int | None = None) -> str:
+    """The key of the model for `scale` trained with `train_seed` (default: the scale's seed)."""
+    return key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed)
+
+
 def model(scale: Scale, into: Path | None = None, train_seed: int | None = None, *,
           device: str | None = None, progress: bool = True) -> Path:
     """The trained forward model (section III-C), as a checkpoint file.  `train_seed` trains
@@ -89,8 +94,8 @@ def model(scale: Scale, into: Path | None = None, train_seed: int | None = None,
         train(scale, dataset(scale, progress=progress), work, seed=seed, device=device,
               progress=progress)
 
-    return store.artifact("model", scale, key(scale, MODEL_FIELDS) + _seed_suffix(scale, train_seed),
-                            compute, suffix=".pt", into=into)
+    return store.artifact("model", scale, model_key(scale, train_seed), compute, suffix=".pt",
+                          into=into)
 
 
 def existing_model(scale: Scale) -> Path:

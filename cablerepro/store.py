@@ -191,6 +191,16 @@ def artifact_name(kind: str, scale: Scale, key: str, suffix: str = "") -> str:
     return f"{kind}-{scale.name}-{key}{suffix}"
 
 
+def find(kind: str, scale: Scale, key: str, suffix: str = "") -> Path | None:
+    """Where artifact `kind` for `scale` and `key` already is (committed, else cached), or
+    None: what `artifact` would return without computing anything."""
+    name = artifact_name(kind, scale, key, suffix)
+    for folder in (paths.RESULTS, paths.cache_dir()):
+        if (folder / name).exists():
+            return folder / name
+    return None
+
+
 def artifact(kind: str, scale: Scale, key: str, compute: Callable[[Path], None], *,
              suffix: str = "", into: Path | None = None, config: dict | None = None) -> Path:
     """The path of artifact `kind` for `scale` and `key`, computing it if needed.
