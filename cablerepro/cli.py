@@ -179,9 +179,10 @@ def add_evaluate(sub) -> None:
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
     p.add_argument("--keep-journals", action="store_true",
-                   help="plan BBO and Ours into Optuna journals kept in the results folder "
-                   "(journals/episode-NNNN-METHOD.log, for `cablerepro dashboard`) for the "
-                   "episodes run now; the results and the cache key are the same")
+                   help="keep each episode's BBO and Ours study as an Optuna journal in the "
+                   "results folder (journals/episode-NNNN-METHOD.log, for `cablerepro "
+                   "dashboard`; about 1 kB and 4 ms per trial) for the episodes run now; the "
+                   "results and the cache key are the same")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli_evaluate)
 

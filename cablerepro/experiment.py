@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import optuna
 
 from . import emd as emd_mod
 from . import imaging, kinematics, oracle, store
@@ -110,6 +111,24 @@ def journal_file(folder: str | Path, index: int, method: str) -> Path:
     return Path(folder) / f"episode-{index:04d}-{method}.log"
 
 
+def save_journal(study, path: str | Path) -> Path:
+    """A finished Optuna study (directions, user attributes, every trial) as the journal file
+    `path`, written atomically: the file is complete or absent, never a study in progress."""
+    import tempfile
+
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "journal.log"
+        copy = optuna.create_study(study_name=study.study_name, directions=study.directions,
+                                   storage=JournalStorage(JournalFileBackend(str(log))))
+        for k, v in study.user_attrs.items():
+            copy.set_user_attr(k, v)
+        copy.add_trials(study.get_trials(deepcopy=False))
+        return store.atomic_write_bytes(path, log.read_bytes())
+
+
 def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
                 ablation: bool = True, rig=None, *, model_label: str = "main",
                 model_seed: int | None = None, references: bool = True,
@@ -126,10 +145,10 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
     rig that cannot restore its state.
 
-    With `journals` (a folder), the studies of BBO and Ours are planned into the journal files
-    `journal_file(journals, index, method)` instead of in memory: the same trials, so the same
-    results, kept for inspection (`cablerepro dashboard`).  A journal left by an interrupted
-    run of this episode is removed first, so the episode is planned afresh as without one."""
+    With `journals` (a folder), the study of each method that plans with one (BBO, Ours) is
+    also saved, once planned, as the journal file `journal_file(journals, index, method)` for
+    inspection (`cablerepro dashboard`); planning itself is unchanged (in memory), so are the
+    results."""
     from .optimisers import plan
     from .rig import SnapshotRig
 
@@ -140,9 +159,6 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     others = {}
     if ablation and not replay:
         others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
-    if journals is not None:
-        for f in Path(journals).glob(f"episode-{index:04d}-*.log*"):
-            f.unlink()
     rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
     arrays: dict[str, np.ndarray] = {}
 
@@ -164,9 +180,10 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
 
     for m_i, method in enumerate(methods):
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
-        storage = None if journals is None else journal_file(journals, index, method)
         p = plan(method, model, ep_m.image_t, ep_m.joints_t, ep_m.image_target, scale,
-                 seed=episode_seed(scale.seed, index, 10 + m_i), storage=storage)
+                 seed=episode_seed(scale.seed, index, 10 + m_i))
+        if journals is not None and isinstance(p.trace, optuna.Study):
+            save_journal(p.trace, journal_file(journals, index, method))
         obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
@@ -267,8 +284,8 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     floors and the oracle (`run_episode`); `n_episodes` runs the first n episodes of the scale
     (the same episodes, e.g. for a further training seed on fewer episodes).  `journals` keeps
     the Optuna studies of the episodes run now as journal files in `out/journals/`
-    (`journal_file`); the results are the same with or without them, so it is no part of the
-    folder's configuration."""
+    (`journal_file`, about 1 kB and 4 ms per trial); the results are the same with or without
+    them, so it is no part of the folder's configuration."""
     import multiprocessing as mp
 
     from tqdm import tqdm

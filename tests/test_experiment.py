@@ -198,9 +198,9 @@ def _journal_study(path):
 
 
 def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_path):
-    """`evaluate(journals=True)` plans BBO and Ours into journal files under the results folder:
-    the same rows and configuration as in memory; a journal an interrupted run left for an
-    episode not yet written is not resumed (the episode is planned afresh)."""
+    """`evaluate(journals=True)` keeps the studies of BBO and Ours as journal files under the
+    results folder: the same rows and configuration as without; a journal an interrupted run
+    left for an episode not yet written is replaced by the complete one."""
     from cablerepro.experiment import journal_file
 
     one = TINY.replace(n_episodes=1)
@@ -216,15 +216,20 @@ def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_
     for method in ("bbo", "ours"):
         study = _journal_study(journal_file(b / "journals", 0, method))
         assert len(study.trials) == one.n_trials
+        assert study.user_attrs["method"] == method and len(study.directions) == (
+            1 if method == "bbo" else 2)
         row = df_b[df_b.method == method].iloc[0]
+        planned = [row.j1_planned, row.j2_planned, row.j3_planned]
         if method == "bbo":
-            assert [row.j1_planned, row.j2_planned, row.j3_planned] == \
-                [study.best_params[f"j{k}"] for k in (1, 2, 3)]
-    # an interrupted run: the first part of a BBO journal left behind, no episode file
+            assert planned == [study.best_params[f"j{k}"] for k in (1, 2, 3)]
+        else:
+            assert [planned, row.sigma2] in [[[t.params[f"mu{k}"] for k in (1, 2, 3)],
+                                              t.params["sigma2"]] for t in study.trials]
+    # an earlier run left a partial BBO journal, and no episode file
     c = tmp_path / "c"
     lines = journal_file(b / "journals", 0, "bbo").read_text().splitlines(keepends=True)
     journal_file(c / "journals", 0, "bbo").parent.mkdir(parents=True)
-    journal_file(c / "journals", 0, "bbo").write_text("".join(lines[:len(lines) // 2]))
+    journal_file(c / "journals", 0, "bbo").write_text("".join(lines[:-2]))  # 2 trials short
     assert 0 < len(_journal_study(journal_file(c / "journals", 0, "bbo")).trials) < one.n_trials
     evaluate(one, checkpoint, c, journals=True, **opts)
     assert load_evaluation(c)[0][cols].equals(df_a[cols])
