@@ -242,10 +242,117 @@ def bench_evaluate(args) -> int:
     return 0
 
 
+# --- sweep: the Dask grid (cablerepro.sweep) -------------------------------------------------
+
+#: The grid the sweep's tests run (tests/test_sweep.py): deliberately tiny quick-scale cells.
+SWEEP_TINY = get_scale("quick").replace(n_chains=1, frames_per_chain=12, n_val_pairs=3, epochs=1,
+                                        patience=1, n_trials=4, m_samples=4, grad_steps=2,
+                                        n_episodes=2)
+SWEEP_AXES = {"sim_noise": ("zero", "default"), "train_seeds": (0, 1)}
+#: Known full-scale figures on this project's 2-core machine: collection of the dataset
+#: (`bench sim`), training one model (`bench train`), the whole robot experiment of 150 episodes
+#: with floors, oracle and ablation (`bench evaluate`), each in minutes of wall time on 2 cores.
+FULL_MINUTES = {"collect": 2.5, "train": 1.0, "evaluate": 50.0}
+FULL_CORES = 2
+#: The planners' share of the evaluation's compute when no committed evaluation tells it
+#: (from data/results at the time of writing: plan seconds of gradient, BBO and Ours against
+#: those of the oracle).
+PLANNERS_SHARE = 0.84
+
+
+def _planners_share() -> tuple[float, str]:
+    """The planners' share of a full evaluation's plan time, from the committed evaluation."""
+    from . import paths
+
+    try:
+        folder = pipeline.existing_evaluation(get_scale("full"))
+        if folder.parent != paths.RESULTS or not folder.exists():
+            raise FileNotFoundError(folder)
+        df, _, _ = experiment.load_evaluation(folder)
+    except (FileNotFoundError, ValueError):
+        return PLANNERS_SHARE, "assumed"
+    per = df.groupby("method")["plan_s"].sum()
+    planners = float(per.reindex(list(experiment.TABLE_METHODS)).sum())
+    return planners / (planners + float(per.get("oracle", 0.0))), f"from {folder.name}"
+
+
+def sweep_estimate(n_episodes: int = 150, seeds_per_dataset: int = 1,
+                   episode_values_per_model: int = 1, planners_share: float = PLANNERS_SHARE
+                   ) -> dict[str, float]:
+    """Core-minutes of one full-scale sweep cell: its share of the dataset and the model (shared
+    by the cells that differ only in training seed / number of episodes) and its evaluation
+    (the planners only, on `n_episodes`)."""
+    collect = FULL_MINUTES["collect"] * FULL_CORES / (seeds_per_dataset * episode_values_per_model)
+    train = FULL_MINUTES["train"] * FULL_CORES / episode_values_per_model
+    evaluate = FULL_MINUTES["evaluate"] * FULL_CORES * planners_share * n_episodes / 150
+    return {"collect": collect, "train": train, "evaluate": evaluate,
+            "total": collect + train + evaluate}
+
+
+def _warm_worker() -> None:
+    """Import what a sweep task imports (torch, the package), once per worker process."""
+    from . import experiment, pipeline, train  # noqa: F401
+
+
+def bench_sweep(args) -> int:
+    """`cablerepro bench sweep`: wall time of a 2-noise x 2-seed sweep on a local cluster of 1
+    and of 2 workers (each from an empty cache, the cluster's start timed apart), and the
+    estimated cost of a full-scale cell.  `--grid tiny` (default) is the tests' grid of tiny
+    cells; `--grid quick` the quick scale's own cells."""
+    from . import sweep
+
+    grid = getattr(args, "grid", None) or "tiny"
+    base = SWEEP_TINY if grid == "tiny" else get_scale("quick", getattr(args, "seed", None))
+    cells = sweep.grid(base, sim_noise=SWEEP_AXES["sim_noise"],
+                       train_seeds=SWEEP_AXES["train_seeds"])
+    max_workers = getattr(args, "workers", None) or 2
+    print(f"sweep of {len(cells)} {grid} cells ({len({c.dataset_name for c in cells})} datasets, "
+          f"{len({c.model_name for c in cells})} models; {base.n_pairs} pairs, {base.n_episodes} "
+          f"episodes, {base.n_trials} trials each) on {os.cpu_count()} cores")
+    walls = {}
+    for n in range(1, max_workers + 1):
+        with tempfile.TemporaryDirectory() as tmp:
+            old = os.environ.get("CABLEREPRO_CACHE")
+            os.environ["CABLEREPRO_CACHE"] = tmp
+            try:
+                t0 = time.perf_counter()
+                with sweep.connect(n_workers=n) as client:
+                    client.run(_warm_worker)
+                    start = time.perf_counter() - t0
+                    t1 = time.perf_counter()
+                    result = sweep.run(cells, client=client, write=False)
+                    walls[n] = time.perf_counter() - t1
+            finally:
+                if old is None:
+                    os.environ.pop("CABLEREPRO_CACHE", None)
+                else:
+                    os.environ["CABLEREPRO_CACHE"] = old
+        assert len(result.computed) == len(cells)
+        print(f"  {n} worker(s): cluster start and imports {start:.1f} s, sweep {walls[n]:.1f} s "
+              f"({walls[n] / len(cells):.1f} s per cell; x{walls[1] / walls[n]:.2f} of 1 worker)")
+    share, where = _planners_share()
+    one = sweep_estimate(planners_share=share)
+    grid9 = sweep_estimate(seeds_per_dataset=3, planners_share=share)
+    print(f"full-scale cell (150 episodes; known figures on {FULL_CORES} cores: collection "
+          f"{FULL_MINUTES['collect']} min, training {FULL_MINUTES['train']} min per model, "
+          f"evaluation {FULL_MINUTES['evaluate']} min of which the planners are {share:.0%}, {where}):")
+    chain = 2 * FULL_MINUTES["collect"] + FULL_MINUTES["train"] + one["evaluate"]
+    print(f"  one cell alone: {one['total']:.0f} core-min (collection {one['collect']:.0f}, "
+          f"training {one['train']:.0f}, planners' evaluation {one['evaluate']:.0f}); its tasks "
+          f"run one after another, each in one worker process: ~{chain:.0f} min wall however "
+          "many workers")
+    print(f"  a 3-noise x 3-seed grid (a dataset per noise level): {grid9['total']:.0f} core-min "
+          f"per cell, {9 * grid9['total'] / 60:.1f} core-h for the 9 cells: "
+          f"~{9 * grid9['total'] / FULL_CORES / 60:.1f} h on {FULL_CORES} workers, "
+          f"~{chain / 60:.1f} h on 9 or more")
+    return 0
+
+
 BENCHMARKS = {
     "sim": (bench_sim, "simulator frames per second, and the ratio to the real rig's 1 frame/s"),
     "model": (bench_model, "forward-model decode ms per batch of 200 on one thread, per architecture"),
     "train": (bench_train, "full-scale training time to a validation-loss plateau"),
     "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
     "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),
+    "sweep": (bench_sweep, "a 2 x 2 Dask sweep on 1 and 2 workers; cost of a full-scale cell"),
 }

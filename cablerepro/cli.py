@@ -230,6 +230,8 @@ def add_bench(sub) -> None:
     p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")
+    p.add_argument("--grid", default="tiny", choices=("tiny", "quick"),
+                   help="sweep: the tests' tiny cells (default) or the quick scale's")
     p.set_defaults(func=_bench)
 
 

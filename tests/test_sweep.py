@@ -147,3 +147,13 @@ def test_the_sweep_command_parses_its_grid(monkeypatch, tmp_path, capsys):
     assert cli.main(["sweep", "--scale", "quick", "--noise", "zero", "--list"]) == 0
     out = capsys.readouterr().out
     assert out.count("missing") == len(QUICK.model_seeds) and "sweep-quick-" in out
+
+
+def test_the_full_scale_estimate_adds_up():
+    from cablerepro import bench
+
+    one = bench.sweep_estimate(planners_share=0.5)  # 2 cores x (2.5, 1, 50 x 0.5) min
+    assert (one["collect"], one["train"], one["evaluate"], one["total"]) == (5, 2, 50, 57)
+    shared = bench.sweep_estimate(n_episodes=75, seeds_per_dataset=3, planners_share=0.5)
+    assert shared["collect"] == pytest.approx(5 / 3) and shared["evaluate"] == 25
+    assert "sweep" in bench.BENCHMARKS
