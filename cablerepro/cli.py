@@ -365,8 +365,8 @@ def _sweep(args: Any) -> int:
         return 0
     n_found = sum(c.find() is not None for c in cells)
     where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
-    print(f"{len(cells)} cell(s), {n_found} in the store; computing the rest on {where}",
-          file=sys.stderr)
+    rest = f"computing the rest on {where}" if n_found < len(cells) else "nothing to compute"
+    print(f"{len(cells)} cell(s), {n_found} in the store; {rest}", file=sys.stderr)
 
     def report(summary: dict, done: int, total: int) -> None:
         w2 = ", ".join(f"{m} {d['emd_target_robot_w2_mean']:.0f}"
