@@ -10,16 +10,20 @@ and no domain module imports them (or argparse).
     cablerepro bench      benchmarks that print figures
     cablerepro calibrate  the real rig's calibration file
     cablerepro arm        arm-only steps of the real rig (direction check, reboot)
+    cablerepro sweep      a grid of configurations computed by Dask, each cell in the store
+    cablerepro lab        JupyterLab on the book's notebooks (what `make lab` runs)
+    cablerepro dashboard  optuna-dashboard on the Optuna journal of one plan
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
-from . import bench, dataset, experiment, paths, pipeline, train
+from . import bench, dataset, experiment, paths, pipeline, servers, sweep, train
 from .config import Scale, get_scale
 from .real import armcli
 from .real import calibrate as real_calibrate
@@ -143,19 +147,21 @@ def _cli_evaluate(args) -> int:
         from .rigfactory import make_rig
 
         with make_rig(f"real:{args.calibration}") as rig:
-            experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet)
+            experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet,
+                                journals=args.keep_journals)
         print(args.out)
         return 0
     if args.out:
         model_path = args.model or pipeline.model(scale, progress=not args.quiet)
         out = experiment.evaluate(scale, model_path, args.out, workers=args.workers,
-                                  progress=not args.quiet)
+                                  progress=not args.quiet, journals=args.keep_journals)
     elif args.model:
         print("error: --model needs --out (the default results are those of the scale's own "
               "model)", file=sys.stderr)
         return 2
     else:  # the pipeline's evaluation of the pipeline's model (each made if missing)
-        out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet)
+        out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet,
+                                  journals=args.keep_journals)
     print(out)
     return 0
 
@@ -172,6 +178,11 @@ def add_evaluate(sub) -> None:
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
+    p.add_argument("--keep-journals", action="store_true",
+                   help="keep each episode's BBO and Ours study as an Optuna journal in the "
+                   "results folder (journals/episode-NNNN-METHOD.log, for `cablerepro "
+                   "dashboard`; about 1 kB and 4 ms per trial) for the episodes run now; the "
+                   "results and the cache key are the same")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cli_evaluate)
 
@@ -219,6 +230,8 @@ def add_bench(sub) -> None:
     p.add_argument("--frames", type=int, default=None, help="sim: number of frames to time")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--data", default=None, help="train/evaluate: dataset or model path")
+    p.add_argument("--grid", default="tiny", choices=("tiny", "quick"),
+                   help="sweep: the tests' tiny cells (default) or the quick scale's")
     p.set_defaults(func=_bench)
 
 
@@ -317,11 +330,170 @@ def add_arm(sub) -> None:
     r.set_defaults(action=armcli.reboot)
 
 
+# --- sweep -------------------------------------------------------------------------------
+
+
+def _list_of(kind):
+    def parse(text: str) -> list:
+        try:
+            return [kind(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a comma-separated list of {kind.__name__}: "
+                                             f"{text!r}") from None
+    return parse
+
+
+def sweep_cells(args: Any) -> list[sweep.Cell]:
+    """The grid the options of `cablerepro sweep` name."""
+    scale = scale_of(args)
+    seeds = args.train_seeds if args.train_seeds is not None else scale.model_seeds
+    return sweep.grid(scale, sim_noise=args.noise, train_seeds=seeds, n_chains=args.n_chains,
+                      frames_per_chain=args.frames_per_chain, n_episodes=args.n_episodes)
+
+
+def _sweep(args: Any) -> int:
+    try:
+        cells = sweep_cells(args)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.list:
+        for c in cells:
+            where = c.find()
+            print(f"{c.name}  {' '.join(f'{k}={v}' for k, v in c.params().items())}  "
+                  f"{'done' if where else 'missing'}")
+        return 0
+    n_found = sum(c.find() is not None for c in cells)
+    where = args.scheduler or f"a local cluster of {args.workers or os.cpu_count()} worker(s)"
+    rest = f"computing the rest on {where}" if n_found < len(cells) else "nothing to compute"
+    print(f"{len(cells)} cell(s), {n_found} in the store; {rest}", file=sys.stderr)
+
+    def report(summary: dict, done: int, total: int) -> None:
+        w2 = ", ".join(f"{m} {d['emd_target_robot_w2_mean']:.0f}"
+                       for m, d in summary["methods"].items())
+        print(f"[{done}/{total}] {summary['cell']}: val MSE {summary['val_mse']:.5f}; mean W2 "
+              f"target-robot (mm^2) {w2}", file=sys.stderr)
+
+    result = sweep.run(cells, scheduler=args.scheduler, n_workers=args.workers, out=args.out,
+                       on_cell=report)
+    print(result.path)
+    return 0
+
+
+def add_sweep(sub) -> None:
+    """Register `cablerepro sweep`."""
+    p = sub.add_parser("sweep", help="a grid over noise, training seed, data size and episodes, "
+                       "computed by Dask (resumable)", description=sweep.__doc__.split("\n\n")[0])
+    p.add_argument("--scale", default="quick", choices=("quick", "full"),
+                   help="the configuration every cell starts from (default quick)")
+    _add_seed(p)
+    p.add_argument("--noise", type=_list_of(str), default=None,
+                   help="simulator uncertainty levels, e.g. zero,default,high (default: the scale's)")
+    p.add_argument("--train-seeds", type=_list_of(int), default=None,
+                   help="training seeds of the model, e.g. 0,1,2 (default: the scale's model_seeds)")
+    p.add_argument("--n-chains", type=_list_of(int), default=None,
+                   help="collection chains (default: the scale's)")
+    p.add_argument("--frames-per-chain", type=_list_of(int), default=None,
+                   help="frames per chain (default: the scale's)")
+    p.add_argument("--n-episodes", type=_list_of(int), default=None,
+                   help="episodes of the robot experiment (default: the scale's)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, help="address of a running Dask scheduler "
+                   "(tcp://HOST:PORT) instead of a local cluster; its workers need this package "
+                   "and the same cache folder (CABLEREPRO_CACHE)")
+    p.add_argument("--out", default=None, help="the table (CSV; default: the cache's "
+                   "sweep-<scale>-<hash>.csv)")
+    p.add_argument("--list", action="store_true", help="list the cells and whether each is done")
+    p.set_defaults(func=_sweep)
+
+
+# --- lab ---------------------------------------------------------------------------------
+
+
+def _lab(args: argparse.Namespace) -> int:
+    argv = servers.lab_command(port=args.port, ip=args.ip, browser=not args.no_browser)
+    print(f"JupyterLab on {servers.NOTEBOOKS} at http://{args.ip}:{args.port}/ (kernel "
+          f"{servers.KERNEL}); Ctrl-C to stop", file=sys.stderr, flush=True)
+    sys.stdout.flush()
+    os.execv(argv[0], argv)  # the server replaces this process: signals reach it directly
+    return 0  # pragma: no cover - execv does not return
+
+
+def add_lab(sub) -> None:
+    """Register `cablerepro lab` (what `make lab` runs)."""
+    p = sub.add_parser("lab", help="JupyterLab on the book's notebooks with the project's kernel",
+                       description="JupyterLab on book/notebooks/ with the project's kernel "
+                       f"({servers.KERNEL}, the virtual environment's) as the default, on "
+                       "loopback unless --ip says otherwise.  `make lab` runs it.")
+    p.add_argument("--port", type=int, default=servers.LAB_PORT,
+                   help=f"port (default {servers.LAB_PORT}; taken: an error)")
+    p.add_argument("--ip", default=servers.LOOPBACK,
+                   help=f"address to listen on (default {servers.LOOPBACK}, this machine only)")
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.set_defaults(func=_lab)
+
+
+# --- dashboard ---------------------------------------------------------------------------
+
+
+def _dashboard(args: argparse.Namespace) -> int:
+    try:
+        if args.journal:
+            if args.episode is not None or args.results:
+                print("error: --journal names the file itself; --episode/--results are for "
+                      "finding it in an evaluation", file=sys.stderr)
+                return 2
+            journal = Path(args.journal)
+        elif args.episode is not None:
+            journal = servers.episode_journal(scale_of(args), args.episode, args.method,
+                                              results=args.results)
+        else:
+            print("error: name a journal (--journal FILE) or a plan of the evaluation "
+                  "(--episode N [--method ours|bbo] [--scale S] [--seed S] [--results FOLDER])",
+                  file=sys.stderr)
+            return 2
+        names = servers.study_names(journal)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"optuna-dashboard on {journal} ({len(names)} stud{'y' if len(names) == 1 else 'ies'}: "
+          f"{', '.join(names)}) at http://{args.host}:{args.port}/; Ctrl-C to stop",
+          file=sys.stderr, flush=True)
+    try:
+        servers.run_dashboard(journal, host=args.host, port=args.port)
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def add_dashboard(sub) -> None:
+    """Register `cablerepro dashboard`."""
+    p = sub.add_parser("dashboard", help="optuna-dashboard on the Optuna journal of one plan",
+                       description="optuna-dashboard on a journal file, or on the journal the "
+                       "evaluation kept for one episode and method (`cablerepro evaluate "
+                       "--keep-journals`).  Opens no browser.")
+    p.add_argument("--journal", default=None, help="an Optuna journal file")
+    p.add_argument("--episode", type=int, default=None,
+                   help="the episode of the evaluation whose plan to show")
+    p.add_argument("--method", default="ours", choices=servers.STUDY_METHODS)
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    _add_seed(p)
+    p.add_argument("--results", default=None, help="the evaluation folder (default: the scale's "
+                   "evaluation, finished or running)")
+    p.add_argument("--host", default=servers.LOOPBACK,
+                   help=f"address to listen on (default {servers.LOOPBACK}, this machine only)")
+    p.add_argument("--port", type=int, default=servers.DASHBOARD_PORT,
+                   help=f"port (default {servers.DASHBOARD_PORT})")
+    p.set_defaults(func=_dashboard)
+
+
 # --- the command -------------------------------------------------------------------------
 
 COMMANDS = {"collect": add_collect, "train": add_train, "evaluate": add_evaluate,
             "bench": add_bench, "calibrate": add_calibrate, "arm": add_arm,
-            "reproduce": add_reproduce}
+            "reproduce": add_reproduce, "sweep": add_sweep, "lab": add_lab,
+            "dashboard": add_dashboard}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import optuna
 
 from . import emd as emd_mod
 from . import imaging, kinematics, oracle, store
@@ -101,9 +102,34 @@ def _emd_columns(images: dict, prefix: str = "emd") -> dict:
     return out
 
 
+def journal_file(folder: str | Path, index: int, method: str) -> Path:
+    """The Optuna journal of `method`'s study on episode `index` in journals folder `folder`
+    (`evaluate(..., journals=True)` keeps them in `<results>/journals/`)."""
+    return Path(folder) / f"episode-{index:04d}-{method}.log"
+
+
+def save_journal(study, path: str | Path) -> Path:
+    """A finished Optuna study (directions, user attributes, every trial) as the journal file
+    `path`, written atomically: the file is complete or absent, never a study in progress."""
+    import tempfile
+
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "journal.log"
+        copy = optuna.create_study(study_name=study.study_name, directions=study.directions,
+                                   storage=JournalStorage(JournalFileBackend(str(log))))
+        for k, v in study.user_attrs.items():
+            copy.set_user_attr(k, v)
+        copy.add_trials(study.get_trials(deepcopy=False))
+        return store.atomic_write_bytes(path, log.read_bytes())
+
+
 def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
                 ablation: bool = True, rig=None, *, model_label: str = "main",
-                model_seed: int | None = None, references: bool = True) -> dict:
+                model_seed: int | None = None, references: bool = True,
+                journals: str | Path | None = None) -> dict:
     """Plan with every method on one episode and execute each plan.
 
     On the simulator (or any `SnapshotRig`) every method's J* is executed from the restored
@@ -114,7 +140,12 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     Rows carry `model` (`model_label`) and `model_seed` (the forward model's training seed).
     With `references`, the episode also records the floors and the ceiling of
     `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
-    rig that cannot restore its state."""
+    rig that cannot restore its state.
+
+    With `journals` (a folder), the study of each method that plans with one (BBO, Ours) is
+    also saved, once planned, as the journal file `journal_file(journals, index, method)` for
+    inspection (`cablerepro dashboard`); planning itself is unchanged (in memory), so are the
+    results."""
     from .optimisers.planners import PlanProblem, get_planner
 
     planners = [get_planner(m, scale) for m in methods]
@@ -148,6 +179,8 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
         problem = PlanProblem(ep_m.image_t, ep_m.joints_t, ep_m.image_target, model=model)
         p = planner.plan(problem, seed=episode_seed(scale.seed, index, 10 + m_i))
+        if journals is not None and p.study is not None:
+            save_journal(p.study, journal_file(journals, index, method))
         obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
@@ -240,14 +273,17 @@ def _worker(job) -> tuple[int, dict]:
 def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
              methods=TABLE_METHODS, progress: bool = True, rig=None, model_label: str = "main",
              model_seed: int | None = None, references: bool = True, ablation: bool = True,
-             n_episodes: int | None = None) -> Path:
+             n_episodes: int | None = None, journals: bool = False) -> Path:
     """Run (or continue) the robot experiment into folder `out`; one file per episode.
 
     Simulated episodes run in `workers` processes (default: all cores); with `rig` (e.g. the
     real arm from `cablerepro.real.make_rig`) they run one after another on that rig.
     `model_label`/`model_seed` name the forward model in every row; `references` adds the
     floors and the oracle (`run_episode`); `n_episodes` runs the first n episodes of the scale
-    (the same episodes, e.g. for a further training seed on fewer episodes)."""
+    (the same episodes, e.g. for a further training seed on fewer episodes).  `journals` keeps
+    the Optuna studies of the episodes run now as journal files in `out/journals/`
+    (`journal_file`, about 1 kB and 4 ms per trial); the results are the same with or without
+    them, so it is no part of the folder's configuration."""
     import multiprocessing as mp
 
     from tqdm import tqdm
@@ -272,6 +308,8 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     else:
         store.atomic_write_json(cfg_file, config, sort_keys=False)
     todo = [i for i in range(n_episodes) if not _episode_file(out, i).exists()]
+    if journals:
+        options = {**options, "journals": str(out / "journals")}
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     bar = tqdm(total=n_episodes, initial=n_episodes - len(todo), desc="episodes",
                disable=not progress)
