@@ -40,7 +40,7 @@ class Scale:
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)
     sigma2_robot: tuple[float, float] = (0.03, 0.05)  # sigma^2 band for the robot experiment
-    sigma2_pareto: tuple[float, float] = (0.0, 0.5)  # sigma^2 range for Fig. 6
+    sigma2_pareto: tuple[float, float] = (0.0, 0.5)  # sigma^2 range for Fig. 5
     bbo_range: tuple[int, int] = (-80, 80)  # integer joint range searched by TPE (deg)
     grad_steps: int = 300  # Adam steps for the gradient methods
     grad_lr: float = 0.02  # Adam step size on normalised joints
@@ -52,9 +52,9 @@ class Scale:
     model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
     seed_episodes: int = 20  # episodes evaluated with each further training seed (the first ones)
     # --- figures ---
-    fig5_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 5
-    fig5_starts: int = 3  # different (I_t, J_t) with the same target
-    fig5_trials: int = 1000  # TPE trials per BBO run in Fig. 5
+    fig4_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 4
+    fig4_starts: int = 3  # different (I_t, J_t) with the same target
+    fig4_trials: int = 1000  # TPE trials per BBO run in Fig. 4
     seed: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -96,12 +96,12 @@ QUICK = Scale(
     oracle_trials=8,
     model_seeds=(0, 1),
     seed_episodes=2,
-    fig5_runs=6,
-    fig5_starts=2,
-    fig5_trials=40,
+    fig4_runs=6,
+    fig4_starts=2,
+    fig4_trials=40,
 )
 
-# The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).  Fig. 5's
+# The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).  Fig. 4's
 # BBO budget is not stated in the paper: 300 trials per run keeps its 4 x 200 runs to
 # minutes on two cores (the robot experiment keeps the paper's 1000).
 FULL = Scale(
@@ -109,8 +109,8 @@ FULL = Scale(
     n_chains=2,
     frames_per_chain=6001,
     n_val_pairs=2000,
-    fig5_starts=4,
-    fig5_trials=300,
+    fig4_starts=4,
+    fig4_trials=300,
 )
 
 SCALES = {"quick": QUICK, "full": FULL}

@@ -60,8 +60,6 @@ from .kinematics import (
     LINK_LENGTHS_MM,
     N_JOINTS,
     WORKSPACE_MM,
-    check_joints,
-    normalise,
 )
 
 CHECKPOINT_FORMAT = "cablerepro.forward_model/1"
@@ -573,20 +571,6 @@ def check_image_array(image, cfg: ModelConfig | None = None, name: str = "image_
 def model_device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 
-
-def predict(model: ForwardModel, image_t, joints_t_deg, joints_next_deg) -> np.ndarray:
-    """One prediction for notebooks: I_t (42, 64) in [0, 1], J_t and J_t+1 in degrees
-    (within the range of motion) -> predicted I_t+1 (42, 64) float32."""
-    img = check_image_array(image_t, model.config)
-    jt = normalise(check_joints(joints_t_deg))
-    jn = normalise(check_joints(joints_next_deg))
-    dev = model_device(model)
-    with torch.inference_mode():
-        x = torch.from_numpy(img).to(dev).view(1, 1, *img.shape)
-        a = torch.tensor(jt, dtype=torch.float32, device=dev).view(1, -1)
-        b = torch.tensor(jn, dtype=torch.float32, device=dev).view(1, -1)
-        out = model(x, a, b)
-    return out[0, 0].cpu().numpy().astype(np.float32)
 
 
 # --- description (book, Fig. 2) ------------------------------------------------------

@@ -13,7 +13,7 @@ as in the paper's source (book/specification.md, section Figures).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,12 +31,13 @@ METHOD_COLOURS = {"gradient": "tab:red", "gradient_dt": "tab:orange", "bbo": "ta
 def _figure_artifacts() -> dict[int, Callable[[Scale], Path]]:
     from . import pipeline
 
-    return {3: pipeline.fig4, 4: pipeline.fig5, 5: pipeline.fig6}
+    return {3: pipeline.fig3, 4: pipeline.fig4, 5: pipeline.fig5}
 
 
 def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> Scale:
-    """The page's Scale (from its papermill parameter), the book's plot style, and the
-    "scale_note" glued for the page's prose (`glue=False` outside a book build)."""
+    """The page's Scale (from its papermill parameter), the book's plot style and table
+    width, and the "scale_note" glued for the page's prose (`glue=False` outside a book
+    build)."""
     import matplotlib.pyplot as plt
 
     from . import verdicts
@@ -46,6 +47,12 @@ def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> 
     else:
         scale_obj = get_scale(scale, seed)
     plt.rcParams.update(RC_PARAMS)
+    try:
+        import pandas as pd
+
+        pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
+    except ImportError:  # pragma: no cover - pandas is a dependency
+        pass
     if glue:
         from IPython.display import Markdown
         from myst_nb import glue as _glue
@@ -94,3 +101,88 @@ def column(df: Any, name: str, method: str) -> np.ndarray:
     if rows.empty:
         raise KeyError(f"no rows of method {method!r} (there are {sorted(set(df['method']))})")
     return rows.sort_values("episode")[name].to_numpy(np.float64)
+
+
+# --------------------------------------------------------------------------- display helpers
+
+
+def verdict_table(verdicts_: Sequence, digits: int = 3):
+    """The parts of one or several claims as a table for a page: numbers to `digits`
+    significant digits (an MSE of 0.0112 stays readable), columns with no value dropped
+    (e.g. the seed spread where there is one model seed)."""
+    import pandas as pd
+
+    frame = pd.DataFrame([v.as_row() for v in verdicts_])
+    frame = frame.dropna(axis=1, how="all")
+    for c in frame.columns:
+        if frame[c].dtype.kind == "f":
+            frame[c] = frame[c].map(lambda x: "n/a" if not np.isfinite(x) else f"{x:.{digits}g}")
+    return frame
+
+
+def plain_log_axis(ax, axis: str = "y") -> None:
+    """A log axis labelled in plain numbers ('0.012', not '1.2 x 10^-2'), minor labels off;
+    where the data span less than a decade a log axis would carry no labelled tick, so the
+    axis is made linear instead (still in plain numbers)."""
+    from matplotlib import ticker
+
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    lo, hi = ax.get_ylim() if axis == "y" else ax.get_xlim()
+    if lo > 0 and hi / lo < 10:
+        (ax.set_yscale if axis == "y" else ax.set_xscale)("linear")
+        target.set_major_locator(ticker.MaxNLocator(5))
+        target.set_major_formatter(ticker.ScalarFormatter(useOffset=False))
+        return
+    target.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
+    target.set_minor_formatter(ticker.NullFormatter())
+
+
+#: An image "has almost no cable in view" below this share of a reference image's cable
+#: cells [choice: a quarter; the cable has slid mostly off the open edge of the table].
+LITTLE_CABLE_SHARE = 0.25
+
+
+def little_cable(images, reference, share: float = LITTLE_CABLE_SHARE) -> np.ndarray:
+    """For grid images (N, H, W) or one (H, W): whether each holds fewer cable cells (> 0.5)
+    than `share` times those of `reference` (e.g. I_target), i.e. almost no cable in view."""
+    a = np.asarray(images, np.float64)
+    one = a.ndim == 2
+    a = a[None] if one else a
+    ref = float(np.sum(np.asarray(reference) > 0.5))
+    out = np.sum(a > 0.5, axis=(1, 2)) < share * max(ref, 1.0)
+    return out[0] if one else out
+
+
+def spread_members(values, k: int) -> np.ndarray:
+    """Indices of up to `k` distinct members whose `values` (e.g. the sigma^2 of the Pareto
+    front) lie nearest to `k` evenly spaced points over their range, sorted by value: the
+    members shown along a front differ in sigma^2 rather than crowd where the front is dense."""
+    v = np.asarray(values, np.float64)
+    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
+        raise ValueError("values must be a non-empty 1-D array of finite numbers")
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    picks: list[int] = []
+    for t in np.linspace(v.min(), v.max(), min(k, v.size)):
+        free = [i for i in np.argsort(np.abs(v - t), kind="stable") if i not in picks]
+        if free:
+            picks.append(int(free[0]))
+    return np.array(sorted(picks, key=lambda i: (v[i], i)), dtype=int)
+
+
+#: Fewer successes (both methods together within the threshold) than this leave a comparison
+#: of shares without power [choice: about 5 a method].
+MIN_SUCCESSES = 10
+
+
+def share_power_note(successes_a: int, successes_b: int, n: int, verdict: str,
+                     labels: tuple[str, str] = ("A", "B"), threshold: str = "the threshold") -> str:
+    """A sentence for a page where a comparison of two shares rests on too few successes
+    (`MIN_SUCCESSES`): its interval then only says that few episodes came within the threshold,
+    so its verdict is no evidence either way.  An empty string where the successes suffice."""
+    if successes_a + successes_b >= MIN_SUCCESSES:
+        return ""
+    return (f"With {successes_a} ({labels[0]}) and {successes_b} ({labels[1]}) of {n} episodes "
+            f"within {threshold}, the share comparison has no power: its interval only says that "
+            f"few episodes came within the threshold, not that {labels[0]} and {labels[1]} would "
+            f"not differ with more, so its verdict ({verdict}) is no evidence either way.")

@@ -28,8 +28,8 @@ EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "orac
 #: A further training seed is evaluated without the floors, the oracle and the ablation, on
 #: the first `seed_episodes` episodes.
 SEED_EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "seed_episodes")
-FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig5_runs", "fig5_starts", "fig5_trials")
-FIG6_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
+FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig4_runs", "fig4_starts", "fig4_trials")
+FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
 
 
 @cache
@@ -177,7 +177,7 @@ def load_model(scale: Scale):
     return net, meta
 
 
-FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step")
+FIG3_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step")
 FIG_EPISODE_OFFSET = 100_000  # figure episodes are drawn apart from the robot experiment's
 
 
@@ -188,13 +188,13 @@ def _figure_episode(scale: Scale, index: int):
     return make_episode(make_rig(f"sim:{scale.sim_noise}"), scale, FIG_EPISODE_OFFSET + index)
 
 
-def fig4_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
-    """Fig. 4 for `n_cases` episodes, stacked: target, image_t and, per method, the images,
-    MSEs and loss histories of `figures.fig4_rows`."""
-    from . import figures
+def fig3_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
+    """Fig. 3 for `n_cases` episodes, stacked: target, image_t and, per method, the images,
+    MSEs and loss histories of `figure_data.fig3_rows`."""
+    from . import figure_data
 
     eps = [_figure_episode(scale, k) for k in range(n_cases)]
-    rows = figures.fig4_rows(net, [(e.image_t, e.joints_t, e.image_target) for e in eps], scale,
+    rows = figure_data.fig3_rows(net, [(e.image_t, e.joints_t, e.image_target) for e in eps], scale,
                              seed=scale.seed)
     out = {"target": np.stack([r["target"] for r in rows]),
            "image_t": np.stack([r["image_t"] for r in rows]),
@@ -208,21 +208,21 @@ def fig4_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
     return out, {"episodes": [FIG_EPISODE_OFFSET + k for k in range(n_cases)]}
 
 
-def fig4(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> Path:
-    """Fig. 4: gradient vs gradient + distance transform vs BBO on a few episodes."""
+def fig3(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> Path:
+    """Fig. 3: gradient vs gradient + distance transform vs BBO on a few episodes."""
     n_cases = n_cases or (6 if scale.name == "full" else 2)
 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
-        arrays, meta = fig4_arrays(net, scale, n_cases)
+        arrays, meta = fig3_arrays(net, scale, n_cases)
         store.save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
-    return store.artifact("fig4", scale, key(scale, FIG4_FIELDS) + f"-{n_cases}", compute,
+    return store.artifact("fig3", scale, key(scale, FIG3_FIELDS) + f"-{n_cases}", compute,
                             suffix=".npz", into=into)
 
 
-def fig5_starts(scale: Scale, index: int = 0):
-    """One target and `scale.fig5_starts` different (I_t, J_t) that lead on from it: after the
+def fig4_starts(scale: Scale, index: int = 0):
+    """One target and `scale.fig4_starts` different (I_t, J_t) that lead on from it: after the
     target is taken (step 3), each start continues with its own random steps."""
     from . import kinematics
     from .experiment import episode_seed, make_episode
@@ -231,7 +231,7 @@ def fig5_starts(scale: Scale, index: int = 0):
     rig = make_rig(f"sim:{scale.sim_noise}")
     ep = make_episode(rig, scale.replace(episode_steps=scale.target_step), FIG_EPISODE_OFFSET + 50 + index)
     starts = []
-    for s in range(scale.fig5_starts):
+    for s in range(scale.fig4_starts):
         rig.restore(ep.snapshot)
         rng = np.random.default_rng(episode_seed(scale.seed, FIG_EPISODE_OFFSET + 50 + index, 100 + s))
         for _ in range(scale.episode_steps - scale.target_step):
@@ -240,66 +240,66 @@ def fig5_starts(scale: Scale, index: int = 0):
     return ep.image_target, ep.joints_target, starts
 
 
-def _fig5_one_start(job) -> dict:
+def _fig4_one_start(job) -> dict:
     import torch
 
     scale, si = job
     torch.set_num_threads(1)
     net, _ = load_model(scale)
-    target, target_joints, starts = fig5_starts(scale)
-    from . import figures
+    target, target_joints, starts = fig4_starts(scale)
+    from . import figure_data
 
-    d = figures.fig5_data(net, target, target_joints, [starts[si]], scale, seed=scale.seed + 1000 * si)
+    d = figure_data.fig4_data(net, target, target_joints, [starts[si]], scale, seed=scale.seed + 1000 * si)
     return {"start": d["starts"][0], "ik": d["ik"], "target": d["target"],
             "target_joints": d["target_joints"], "delta_mm": d["delta_mm"]}
 
 
-def fig5_arrays(scale: Scale, workers: int | None = None) -> tuple[dict, dict]:
+def fig4_arrays(scale: Scale, workers: int | None = None) -> tuple[dict, dict]:
     import multiprocessing as mp
 
-    jobs = [(scale, s) for s in range(scale.fig5_starts)]
+    jobs = [(scale, s) for s in range(scale.fig4_starts)]
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     if workers == 1:
-        parts = [_fig5_one_start(j) for j in jobs]
+        parts = [_fig4_one_start(j) for j in jobs]
     else:
         with mp.get_context("spawn").Pool(workers) as pool:
-            parts = pool.map(_fig5_one_start, jobs)
+            parts = pool.map(_fig4_one_start, jobs)
     st = [p["start"] for p in parts]
     out = {"ik": parts[0]["ik"], "target": parts[0]["target"],
            "target_joints": parts[0]["target_joints"]}
     for k in ("image_t", "joints_t", "gradient_init", "gradient", "gradient_executed",
               "gradient_clipped", "gradient_mse", "bbo", "bbo_mse", "seconds_gradient", "seconds_bbo"):
         out[k] = np.stack([np.asarray(x[k]) for x in st])
-    return out, {"delta_mm": parts[0]["delta_mm"], "runs": scale.fig5_runs,
-                 "bbo_trials": scale.fig5_trials}
+    return out, {"delta_mm": parts[0]["delta_mm"], "runs": scale.fig4_runs,
+                 "bbo_trials": scale.fig4_trials}
 
 
-def fig5(scale: Scale, into: Path | None = None) -> Path:
-    """Fig. 5: IK grid solutions, BBO and gradient solutions for several (I_t, J_t), one target."""
+def fig4(scale: Scale, into: Path | None = None) -> Path:
+    """Fig. 4: IK grid solutions, BBO and gradient solutions for several (I_t, J_t), one target."""
 
     def compute(work: Path) -> None:
-        arrays, meta = fig5_arrays(scale)
+        arrays, meta = fig4_arrays(scale)
         store.save_npz(work, arrays, {"scale": scale.to_dict(), **meta})
 
-    return store.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
+    return store.artifact("fig4", scale, key(scale, FIG4_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
-def fig6(scale: Scale, into: Path | None = None) -> Path:
-    """Fig. 6: one MOBBO study with sigma^2 in [0, 0.5], its Pareto front and inferred images."""
-    from . import figures
+def fig5(scale: Scale, into: Path | None = None) -> Path:
+    """Fig. 5: one MOBBO study with sigma^2 in [0, 0.5], its Pareto front and inferred images."""
+    from . import figure_data
 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
         ep = _figure_episode(scale, 99)
-        d = figures.fig6_data(net, ep.image_t, ep.joints_t, ep.image_target, scale, seed=scale.seed)
+        d = figure_data.fig5_data(net, ep.image_t, ep.joints_t, ep.image_target, scale, seed=scale.seed)
         study = d.pop("plan").study
         arrays = {k: np.asarray(v) for k, v in d.items()}
         arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
         store.save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
                                  "n_trials": len(study.trials)})
 
-    return store.artifact("fig6", scale, key(scale, FIG6_FIELDS), compute, suffix=".npz",
+    return store.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)
 
 
@@ -308,8 +308,8 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
     listed in the manifest, and stale committed results of this scale removed."""
     produced = [model(scale, into=into)]
     produced += [model(scale, into=into, train_seed=s) for s in scale.model_seeds if int(s) != scale.seed]
-    produced += [*evaluations(scale, into=into), fig4(scale, into=into), fig5(scale, into=into),
-                 fig6(scale, into=into)]
+    produced += [*evaluations(scale, into=into), fig3(scale, into=into), fig4(scale, into=into),
+                 fig5(scale, into=into)]
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
         keep = {p.name for p in produced}
         keep |= {n for n, e in store.read_manifest().items() if e["scale"] != scale.name}

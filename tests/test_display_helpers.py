@@ -1,22 +1,23 @@
-"""Display helpers of the book's pages (cablerepro.figures): which members of a front are
+"""Display helpers of the book's pages (cablerepro.notebook): which members of a front are
 shown, which start is flagged as showing almost no cable, and the verdict table."""
 
 import numpy as np
 import pytest
 
-from cablerepro import figures, verdicts
+from cablerepro import notebook as nb
+from cablerepro import verdicts
 
 
 def test_spread_members_spread_over_the_values_not_the_count():
     s2 = np.array([0.0, 0.001, 0.002, 0.003, 0.004, 0.25, 0.5])
-    pick = figures.spread_members(s2, 3)
+    pick = nb.spread_members(s2, 3)
     assert list(pick) == [0, 5, 6]  # evenly along index would give [0, 3, 6]
-    assert len(set(figures.spread_members(np.array([0.1, 0.1, 0.1]), 3))) == 3
-    assert len(figures.spread_members(s2, 20)) == len(s2)
+    assert len(set(nb.spread_members(np.array([0.1, 0.1, 0.1]), 3))) == 3
+    assert len(nb.spread_members(s2, 20)) == len(s2)
     with pytest.raises(ValueError, match="k must"):
-        figures.spread_members(s2, 0)
+        nb.spread_members(s2, 0)
     with pytest.raises(ValueError, match="finite"):
-        figures.spread_members(np.array([0.1, np.nan]), 2)
+        nb.spread_members(np.array([0.1, np.nan]), 2)
 
 
 def test_little_cable_flags_an_image_with_almost_no_cable():
@@ -26,18 +27,18 @@ def test_little_cable_flags_an_image_with_almost_no_cable():
     few[41, 5:8] = 1  # 3 cells
     many = np.zeros((42, 64))
     many[20, 0:30] = 1
-    assert list(figures.little_cable(np.stack([few, many]), ref)) == [True, False]
-    assert bool(figures.little_cable(few, ref))
+    assert list(nb.little_cable(np.stack([few, many]), ref)) == [True, False]
+    assert bool(nb.little_cable(few, ref))
 
 
 def test_verdict_table_keeps_small_numbers_and_drops_empty_columns():
     v = verdicts.make_verdict("MSE: A < B", "less", 0.01118, 0.01125, -1e-4, -2e-5)
-    t = figures.verdict_table([v])
+    t = nb.verdict_table([v])
     assert t.loc[0, "A value"] == "0.0112" and t.loc[0, "verdict"] == verdicts.HOLDS
     assert "seed spread" not in t.columns  # NaN for a single model seed
 
 
 def test_share_power_note_only_where_successes_are_few():
-    note = figures.share_power_note(1, 2, 150, verdicts.DOES_NOT, ("Ours", "BBO"), '"175"')
+    note = nb.share_power_note(1, 2, 150, verdicts.DOES_NOT, ("Ours", "BBO"), '"175"')
     assert "no power" in note and "1 (Ours) and 2 (BBO) of 150" in note
-    assert figures.share_power_note(30, 40, 150, verdicts.HOLDS) == ""
+    assert nb.share_power_note(30, 40, 150, verdicts.HOLDS) == ""

@@ -75,8 +75,10 @@ def test_unit_factors():
             E.emd(a, b, metric, "grid") * E.scale_factor(64, metric), rel=1e-9)
     with pytest.raises(ValueError, match="unknown metric"):
         E.scale_factor(64, "manhattan")
+    assert E.scale_factor(64, units="mm") == pytest.approx((785.0 / 64) ** 2)
+    assert E.scale_factor(64, "euclidean", "mm") == pytest.approx(785.0 / 64)
     with pytest.raises(ValueError, match="unknown units"):
-        E.scale_factor(64, units="mm")
+        E.scale_factor(64, units="inch")
     with pytest.raises(ValueError, match="unknown metric"):
         E.emd_points(np.zeros((1, 2)), np.ones(1), np.zeros((1, 2)), np.ones(1), "manhattan")
 

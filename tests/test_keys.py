@@ -166,5 +166,5 @@ def test_the_derivation_can_tell():
     assert {"n_chains", "frames_per_chain", "sim_noise", "seed"} <= fields_read("dataset")
     assert {"epochs", "lr", "batch_size"} <= fields_read("model")
     assert {"n_trials", "m_samples", "target_step", "n_episodes"} <= fields_read("evaluation")
-    assert "fig5_runs" in fields_read("fig5") and "sigma2_pareto" in fields_read("fig6")
-    assert "n_episodes" not in fields_read("fig6")
+    assert "fig4_runs" in fields_read("fig4") and "sigma2_pareto" in fields_read("fig5")
+    assert "n_episodes" not in fields_read("fig5")

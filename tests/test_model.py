@@ -36,7 +36,6 @@ from cablerepro.model import (
     layer_summary,
     layer_table,
     load_checkpoint,
-    predict,
     save_checkpoint,
     time_decoder,
 )
@@ -220,6 +219,10 @@ def test_bad_joints_raise():
 
 
 def test_predict_helper_and_its_checks():
+    """`optimisers.predict`, the one prediction helper (pages and planners): one target or a
+    batch; J_t+1 may leave the range of motion (MOBBO's samples are fed unclipped)."""
+    from cablerepro.optimisers import PlanInputError, predict
+
     torch.manual_seed(0)
     m = ForwardModel().eval()
     img = np.zeros((H, W), np.float32)
@@ -230,14 +233,17 @@ def test_predict_helper_and_its_checks():
                 torch.tensor(kinematics.normalise([0, 10, -20]), dtype=torch.float32)[None],
                 torch.tensor(kinematics.normalise([30, 0, 5]), dtype=torch.float32)[None])
     np.testing.assert_allclose(out, ref[0, 0].numpy(), atol=1e-6)
-    with pytest.raises(ModelInputError, match="shape"):
+    batch = predict(m, img, [0, 10, -20], [[30, 0, 5], [0, 120, 0]])
+    assert batch.shape == (2, H, W)
+    np.testing.assert_allclose(batch[0], out, atol=1e-6)
+    with pytest.raises(PlanInputError, match="shape"):
         predict(m, np.zeros((64, 42), np.float32), [0, 0, 0], [0, 0, 0])
-    with pytest.raises(ModelInputError, match="dtype uint8"):
+    with pytest.raises(PlanInputError, match="dtype uint8"):
         predict(m, np.zeros((H, W), np.uint8), [0, 0, 0], [0, 0, 0])
-    with pytest.raises(kinematics.JointTargetError, match="not finite"):
+    with pytest.raises(PlanInputError, match="joints_t.*not finite"):
         predict(m, img, [0, float("nan"), 0], [0, 0, 0])
-    with pytest.raises(kinematics.JointTargetError, match="range of motion"):
-        predict(m, img, [0, 0, 0], [0, 120, 0])
+    with pytest.raises(PlanInputError, match="joints_next"):
+        predict(m, img, [0, 0, 0], [0, float("nan"), 0])
 
 
 def test_bad_training_pairs_raise(data):

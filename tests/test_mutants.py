@@ -136,12 +136,12 @@ def test_g1_on_the_trained_model_depends_on_sigma2(trained):
 
 
 def test_mse_gradient_far_and_near_on_the_trained_model(trained):
-    """Section V-A on the trained model (figures.gradient_far_near): where the predicted cable
+    """Section V-A on the trained model (figure_data.gradient_far_near): where the predicted cable
     lies far from the target, the part of the MSE gradient that knows where the target is (the
     overlap term) is orders of magnitude below its value at overlapping starts.  The whole MSE
     gradient does not vanish there: mean(P^2) still moves with J (measured ratio near / far
     about 1.3-2.3), but it does not point at the target."""
-    from cablerepro.figures import gradient_far_near
+    from cablerepro.figure_data import gradient_far_near
 
     net, eps = trained
     r = gradient_far_near(net, eps, n_starts=6, seed=0)

@@ -271,11 +271,11 @@ def test_pareto_front_on_a_known_set():
 
 
 def test_figure_data(blob):
-    from cablerepro import figures as F
+    from cablerepro import figure_data as F
 
     goal = [30.0, -20.0, 10.0]
     target = blob_image(blob, goal)
-    rows = F.fig4_rows(blob, [(I_T, J_T, target), {"image_t": I_T, "joints_t": J_T,
+    rows = F.fig3_rows(blob, [(I_T, J_T, target), {"image_t": I_T, "joints_t": J_T,
                                                     "image_target": target}], SCALE, seed=0)
     assert len(rows) == 2
     for r in rows:
@@ -283,7 +283,7 @@ def test_figure_data(blob):
             assert r[m]["init_image"].shape == (GRID_H, GRID_W)
             assert len(r[m]["loss_history"]) == SCALE.grad_steps + 1
         assert r["bbo"]["mse"] == pytest.approx(float(np.min(r["bbo"]["best_value_history"])))
-    d5 = F.fig5_data(blob, target, goal, [(I_T, J_T), (I_T, [10.0, 10.0, 10.0])], SCALE,
+    d5 = F.fig4_data(blob, target, goal, [(I_T, J_T), (I_T, [10.0, 10.0, 10.0])], SCALE,
                      runs=3, bbo_trials=10)
     assert len(d5["ik"]) > 0
     assert np.all(np.abs(K.end_effector(d5["ik"]) - K.end_effector(goal)) <= 5.0 + 1e-9)
@@ -295,7 +295,7 @@ def test_figure_data(blob):
         one = O.plan("gradient", blob, I_T, st["joints_t"], target, SCALE, 0,
                      init_deg=st["gradient_init"][1])
         np.testing.assert_allclose(one.joints_deg, st["gradient"][1], atol=1e-3)
-    d6 = F.fig6_data(blob, I_T, J_T, target, SCALE.replace(n_trials=30), n_images=4)
+    d6 = F.fig5_data(blob, I_T, J_T, target, SCALE.replace(n_trials=30), n_images=4)
     assert len(d6["g1"]) == 30 and d6["sigma2"].max() <= 0.5
     assert np.all(np.diff(d6["front_sigma2"]) >= 0)
     assert np.all(np.diff(d6["front_g1"]) >= 0)  # more sigma^2 costs g1 along the front
@@ -326,3 +326,16 @@ def test_with_the_forward_model():
                     jn)
     manual = float(((ref - torch.as_tensor(tg)) ** 2).mean())
     assert t.values[0] == pytest.approx(manual, rel=1e-4)
+
+
+def test_the_samples_of_eq3_are_one_function_for_planner_pages_and_g1():
+    """mu + sigma^2 eps on normalised joints, in degrees for the pages; g1 decodes the same."""
+    from cablerepro.kinematics import denormalise, normalise
+
+    eps = O.draw_eps(5, 3)
+    mu = np.array([10.0, -20.0, 30.0])
+    got = O.samples_deg(mu, 0.2, eps)
+    want = denormalise(normalise(mu) + 0.2 * eps.numpy().astype(np.float64))
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert got.shape == (5, 3) and not np.allclose(got, mu)
+    np.testing.assert_allclose(O.samples_deg(mu, 0.0, eps), np.tile(mu, (5, 1)), atol=1e-9)

@@ -73,7 +73,7 @@ def test_the_grid_names_each_cell_by_its_configuration():
     assert len({c.dataset_name for c in CELLS}) == 2 and len({c.model_name for c in CELLS}) == 4
     more = sweep.grid(TINY, n_episodes=(1, 2))  # the same model, another cell
     assert more[0].model_name == more[1].model_name and more[0].name != more[1].name
-    assert sweep.grid(TINY)[0].name == sweep.grid(TINY.replace(fig5_runs=1))[0].name
+    assert sweep.grid(TINY)[0].name == sweep.grid(TINY.replace(fig4_runs=1))[0].name
     with pytest.raises(ValueError, match="validation pairs"):
         sweep.grid(TINY, frames_per_chain=(4,))
     with pytest.raises(ValueError, match="noise"):

@@ -29,6 +29,8 @@ from .model_ops import (
     g1_values,
     make_context,
     predict,
+    reparameterise,
+    samples_deg,
     torch_threads,
 )
 from .planners import (
@@ -82,5 +84,6 @@ __all__ = [
     "draw_eps", "dt_loss_fn", "eval_mode", "executed", "g1", "g1_batch", "g1_values",
     "get_planner", "gradient_descent", "joint_gradient", "make_context", "make_loss",
     "make_sampler", "open_study", "oracle_search", "pareto_front", "plan", "predict",
+    "reparameterise", "samples_deg",
     "register", "resume_seed", "run_study", "select_ours", "target_cost", "torch_threads",
 ]

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..kinematics import N_JOINTS, normalise
+from ..kinematics import N_JOINTS, denormalise, normalise
 from .checks import PlanInputError, check_image, check_plan_joints
 
 # Torch intra-op threads while planning [choice]: one batch of 200 small images does not
@@ -129,12 +129,26 @@ def eval_mode(model: torch.nn.Module):
 # ----------------------------------------------------------------------------- g1 (eq. 3)
 
 
+def reparameterise(mu01, sigma2: float, eps):
+    """The m joint samples J_i = mu + sigma^2 eps_i of eq. 3 on normalised joints (the
+    paper's reparameterisation; unclipped, as the planner feeds them to the model).  Takes
+    and returns tensors or numpy arrays alike."""
+    return mu01 + sigma2 * eps
+
+
+def samples_deg(mu_deg, sigma2: float, eps) -> np.ndarray:
+    """`reparameterise` for `mu_deg` in degrees: the m samples (m, 3) in degrees."""
+    e = eps.detach().cpu().numpy() if isinstance(eps, torch.Tensor) else np.asarray(eps)
+    return denormalise(reparameterise(normalise(np.asarray(mu_deg, np.float64)), float(sigma2),
+                                      e.astype(np.float64)))
+
+
 def g1_batch(ctx: Context, mu01: torch.Tensor, sigma2: float, eps: torch.Tensor) -> torch.Tensor:
     """eq. 3, the one objective of MOBBO (the ``ours`` planner and `g1` both call it): the
     mean over the m rows of eps of MSE(f(I_t, J_t, mu + sigma^2 eps_i), I_target), for
     normalised joints `mu01` (3,), as a 0-d tensor.  The m samples are one fused decode; the
     mean over every pixel of the m images equals the mean of the m per-image MSEs."""
-    pred = ctx.decode(mu01 + sigma2 * eps)
+    pred = ctx.decode(reparameterise(mu01, sigma2, eps))
     return F.mse_loss(pred, ctx.target.expand_as(pred))
 
 

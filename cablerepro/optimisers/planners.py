@@ -228,7 +228,7 @@ class GradientPlanner:
 
     def plan_batch(self, problem: PlanProblem, init01) -> GradientResult:
         """Descents from each normalised start of `init01` (runs, 3) as one batch (Adam is
-        elementwise, so this equals `runs` separate runs; Fig. 5); the MSEs are one batch."""
+        elementwise, so this equals `runs` separate runs; Fig. 4); the MSEs are one batch."""
         t0 = time.perf_counter()
         ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg,
                            problem.image_target)

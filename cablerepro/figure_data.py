@@ -1,13 +1,16 @@
-"""Data behind Figs. 4, 5 and 6 of the paper (book/specification.md, section Figures).
+"""Data behind Figs. 3, 4 and 5 of the paper (book/specification.md, section Figures).
+
+The arrays each figure's page plots; `cablerepro.pipeline` stores them as artifacts and
+`cablerepro.notebook` holds what the pages draw them with.
 
 Every function takes plain numpy inputs (grid images (42, 64) float in [0, 1], joints in
 degrees), so the experiment and the book can feed episodes from the rig or the dataset.
 
-- `fig4_rows`: per episode, the target, I_t, and for gradient and gradient_dt the image at
+- `fig3_rows`: per episode, the target, I_t, and for gradient and gradient_dt the image at
   the random start and at the result, and the BBO result, each with its loss (section V-A).
-- `fig5_data`: for one target and several (I_t, J_t), the IK grid solutions around the
+- `fig4_data`: for one target and several (I_t, J_t), the IK grid solutions around the
   target's end-effector, `runs` BBO and `runs` gradient solutions per start (section V-B).
-- `fig6_data`: one MOBBO study with sigma^2 in `scale.sigma2_pareto`: all trials
+- `fig5_data`: one MOBBO study with sigma^2 in `scale.sigma2_pareto`: all trials
   (g1, sigma^2), the Pareto front and f(I_t, J_t, mu) along it (section V-C).
 """
 
@@ -36,9 +39,9 @@ def _episode(ep: Episode) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return image_t, joints_t, image_target
 
 
-def fig4_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
+def fig3_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
               seed: int = 0, n_trials: int | None = None) -> list[dict]:
-    """Fig. 4: for each episode, gradient and gradient_dt (random start image and result)
+    """Fig. 3: for each episode, gradient and gradient_dt (random start image and result)
     and BBO (result), all with MSE to the target; the gradient methods share one random
     start per episode so the rows compare the losses, not the luck of the start."""
     rows = []
@@ -65,21 +68,21 @@ def fig4_rows(model: torch.nn.Module, episodes: Iterable[Episode], scale: Scale,
     return rows
 
 
-def fig5_data(model: torch.nn.Module, image_target, target_joints_deg,
+def fig4_data(model: torch.nn.Module, image_target, target_joints_deg,
               starts: Sequence[tuple[Any, Any]], scale: Scale, runs: int | None = None,
               seed: int = 0, delta_mm: float = 5.0, step_deg: float = 2.0,
               bbo_trials: int | None = None,
               progress: Callable[[str, int, int], None] | None = None) -> dict:
-    """Fig. 5: IK grid solutions (kinematics.approximate_ik within +-delta_mm of the
+    """Fig. 4: IK grid solutions (kinematics.approximate_ik within +-delta_mm of the
     end-effector of `target_joints_deg`) and, for each (I_t, J_t) of `starts`, `runs` BBO
-    solutions (`scale.fig5_trials` trials each, seeds seed..seed+runs-1) and `runs`
+    solutions (`scale.fig4_trials` trials each, seeds seed..seed+runs-1) and `runs`
     gradient solutions from seeded uniform random starts.
 
     The gradient runs of one start go through Adam as one batch (Adam is elementwise, so
     this equals `runs` separate runs).  Cost: runs x len(starts) BBO studies; at full scale
     (200 x 3 x 1000 trials) that is hours on a CPU, so pass `progress` to follow it."""
-    runs = scale.fig5_runs if runs is None else int(runs)
-    n_trials = scale.fig5_trials if bbo_trials is None else int(bbo_trials)
+    runs = scale.fig4_runs if runs is None else int(runs)
+    n_trials = scale.fig4_trials if bbo_trials is None else int(bbo_trials)
     target = O.check_image(image_target, "image_target")
     tj = O.check_plan_joints(target_joints_deg, "target_joints")
     ee = end_effector(tj)
@@ -111,10 +114,10 @@ def fig5_data(model: torch.nn.Module, image_target, target_joints_deg,
     return out
 
 
-def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale: Scale,
+def fig5_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale: Scale,
               seed: int = 0, n_trials: int | None = None, n_images: int = 6,
               storage=None) -> dict:
-    """Fig. 6: one MOBBO study (eqs. 3-4) with sigma^2 in `scale.sigma2_pareto`; all trials
+    """Fig. 5: one MOBBO study (eqs. 3-4) with sigma^2 in `scale.sigma2_pareto`; all trials
     (g1, sigma^2, mu), the Pareto front sorted by sigma^2, and f(I_t, J_t, mu) for
     `n_images` front members spread evenly along it."""
     planner = get_planner("ours", scale, sigma2_range=scale.sigma2_pareto, n_trials=n_trials,
@@ -138,91 +141,6 @@ def fig6_data(model: torch.nn.Module, image_t, joints_t_deg, image_target, scale
         "images_mu": f_mu[pick], "plan": p, "sigma2_range": tuple(scale.sigma2_pareto),
     }
 
-
-
-# ------------------------------------------------------------------------- display helpers
-
-
-def verdict_table(verdicts_: Sequence, digits: int = 3):
-    """The parts of one or several claims as a table for a page: numbers to `digits`
-    significant digits (an MSE of 0.0112 stays readable), columns with no value dropped
-    (e.g. the seed spread where there is one model seed)."""
-    import pandas as pd
-
-    frame = pd.DataFrame([v.as_row() for v in verdicts_])
-    frame = frame.dropna(axis=1, how="all")
-    for c in frame.columns:
-        if frame[c].dtype.kind == "f":
-            frame[c] = frame[c].map(lambda x: "n/a" if not np.isfinite(x) else f"{x:.{digits}g}")
-    return frame
-
-
-def plain_log_axis(ax, axis: str = "y") -> None:
-    """A log axis labelled in plain numbers ('0.012', not '1.2 x 10^-2'), minor labels off;
-    where the data span less than a decade a log axis would carry no labelled tick, so the
-    axis is made linear instead (still in plain numbers)."""
-    from matplotlib import ticker
-
-    target = ax.yaxis if axis == "y" else ax.xaxis
-    lo, hi = ax.get_ylim() if axis == "y" else ax.get_xlim()
-    if lo > 0 and hi / lo < 10:
-        (ax.set_yscale if axis == "y" else ax.set_xscale)("linear")
-        target.set_major_locator(ticker.MaxNLocator(5))
-        target.set_major_formatter(ticker.ScalarFormatter(useOffset=False))
-        return
-    target.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
-    target.set_minor_formatter(ticker.NullFormatter())
-
-
-#: An image "has almost no cable in view" below this share of a reference image's cable
-#: cells [choice: a quarter; the cable has slid mostly off the open edge of the table].
-LITTLE_CABLE_SHARE = 0.25
-
-
-def little_cable(images, reference, share: float = LITTLE_CABLE_SHARE) -> np.ndarray:
-    """For grid images (N, H, W) or one (H, W): whether each holds fewer cable cells (> 0.5)
-    than `share` times those of `reference` (e.g. I_target), i.e. almost no cable in view."""
-    a = np.asarray(images, np.float64)
-    one = a.ndim == 2
-    a = a[None] if one else a
-    ref = float(np.sum(np.asarray(reference) > 0.5))
-    out = np.sum(a > 0.5, axis=(1, 2)) < share * max(ref, 1.0)
-    return out[0] if one else out
-
-
-def spread_members(values, k: int) -> np.ndarray:
-    """Indices of up to `k` distinct members whose `values` (e.g. the sigma^2 of the Pareto
-    front) lie nearest to `k` evenly spaced points over their range, sorted by value: the
-    members shown along a front differ in sigma^2 rather than crowd where the front is dense."""
-    v = np.asarray(values, np.float64)
-    if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-        raise ValueError("values must be a non-empty 1-D array of finite numbers")
-    if k < 1:
-        raise ValueError(f"k must be >= 1, got {k}")
-    picks: list[int] = []
-    for t in np.linspace(v.min(), v.max(), min(k, v.size)):
-        free = [i for i in np.argsort(np.abs(v - t), kind="stable") if i not in picks]
-        if free:
-            picks.append(int(free[0]))
-    return np.array(sorted(picks, key=lambda i: (v[i], i)), dtype=int)
-
-
-#: Fewer successes (both methods together within the threshold) than this leave a comparison
-#: of shares without power [choice: about 5 a method].
-MIN_SUCCESSES = 10
-
-
-def share_power_note(successes_a: int, successes_b: int, n: int, verdict: str,
-                     labels: tuple[str, str] = ("A", "B"), threshold: str = "the threshold") -> str:
-    """A sentence for a page where a comparison of two shares rests on too few successes
-    (`MIN_SUCCESSES`): its interval then only says that few episodes came within the threshold,
-    so its verdict is no evidence either way.  An empty string where the successes suffice."""
-    if successes_a + successes_b >= MIN_SUCCESSES:
-        return ""
-    return (f"With {successes_a} ({labels[0]}) and {successes_b} ({labels[1]}) of {n} episodes "
-            f"within {threshold}, the share comparison has no power: its interval only says that "
-            f"few episodes came within the threshold, not that {labels[0]} and {labels[1]} would "
-            f"not differ with more, so its verdict ({verdict}) is no evidence either way.")
 
 
 def gradient_far_near(model: torch.nn.Module, episodes: Iterable[Sequence[Any]], n_starts: int = 8,
@@ -282,3 +200,31 @@ def gradient_far_near(model: torch.nn.Module, episodes: Iterable[Sequence[Any]],
             "near_overlap": float(mn[1]), "far_overlap": float(mf[1]),
             "ratio_overlap": float(mn[1] / mf[1]), "n_near": len(near), "n_far": len(far),
             "near_norms": near, "far_norms": far}
+
+
+def g1_distance_costs(model: torch.nn.Module, image_t, joints_t_deg, image_target, mu_deg,
+                      sigma2: float, m: int, seed: int, reps_mse: int = 20,
+                      reps_emd: int = 3) -> dict:
+    """Beyond the paper: g1 of eq. 3 with the paper's MSE and with the EMD (W2^2, mm^2) as the
+    distance, for one (mu, sigma^2) and the m samples of `seed`, and the time one evaluation of
+    each takes (mean over `reps_*` repeats).  The EMD's floor is `emd.FLOOR` where every
+    prediction has a cell above it, else 0 (every cell carries mass: the largest transport
+    problem a prediction can make); `floor` says which was used."""
+    from . import emd
+
+    eps = O.draw_eps(m, seed)
+    samples = O.samples_deg(mu_deg, sigma2, eps)
+    t0 = time.perf_counter()
+    for _ in range(reps_mse):
+        g_mse = O.g1(model, image_t, joints_t_deg, image_target, mu_deg, sigma2, m=m, seed=seed)
+    t_mse = (time.perf_counter() - t0) / reps_mse
+    preds = O.predict(model, image_t, joints_t_deg, samples)
+    floor = emd.FLOOR if all((p > emd.FLOOR).any() for p in preds) else 0.0
+    t0 = time.perf_counter()
+    for _ in range(reps_emd):
+        preds = O.predict(model, image_t, joints_t_deg, samples)
+        g_emd = float(np.mean([emd.emd_mm(np.clip(p, 0, 1), image_target, floor=floor)
+                               for p in preds]))
+    t_emd = (time.perf_counter() - t0) / reps_emd
+    return {"g1_mse": float(g_mse), "g1_emd": g_emd, "seconds_mse": t_mse,
+            "seconds_emd": t_emd, "floor": floor, "m": int(m)}
