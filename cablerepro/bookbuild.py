@@ -1,9 +1,10 @@
 """Execute the book's notebooks with papermill, check them, and build the site.
 
 `python -m cablerepro.bookbuild --scale full` stages the pages listed in `_toc.yml` into
-`_build/<scale>/`, executes every notebook there with papermill (kernel `python3`, the
-`scale` parameter, an execution timeout), checks that each one ran cleanly, and builds the
-HTML with Jupyter Book, warnings as errors, into `_build/html`.
+`_build/<scale>/`, turns every notebook (stored as MyST Markdown, `cablerepro.pages`) into an
+.ipynb there and executes it with papermill (kernel `python3`, the `scale` parameter, an
+execution timeout), checks that each one ran cleanly, and builds the HTML with Jupyter Book,
+warnings as errors, into `_build/html`.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from pathlib import Path
 
 import yaml
 
+from . import pages
 from .paths import ROOT
 
 
@@ -47,8 +49,8 @@ def toc_files(root: Path = ROOT) -> list[str]:
 
 
 def toc_notebooks(root: Path = ROOT) -> list[Path]:
-    """The notebooks the table of contents lists (relative paths with suffix)."""
-    return [Path(f + ".ipynb") for f in toc_files(root) if (root / (f + ".ipynb")).exists()]
+    """The notebooks the table of contents lists: their text sources (relative .md paths)."""
+    return [Path(f + ".md") for f in toc_files(root) if pages.is_text_notebook(root / (f + ".md"))]
 
 
 def check_executed(path: Path) -> None:
@@ -77,8 +79,12 @@ def stage(scale: str, root: Path = ROOT) -> Path:
     dest.mkdir(parents=True)
     for name in ("_config.yml", "_toc.yml"):
         shutil.copy2(root / name, dest / name)
-    shutil.copytree(root / "book", dest / "book",
-                    ignore=shutil.ignore_patterns(".ipynb_checkpoints", "*.ipynb"))
+    def ignore(folder: str, names: list[str]) -> set[str]:
+        # checkpoints, pairings and the notebooks' text sources: the staged .ipynb replaces them
+        return {n for n in names if n == ".ipynb_checkpoints" or n.endswith(".ipynb")
+                or pages.is_text_notebook(Path(folder) / n)}
+
+    shutil.copytree(root / "book", dest / "book", ignore=ignore)
     return dest
 
 
@@ -89,16 +95,20 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
     dest = stage(scale, root)
     done = []
     for rel in toc_notebooks(root):
-        out = dest / rel
+        out = dest / rel.with_suffix(".ipynb")
+        source = pages.to_notebook(root / rel, dest / rel.with_suffix(".source.ipynb"))
         if only and rel.stem not in only:
-            shutil.copy2(root / rel, out)
+            shutil.move(source, out)
             continue
         t0 = time.perf_counter()
         print(f"[book] executing {rel} (scale={scale})", flush=True)
-        pm.execute_notebook(
-            str(root / rel), str(out), parameters={"scale": scale}, kernel_name="python3",
-            execution_timeout=timeout, cwd=str(root / rel.parent), progress_bar=False,
-        )
+        try:
+            pm.execute_notebook(
+                str(source), str(out), parameters={"scale": scale}, kernel_name="python3",
+                execution_timeout=timeout, cwd=str(root / rel.parent), progress_bar=False,
+            )
+        finally:
+            source.unlink(missing_ok=True)
         check_executed(out)
         print(f"[book] {rel}: ok in {time.perf_counter() - t0:.0f} s", flush=True)
         done.append(out)

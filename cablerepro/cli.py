@@ -413,6 +413,7 @@ def add_sweep(sub) -> None:
 
 def _lab(args: argparse.Namespace) -> int:
     argv = servers.lab_command(port=args.port, ip=args.ip, browser=not args.no_browser)
+    servers.write_lab_settings()
     print(f"JupyterLab on {servers.NOTEBOOKS} at http://{args.ip}:{args.port}/ (kernel "
           f"{servers.KERNEL}); Ctrl-C to stop", file=sys.stderr, flush=True)
     sys.stdout.flush()

@@ -51,7 +51,7 @@ class Figure:
     label: str  # the paper's \\label{fig:...}
     subject: str
     caption: str
-    notebook: str  # the book page (book/notebooks/<notebook>.ipynb) that shows it
+    notebook: str  # the book page (book/notebooks/<notebook>.md) that shows it
 
 
 #: The paper's six figures, in source order (= their numbers).

@@ -21,6 +21,12 @@ NOTEBOOKS = paths.ROOT / "book" / "notebooks"
 #: --sys-prefix --name python3`), the one the book's notebooks name.
 KERNEL = "python3"
 LAB_PORT = 8888
+#: JupyterLab's settings for the project (`write_lab_settings`): the book's pages are MyST
+#: Markdown notebooks, so a double click opens them as notebooks (jupytext's viewer), and
+#: saving writes the text file back.
+LAB_SETTINGS_DIR = paths.ROOT / "_build" / "lab" / "settings"
+LAB_OVERRIDES = {"@jupyterlab/docmanager-extension:plugin": {
+    "defaultViewers": {"markdown": "Jupytext Notebook", "myst": "Jupytext Notebook"}}}
 DASHBOARD_PORT = 8080
 #: The methods whose plans are Optuna studies (`optimisers.plan` with a journal).
 STUDY_METHODS = ("bbo", "ours")
@@ -40,8 +46,16 @@ def lab_command(port: int = LAB_PORT, ip: str = LOOPBACK, *, browser: bool = Tru
             f"--ServerApp.open_browser={bool(browser)}",
             f"--MappingKernelManager.default_kernel_name={KERNEL}",
             "--LabApp.extension_manager=readonly",
+            f"--LabApp.app_settings_dir={LAB_SETTINGS_DIR}",
             "--LabApp.news_url=None",
             "--LabApp.check_for_updates_class=jupyterlab.handlers.announcements.NeverCheckForUpdate"]
+
+
+def write_lab_settings(folder: str | Path = LAB_SETTINGS_DIR) -> Path:
+    """JupyterLab's `overrides.json` of `LAB_OVERRIDES` in `folder` (its app settings)."""
+    from . import store
+
+    return store.atomic_write_json(Path(folder) / "overrides.json", LAB_OVERRIDES)
 
 
 class JournalNotFound(FileNotFoundError):

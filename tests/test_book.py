@@ -11,7 +11,7 @@ import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output
 
-from cablerepro import bookbuild
+from cablerepro import bookbuild, pages
 from cablerepro.paths import ROOT
 
 TOC_NOTEBOOKS = [f for f in bookbuild.toc_files(ROOT) if f.startswith("book/notebooks/")]
@@ -28,9 +28,9 @@ def test_toc_lists_every_paper_item():
 
 @pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
 def test_toc_notebook_exists_with_scale_parameter(rel):
-    path = ROOT / (rel + ".ipynb")
-    assert path.exists(), f"{path} is listed in _toc.yml but missing"
-    nb = nbformat.read(path, as_version=4)
+    path = ROOT / (rel + ".md")
+    assert pages.is_text_notebook(path), f"{path} is listed in _toc.yml but is no text notebook"
+    nb = pages.read_notebook(path)
     code = [c for c in nb.cells if c.cell_type == "code"]
     assert code, f"{path} has no code cell"
     first = code[0]
@@ -41,10 +41,38 @@ def test_toc_notebook_exists_with_scale_parameter(rel):
 
 
 @pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
-def test_toc_notebook_is_stored_unexecuted(rel):
-    nb = nbformat.read(ROOT / (rel + ".ipynb"), as_version=4)
+def test_toc_notebook_is_stored_as_text_without_outputs(rel):
+    """Each page is a MyST Markdown notebook: readable diffs, no outputs to commit by accident
+    (and no .ipynb of it is tracked by git)."""
+    import subprocess
+
+    text = (ROOT / (rel + ".md")).read_text()
+    assert "```{code-cell}" in text and '"outputs"' not in text
+    nb = pages.read_notebook(ROOT / (rel + ".md"))
     assert "papermill" not in nb.metadata
     assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code")
+    tracked = subprocess.run(["git", "ls-files", "book/notebooks"], cwd=ROOT, capture_output=True,
+                             text=True).stdout.split()
+    if tracked:  # a git checkout
+        assert not [t for t in tracked if t.endswith(".ipynb")], tracked
+
+
+def test_a_text_notebook_round_trips_and_a_plain_page_is_refused(tmp_path):
+    nb = new_notebook(cells=[new_markdown_cell("# t"), new_code_cell("scale = 'quick'"),
+                             new_code_cell("x = 1", outputs=[new_output("stream", text="1")])])
+    nb.cells[1].metadata["tags"] = ["parameters"]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
+                                 "language": "python"}
+    src = pages.write_text_notebook(nb, tmp_path / "page.md")
+    assert pages.is_text_notebook(src)
+    back = pages.read_notebook(src)
+    assert [c.source for c in back.cells] == ["# t", "scale = 'quick'", "x = 1"]
+    assert back.cells[1].metadata["tags"] == ["parameters"] and not back.cells[2].outputs
+    out = pages.to_notebook(src, tmp_path / "page.ipynb")
+    assert nbformat.read(out, as_version=4).cells[2].source == "x = 1"
+    (tmp_path / "plain.md").write_text("# just a page\n")
+    with pytest.raises(pages.NotebookSourceError, match="not a MyST Markdown notebook"):
+        pages.read_notebook(tmp_path / "plain.md")
 
 
 def _nb(outputs, papermill=True):

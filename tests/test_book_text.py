@@ -14,11 +14,11 @@ import nbformat
 import numpy as np
 import pytest
 
-from cablerepro import paper, verdicts
+from cablerepro import pages, paper, verdicts
 from cablerepro.paths import ROOT
 
-NOTEBOOKS = sorted((ROOT / "book" / "notebooks").glob("*.ipynb"))
-MARKDOWN = sorted((ROOT / "book").glob("*.md")) + [ROOT / "README.md"]
+NOTEBOOKS = pages.notebook_sources()
+MARKDOWN = sorted((ROOT / "book").glob("*.md")) + [ROOT / "README.md"]  # pages, not notebooks
 BUILD = ROOT / "_build"
 
 # --------------------------------------------------------------------------- the checks
@@ -173,7 +173,7 @@ def test_format_duration_is_never_a_rounded_zero():
 
 
 def _markdown_of(nb_path: Path) -> str:
-    nb = nbformat.read(nb_path, as_version=4)
+    nb = pages.read_notebook(nb_path)
     return "\n\n".join(c.source for c in nb.cells if c.cell_type == "markdown")
 
 

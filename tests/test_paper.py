@@ -25,7 +25,7 @@ def test_six_figures_in_source_order_each_with_its_notebook():
     assert [f.label for f in paper.FIGURES] == ["setup", "method", "image_distance",
                                                   "multiple_plots", "paretp-front", "emd"]
     for f in paper.FIGURES:
-        assert (ROOT / "book" / "notebooks" / f"{f.notebook}.ipynb").exists(), f.notebook
+        assert (ROOT / "book" / "notebooks" / f"{f.notebook}.md").exists(), f.notebook
         assert paper.figure_of_notebook(f.notebook) is f
     assert paper.figure(3).notebook == "fig3_gradient_vs_bbo"
     assert paper.figure_of_notebook("beyond_the_paper") is None

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from cablerepro import cli, paths, pipeline, servers
+from cablerepro import cli, pages, paths, pipeline, servers
 from cablerepro.config import QUICK
 from cablerepro.experiment import evaluate, journal_file
 from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
@@ -90,8 +90,15 @@ def test_make_lab_serves_the_notebooks_with_the_project_kernel(tmp_path):
         assert specs["default"] == servers.KERNEL
         assert specs["kernelspecs"][servers.KERNEL]["spec"]["argv"][0] == sys.executable
         listing = _get(f"{base}/api/contents", proc, log, auth)
-        names = {c["name"] for c in listing["content"]}
-        assert names >= {p.name for p in servers.NOTEBOOKS.glob("*.ipynb")} and names
+        kinds = {c["name"]: c["type"] for c in listing["content"]}
+        sources = {p.name for p in pages.notebook_sources(servers.NOTEBOOKS)}
+        assert sources and set(kinds) >= sources
+        # jupytext's contents manager serves the text pages as notebooks
+        assert all(kinds[n] == "notebook" for n in sources), kinds
+        docs = _get(f"{base}/lab/api/settings/@jupyterlab/docmanager-extension:plugin", proc,
+                    log, auth)  # a double click opens a page as a notebook
+        viewers = docs["schema"]["properties"]["defaultViewers"]["default"]  # the overrides
+        assert viewers["markdown"] == viewers["myst"] == "Jupytext Notebook", viewers
         with pytest.raises(urllib.error.HTTPError) as e:  # the token is needed
             _get(f"{base}/api/contents", proc, log)
         assert e.value.code == 403

@@ -1,0 +1,72 @@
+"""The book's notebooks as text: MyST Markdown notebooks (jupytext), one per figure or table.
+
+Every notebook of the book is stored as `book/notebooks/<name>.md`, a MyST Markdown notebook
+(`jupytext`'s "myst" format): prose in Markdown, code in `{code-cell}` blocks, the cell tags
+(the papermill `parameters` cell) in the blocks' options.  A change to a page is a readable
+text diff, and no executed output can be committed with it.  `bookbuild` turns each into an
+.ipynb (`to_notebook`) that papermill executes; JupyterLab opens the text file as a notebook
+(jupytext's contents manager) and saves back to it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .paths import ROOT
+
+NOTEBOOK_DIR = ROOT / "book" / "notebooks"
+#: The jupytext format of the stored notebooks.
+TEXT_FORMAT = "md:myst"
+
+
+class NotebookSourceError(ValueError):
+    """A page that should be a text notebook and is not one."""
+
+
+def is_text_notebook(path: str | Path) -> bool:
+    """Whether `path` is a MyST Markdown notebook (its front matter names a kernel)."""
+    path = Path(path)
+    if path.suffix != ".md" or not path.is_file():
+        return False
+    head = path.read_text(encoding="utf-8")[:2000]
+    return head.startswith("---") and "kernelspec:" in head and "jupytext:" in head
+
+
+def read_notebook(path: str | Path):
+    """The nbformat notebook of a text notebook (no outputs: the text holds none)."""
+    import jupytext
+
+    path = Path(path)
+    if not is_text_notebook(path):
+        raise NotebookSourceError(f"{path} is not a MyST Markdown notebook (a .md file whose "
+                                  "front matter has 'jupytext' and 'kernelspec')")
+    return jupytext.read(path, fmt=TEXT_FORMAT)
+
+
+def to_notebook(src: str | Path, dest: str | Path) -> Path:
+    """Write the text notebook `src` as an .ipynb at `dest` (for papermill)."""
+    import nbformat
+
+    nb = read_notebook(src)
+    nb.metadata.pop("jupytext", None)
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    nbformat.write(nb, dest)
+    return dest
+
+
+def write_text_notebook(nb, dest: str | Path) -> Path:
+    """Store an nbformat notebook as a MyST Markdown notebook (outputs dropped)."""
+    import jupytext
+
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
+    nb.metadata.setdefault("jupytext", {})["formats"] = TEXT_FORMAT
+    jupytext.write(nb, Path(dest), fmt=TEXT_FORMAT)
+    return Path(dest)
+
+
+def notebook_sources(folder: str | Path = NOTEBOOK_DIR) -> list[Path]:
+    """The text notebooks in `folder`, sorted."""
+    return sorted(p for p in Path(folder).glob("*.md") if is_text_notebook(p))
