@@ -352,7 +352,9 @@ def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monke
     out = tmp_path / "copy"
     shutil.copytree(fake_ref, out)
     versions = dict(ds.package_versions(), numpy="0.0")
-    monkeypatch.setattr(ds, "package_versions", lambda: versions)
+    from cablerepro.dataset import collection
+
+    monkeypatch.setattr(collection, "package_versions", lambda: versions)  # what it records
     ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)  # complete: nothing to do
     m = json.loads((out / ds.MANIFEST).read_text())
     m["complete"] = False

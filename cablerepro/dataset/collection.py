@@ -1,45 +1,10 @@
-"""Data collection and loading (paper section IV-B; book/specification.md, section Data collection and split).
-
-The paper records 12,001 frames at "1 Hz": after every fast move to a random target (each
-joint uniform in [-90, 90] deg, re-drawn until the end-effector is inside the workspace) the
-robot and the cable come to rest, and the binarised, dilated image and the measured joints
-are stored.  Consecutive frames give the pairs (I_t, J_t, J_t+1, I_t+1) the forward model
-learns from.
-
-Here the frames come in `Scale.n_chains` independent chains of `Scale.frames_per_chain`
-frames, each from its own seeded `reset`; simulated chains run in parallel processes.
-
-Storage (a directory, standard formats only)::
-
-    manifest.json                 configuration, seed, rig, simulator config, package
-                                  versions, times, and every shard's SHA-256 and frame count
-    chain000-shard0000.npz        frames 0..49 of chain 0 (`SHARD_FRAMES` per shard)
-    chain000-shard0001.npz        ...
-
-Each shard holds `images` (n, 42, 64) uint8 0/1, `joints` (n, 3) measured deg, `targets`
-(n, 3) the commanded target that led to the frame (NaN where no move did: a chain's first
-frame), `link` (n,) whether the frame follows the previous one by a move, `frame` (n,) the
-index within the chain, the first `RGB_FRAMES` camera frames of the chain (for Fig. 1) and,
-for rigs that support it, the rig's snapshot after the shard's last frame (`snap__*`).
-
-Every file is written atomically (temporary file, fsync, `os.replace`) and the manifest is
-updated after each shard, so an interrupted run (Ctrl-C, `kill -9`, power cut) keeps every
-complete shard.  Running the same collection again continues from there: a simulated chain
-restores the stored snapshot, and since every random draw depends only on (seed, chain,
-frame) and on that snapshot, the finished dataset is bit-identical to an uninterrupted one.
-(To make this hold by construction, an uninterrupted chain also restores its own snapshot
-after every shard.)  The real rig has no snapshot; it resumes from its current physical state
-with a fresh observation, and no pair spans the gap.
-"""
+"""The collection protocol of section IV-B: seeds, the configuration a dataset records, the
+chains and their worker processes (`cablerepro.dataset`)."""
 
 from __future__ import annotations
 
-import dataclasses
-import datetime as _dt
 import hashlib
-import io
 import json
-import math
 import multiprocessing as mp
 import os
 import queue
@@ -47,43 +12,46 @@ import signal
 import sys
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import store
-from .config import Scale
-from .imaging import GRID_SHAPE
-from .kinematics import N_JOINTS, normalise, random_target
-from .rig import Observation, Rig, SnapshotRig
-from .rigfactory import make_rig
-
-FORMAT = "cablerepro-dataset"
-FORMAT_VERSION = 1
-MANIFEST = "manifest.json"
-LOCK = ".lock"
-SHARD_FRAMES = 50  # frames per shard: what an interruption can cost at most
-RGB_FRAMES = 3  # camera frames kept at the start of every chain (Fig. 1)
-SNAP_PREFIX = "snap__"
-# The Scale fields that decide what is collected (the others, e.g. training, do not).
-COLLECTION_FIELDS = ("n_chains", "frames_per_chain", "sim_noise")
-# Manifest fields that must agree before a collection may continue in a directory.
-IDENTITY_FIELDS = ("format", "format_version", "collection", "seed", "rig", "rig_options",
-                   "sim_config", "shard_frames", "rgb_frames", "image_shape", "versions")
-_TAG_RESET, _TAG_TARGET = 1, 2  # keep the reset and target streams apart
-_SHARD_KEYS = ("images", "joints", "targets", "link", "frame", "chain", "identity",
-               "rgb", "rgb_frame")
-
-
-class DatasetError(ValueError):
-    """A dataset that cannot be used as it is: missing, incomplete, corrupt or mismatched."""
-
-
-class DatasetMismatchError(DatasetError):
-    """A directory holds a collection of another configuration, seed or rig."""
-
+from ..config import Scale
+from ..imaging import GRID_SHAPE
+from ..kinematics import N_JOINTS, random_target
+from ..rig import Observation, Rig, SnapshotRig
+from ..rigfactory import make_rig
+from .files import (  # noqa: F401 - the format this module writes
+    _TAG_RESET,
+    _TAG_TARGET,
+    COLLECTION_FIELDS,
+    FORMAT,
+    FORMAT_VERSION,
+    IDENTITY_FIELDS,
+    MANIFEST,
+    RGB_FRAMES,
+    SHARD_FRAMES,
+    SNAP_PREFIX,
+    DatasetError,
+    DatasetMismatchError,
+    _atomic_write,
+    _chain_frames,
+    _check_shard,
+    _DirLock,
+    _hash,
+    _identity_hash,
+    _jsonable,
+    _now,
+    _npz_bytes,
+    _read_manifest,
+    _read_shard,
+    _write_manifest,
+    collection_config,
+    package_versions,
+    shard_name,
+)
 
 # --- seeds ----------------------------------------------------------------------------------
 
@@ -102,32 +70,13 @@ def target_rng(seed: int, chain: int, frame: int) -> np.random.Generator:
 # --- configuration --------------------------------------------------------------------------
 
 
-def _jsonable(obj: Any) -> Any:
-    """A JSON-safe copy (dataclasses and objects with `to_dict` become dicts)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        obj = dataclasses.asdict(obj)
-    elif hasattr(obj, "to_dict"):
-        obj = obj.to_dict()
-    return json.loads(json.dumps(obj, sort_keys=True, default=str))
 
-
-def _hash(obj: Any, n: int = 16) -> str:
-    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:n]
-
-
-def collection_config(scale: Scale) -> dict:
-    """The Scale fields that decide what is collected."""
-    return {f: getattr(scale, f) for f in COLLECTION_FIELDS}
-
-
-#: Versions of everything the collected bytes depend on (one list for every artifact).
-package_versions = store.package_versions
 
 
 def _sim_config_record(rig: str, noise: str) -> dict | None:
     if rig != "sim":
         return None
-    from .sim import sim_config
+    from ..sim import sim_config
 
     return _jsonable(sim_config(noise))
 
@@ -163,118 +112,6 @@ def _open_rig(rig: str, options: dict, sim_noise: str) -> Rig:
     spec, opts = _rig_spec(rig, options, sim_noise)
     return make_rig(spec, **opts)
 
-
-# --- files ----------------------------------------------------------------------------------
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-_atomic_write = store.atomic_write_bytes
-
-
-_npz_bytes = store.npz_bytes
-
-
-def shard_name(chain: int, index: int) -> str:
-    return f"chain{chain:03d}-shard{index:04d}.npz"
-
-
-def _read_shard(path: Path, sha256: str | None = None) -> dict[str, np.ndarray]:
-    """Every array of a shard, after checking its hash (when given) and its archive."""
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise DatasetError(f"shard {path} is missing") from None
-    if sha256 is not None and hashlib.sha256(data).hexdigest() != sha256:
-        raise DatasetError(f"shard {path} is corrupt: its SHA-256 differs from the manifest's "
-                           f"(truncated or modified); delete it and run the collection again")
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except Exception as e:  # zipfile.BadZipFile, ValueError, EOFError, OSError, ...
-        raise DatasetError(f"shard {path} cannot be read ({type(e).__name__}: {e}); "
-                           f"delete it and run the collection again") from e
-
-
-def _check_shard(path: Path, z: dict[str, np.ndarray], identity: str, chain: int,
-                 first: int, n: int) -> None:
-    missing = [k for k in _SHARD_KEYS if k not in z]
-    if missing:
-        raise DatasetError(f"shard {path} lacks {missing}")
-    if str(z["identity"]) != identity:
-        raise DatasetError(f"shard {path} belongs to another collection (identity "
-                           f"{z['identity']}, the manifest's is {identity})")
-    problems = []
-    if int(z["chain"]) != chain:
-        problems.append(f"chain {int(z['chain'])}, expected {chain}")
-    if not np.array_equal(z["frame"], np.arange(first, first + n)):
-        problems.append(f"frames {z['frame'][:1]}.. ({len(z['frame'])}), expected {first}.. ({n})")
-    shapes = {"images": ((n, *GRID_SHAPE), np.uint8), "joints": ((n, N_JOINTS), np.float64),
-              "targets": ((n, N_JOINTS), np.float64), "link": ((n,), np.bool_)}
-    for k, (shape, dtype) in shapes.items():
-        if z[k].shape != shape or z[k].dtype != dtype:
-            problems.append(f"{k} is {z[k].dtype}{z[k].shape}, expected {np.dtype(dtype)}{shape}")
-    if not problems and z["images"].max(initial=0) > 1:
-        problems.append("images hold values other than 0 and 1")
-    if problems:
-        raise DatasetError(f"shard {path} does not match the manifest: " + "; ".join(problems))
-
-
-def _read_manifest(path: Path) -> dict:
-    manifest_path = path / MANIFEST
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except FileNotFoundError:
-        raise DatasetError(f"{manifest_path} is missing: {path} is not a dataset") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{manifest_path} is not valid JSON ({e})") from e
-    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
-        raise DatasetError(f"{manifest_path} is not a {FORMAT} manifest")
-    if manifest.get("format_version") != FORMAT_VERSION:
-        raise DatasetError(f"{manifest_path} has format version {manifest.get('format_version')}; "
-                           f"this code reads version {FORMAT_VERSION}")
-    missing = [k for k in (*IDENTITY_FIELDS, "chains", "complete") if k not in manifest]
-    if missing:
-        raise DatasetError(f"{manifest_path} lacks {missing}")
-    return manifest
-
-
-def _write_manifest(path: Path, manifest: dict) -> None:
-    manifest["updated"] = _now()
-    _atomic_write(path / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode())
-
-
-def _identity_hash(manifest: dict) -> str:
-    return _hash({k: manifest[k] for k in IDENTITY_FIELDS})
-
-
-def _chain_frames(manifest: dict, chain: int) -> int:
-    return sum(s["n_frames"] for s in manifest["chains"][chain]["shards"])
-
-
-class _DirLock:
-    """An exclusive lock on a dataset directory, released when the process ends."""
-
-    def __init__(self, path: Path):
-        self.path = path / LOCK
-        self.fd: int | None = None
-
-    def __enter__(self) -> _DirLock:
-        import fcntl
-
-        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(self.fd)
-            raise DatasetError(f"another collection is writing to {self.path.parent}") from None
-        return self
-
-    def __exit__(self, *exc) -> None:
-        if self.fd is not None:
-            os.close(self.fd)
 
 
 # --- collection -----------------------------------------------------------------------------
@@ -328,7 +165,7 @@ class _ShardBuffer:
             self.rgb_frame.append(frame)
 
     def arrays(self, task: _ChainTask) -> dict[str, np.ndarray]:
-        from .imaging import CAMERA_H, CAMERA_W
+        from ..imaging import CAMERA_H, CAMERA_W
 
         rgb = (np.stack(self.rgb) if self.rgb else np.zeros((0, CAMERA_H, CAMERA_W, 3), np.uint8))
         return {"images": np.stack(self.images), "joints": np.stack(self.joints),
@@ -655,121 +492,3 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
     return path
 
 
-# --- loading --------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Pairs:
-    """Training or validation pairs (I_t, J_t, J_t+1, I_t+1) of section IV-B, as float32.
-
-    Joints are normalised to [0, 1] by `kinematics.normalise`; `joints_next` are the joints
-    measured at t+1 (the paper's J_t+1; a measured joint may pass +-90 deg by the servo's
-    error, so by a little [0, 1]) and `target_next` the target commanded to get there.
-    `index` holds the (t, t+1) frame indices into the dataset."""
-
-    image_t: np.ndarray  # (n, 42, 64) float32 in {0, 1}
-    joints_t: np.ndarray  # (n, 3) float32, normalised
-    joints_next: np.ndarray  # (n, 3) float32, normalised
-    image_next: np.ndarray  # (n, 42, 64) float32 in {0, 1}
-    target_next: np.ndarray  # (n, 3) float32, normalised
-    index: np.ndarray  # (n, 2) int64
-
-    def __len__(self) -> int:
-        return len(self.index)
-
-
-@dataclass
-class Dataset:
-    """A loaded, validated collection: N frames in chain order (section IV-B)."""
-
-    path: Path
-    images: np.ndarray  # (N, 42, 64) uint8 0/1
-    joints: np.ndarray  # (N, 3) float64, measured, deg
-    targets: np.ndarray  # (N, 3) float64, commanded, deg; NaN where no move led to the frame
-    chain: np.ndarray  # (N,) int64
-    frame: np.ndarray  # (N,) int64, index within the chain
-    link: np.ndarray  # (N,) bool, frame follows the previous one by a move
-    meta: dict  # the manifest
-    rgb: dict[int, np.ndarray] = field(default_factory=dict)  # frame index -> camera frame
-
-    def __len__(self) -> int:
-        return len(self.images)
-
-    def pairs(self) -> np.ndarray:
-        """(n, 2) frame indices (t, t+1) of consecutive frames of one chain, linked by a move."""
-        t = np.flatnonzero((self.chain[1:] == self.chain[:-1]) & self.link[1:])
-        return np.stack([t, t + 1], axis=1).astype(np.int64)
-
-    def take(self, index: np.ndarray) -> Pairs:
-        """The pairs with the given (t, t+1) indices, as float32 arrays."""
-        index = np.asarray(index, np.int64).reshape(-1, 2)
-        t, u = index[:, 0], index[:, 1]
-        return Pairs(image_t=self.images[t].astype(np.float32),
-                     joints_t=normalise(self.joints[t]).astype(np.float32),
-                     joints_next=normalise(self.joints[u]).astype(np.float32),
-                     image_next=self.images[u].astype(np.float32),
-                     target_next=normalise(self.targets[u]).astype(np.float32),
-                     index=index)
-
-    def split(self, n_val: int, drop_boundary: bool = True) -> tuple[Pairs, Pairs]:
-        """Train and validation pairs: validation = the last `n_val` pairs.  With
-        `drop_boundary` the train pair ending in validation's first frame is left out, so
-        no frame is shared across the split (book/specification.md, section Data collection
-        and split)."""
-        pairs = self.pairs()
-        if not 0 < n_val < len(pairs):
-            raise ValueError(f"n_val must be in (0, {len(pairs)}), got {n_val}")
-        train, val = pairs[:-n_val], pairs[-n_val:]
-        if drop_boundary:
-            train = train[~np.isin(train[:, 1], val[:, 0])]
-        return self.take(train), self.take(val)
-
-
-def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
-    """Load a complete dataset, checking its manifest, every shard's SHA-256 and contents, and
-    (when `scale` is given) that it was collected with `scale`'s collection fields."""
-    path = Path(path)
-    if not path.is_dir():
-        raise DatasetError(f"no dataset at {path}")
-    manifest = _read_manifest(path)
-    if scale is not None and manifest["collection"] != _jsonable(collection_config(scale)):
-        raise DatasetMismatchError(
-            f"{path} was collected with {manifest['collection']}, but scale {scale.name!r} "
-            f"asks for {collection_config(scale)}")
-    total = manifest["n_frames"]
-    S = manifest["shard_frames"]
-    done = sum(s["n_frames"] for e in manifest["chains"] for s in e["shards"])
-    if not manifest["complete"]:
-        raise DatasetError(f"{path} is incomplete ({done} of {total} frames); run the same "
-                           f"collection again to finish it")
-    ident = _identity_hash(manifest)
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in ("images", "joints", "targets",
-                                                          "link", "frame", "chain")}
-    rgb: dict[int, np.ndarray] = {}
-    offset = 0
-    for entry in manifest["chains"]:
-        c, n_chain = entry["chain"], entry["n_frames"]
-        n_shards = math.ceil(n_chain / S)
-        if len(entry["shards"]) != n_shards:
-            raise DatasetError(f"{path / MANIFEST} lists {len(entry['shards'])} shards for "
-                               f"chain {c}, expected {n_shards}")
-        for i, s in enumerate(entry["shards"]):
-            f = path / shard_name(c, i)
-            if s["file"] != f.name:
-                raise DatasetError(f"{path / MANIFEST} lists {s['file']} where {f.name} belongs")
-            n = min(S, n_chain - i * S)
-            if s["n_frames"] != n or s["first_frame"] != i * S:
-                raise DatasetError(f"{path / MANIFEST}: shard {f.name} has the wrong frame count")
-            z = _read_shard(f, s["sha256"])
-            _check_shard(f, z, ident, c, i * S, n)
-            for k in ("images", "joints", "targets", "link", "frame"):
-                parts[k].append(z[k])
-            parts["chain"].append(np.full(n, c, np.int64))
-            for fr, img in zip(z["rgb_frame"], z["rgb"], strict=True):
-                rgb[offset + int(fr)] = img
-        offset += n_chain
-    arrays = {k: np.concatenate(v) for k, v in parts.items()}
-    if len(arrays["images"]) != total:
-        raise DatasetError(f"{path} holds {len(arrays['images'])} frames, "
-                           f"the manifest says {total}")
-    return Dataset(path=path, meta=manifest, rgb=rgb, **arrays)
