@@ -47,8 +47,10 @@ class EMDInputError(ValueError):
     """An image that has no EMD: wrong shape, not finite, negative, or without cable."""
 
 
-def check_image(img, name: str = "image") -> np.ndarray:
-    """A 2-D, finite, non-negative image with some mass, as float64."""
+def check_mass(img, name: str = "image") -> np.ndarray:
+    """An EMD input: a 2-D, finite, non-negative image with some mass (any grid; a camera mask
+    or a model output), as float64.  (A model-grid image for planning is checked by
+    `optimisers.check_image`.)"""
     a = np.asarray(img)
     if a.ndim == 3 and a.shape[0] == 1:  # a (1, H, W) model output
         a = a[0]
@@ -69,7 +71,7 @@ def check_image(img, name: str = "image") -> np.ndarray:
 def signature(img, name: str = "image", floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The cable pixels of `img` (intensity > `floor`) as (points (n, 2) in (x, y) cell
     units, weights summing to 1)."""
-    a = check_image(img, name)
+    a = check_mass(img, name)
     if not 0 <= floor < 1:
         raise ValueError(f"floor must be in [0, 1), got {floor}")
     a = np.where(a > floor, a, 0.0)
@@ -110,7 +112,7 @@ def emd_points(xa: np.ndarray, wa: np.ndarray, xb: np.ndarray, wb: np.ndarray,
 
 def _camera_signature(img, name: str, floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Cable pixels of `img` with their centres in camera px (640 px across the workspace)."""
-    arr = check_image(img, name)
+    arr = check_mass(img, name)
     h, w = arr.shape
     if abs(h / w - CAMERA_H / CAMERA_W) > 0.02:
         raise EMDInputError(f"{name} of shape {arr.shape} does not have the camera's aspect "
@@ -138,8 +140,8 @@ def emd(a, b, metric: Metric = "sqeuclidean", units: Units = "camera",
     if units == "mm":
         return emd_mm(a, b, metric, floor)
     if units == "grid":
-        a = check_image(a, "first image")
-        b = check_image(b, "second image")
+        a = check_mass(a, "first image")
+        b = check_mass(b, "second image")
         if a.shape != b.shape:
             raise EMDInputError(f"with units='grid' the images must have the same shape, "
                                 f"got {a.shape} and {b.shape}")
@@ -191,8 +193,8 @@ def emd_mm(a, b, metric: Metric = "sqeuclidean", floor: float = 0.0) -> float:
     """EMD in table units between two images on ONE grid (shape must match): W2^2 in mm^2
     for "sqeuclidean", W1 in mm for "euclidean".  Cell centres are placed on the 785 x 515 mm
     table (12.27 mm a cell on the 64 x 42 grid, the same along both axes)."""
-    a = check_image(a, "first image")
-    b = check_image(b, "second image")
+    a = check_mass(a, "first image")
+    b = check_mass(b, "second image")
     if a.shape != b.shape:
         raise EMDInputError(f"both images must be on one grid, got {a.shape} and {b.shape}: "
                             "bring them to it with emd.to_common_grid first")

@@ -551,23 +551,6 @@ def check_joint_batch(j: torch.Tensor, cfg: ModelConfig, name: str) -> None:
         raise ModelInputError(f"{name} contains NaN or inf")
 
 
-def check_image_array(image, cfg: ModelConfig | None = None, name: str = "image_t") -> np.ndarray:
-    """One grid image as numpy: (H, W), float32/float64, values in [0, 1] -> float32."""
-    cfg = cfg or ModelConfig()
-    a = np.asarray(image)
-    if a.shape != (cfg.grid_h, cfg.grid_w):
-        raise ModelInputError(f"{name} must have shape ({cfg.grid_h}, {cfg.grid_w}), got {a.shape}")
-    if a.dtype not in (np.float32, np.float64):
-        raise ModelInputError(
-            f"{name} must be a float image with values in [0, 1] (imaging.to_grid gives "
-            f"float32), got dtype {a.dtype}")
-    if not np.all(np.isfinite(a)):
-        raise ModelInputError(f"{name} contains NaN or inf")
-    if a.min() < 0 or a.max() > 1:
-        raise ModelInputError(f"{name} values must lie in [0, 1], got [{a.min():g}, {a.max():g}]")
-    return a.astype(np.float32, copy=False)
-
-
 def model_device(model: nn.Module) -> torch.device:
     return next(model.parameters()).device
 

@@ -159,3 +159,14 @@ def test_each_concept_is_defined_once():
     assert dataset.package_versions is store.package_versions
     assert dataset._atomic_write is store.atomic_write_bytes
     assert dataset._npz_bytes is store.npz_bytes
+
+
+def test_one_checker_per_kind_of_image_and_one_prediction_helper():
+    """An EMD input (any grid, mass >= 0) and a model-grid image in [0, 1] are two kinds, each
+    checked in one place; predictions for pages and planners come from one helper."""
+    from cablerepro import emd, model, optimisers
+
+    assert not hasattr(emd, "check_image") and callable(emd.check_mass)
+    assert not hasattr(model, "check_image_array") and not hasattr(model, "predict")
+    assert optimisers.check_image is optimisers.checks.check_image
+    assert optimisers.predict is optimisers.model_ops.predict
