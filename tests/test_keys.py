@@ -22,7 +22,7 @@ PKG = Path(cablerepro.__file__).parent
 FIELDS = [f.name for f in dataclasses.fields(Scale)]
 PROPERTIES = {"n_frames": ("n_chains", "frames_per_chain"), "n_pairs": ("n_chains", "frames_per_chain")}
 ARTIFACTS = {"dataset": P.DATA_FIELDS, "model": P.MODEL_FIELDS, "evaluation": P.EVAL_FIELDS,
-             "fig4": P.FIG4_FIELDS, "fig5": P.FIG5_FIELDS, "fig6": P.FIG6_FIELDS}
+             "fig3": P.FIG3_FIELDS, "fig4": P.FIG4_FIELDS, "fig5": P.FIG5_FIELDS}
 # Read only for labels, file names and the record of what made an artifact, not its content.
 NOT_CONTENT = {"name", "extra"}
 # Names of (configuration) arguments through which functions receive a Scale.
@@ -70,7 +70,8 @@ def test_keys_of_different_scales_differ():
 
 def _module_name(f: Path) -> str:
     rel = f.relative_to(PKG.parent).with_suffix("")
-    return ".".join(rel.parts)
+    parts = rel.parts[:-1] if rel.parts[-1] == "__init__" else rel.parts
+    return ".".join(parts)  # a package's __init__ is the package
 
 
 @cache
@@ -127,7 +128,7 @@ def _reads_and_calls(fn: ast.AST, mod: str, imports: dict[str, str], funcs) -> t
 # training fields (P.ARCH_FIELDS); that read makes no content, so the walk does not enter it.
 KEY_FUNCTIONS = {"cablerepro.pipeline:key"}
 # Fields read with getattr over a list (e.g. dataset.collection_config).
-DYNAMIC = {"cablerepro.dataset:collection_config": ("cablerepro.dataset", "COLLECTION_FIELDS")}
+DYNAMIC = {"cablerepro.dataset.files:collection_config": ("cablerepro.dataset", "COLLECTION_FIELDS")}
 
 
 def fields_read(entry: str) -> set[str]:
@@ -139,7 +140,12 @@ def fields_read(entry: str) -> set[str]:
     while todo:
         name = todo.pop()
         mod, fn_name = name.split(":")
-        if name in seen or name in KEY_FUNCTIONS or mod not in mods or fn_name not in mods[mod][0]:
+        if name in seen or name in KEY_FUNCTIONS or mod not in mods:
+            continue
+        if fn_name not in mods[mod][0]:  # a name a package re-exports from one of its modules
+            target = mods[mod][1].get(fn_name, "")
+            if ":" in target:
+                todo.append(target)
             continue
         seen.add(name)
         funcs, imports = mods[mod]
