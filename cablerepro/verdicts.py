@@ -749,8 +749,9 @@ def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: i
     score = (median_random - median_m) / (median_random - median_oracle).  A miss (NaN) counts
     as +inf in the median.  The planners under `model`, the floors and the oracle are taken on
     the same (model seed, episode) cells and resampled together (two-level bootstrap).  Returns
-    a DataFrame: method, median (mm^2 | mm), score, lo, hi (central `level` interval), seed_sd
-    (spread of the per-seed score)."""
+    a DataFrame: method (its label), key (its name in the evaluation, e.g. "bbo"), median
+    (mm^2 | mm), score, lo, hi (central `level` interval), seed_sd (spread of the per-seed
+    score)."""
     import pandas as pd
 
     if "inferred" in pair:
@@ -777,7 +778,7 @@ def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: i
     for m in ms:
         lo, hi = _interval(boot[m], level)
         ps = [float(p[m][0]) for p in per_seed]
-        rows.append({"method": METHOD_LABELS[m], "median": float(med[m](ones)[0]),
+        rows.append({"method": METHOD_LABELS[m], "key": m, "median": float(med[m](ones)[0]),
                      "unit": units.COST_UNIT[cost], "score": float(point[m][0]), "lo": lo,
                      "hi": hi, "seed_sd": float(np.std(ps, ddof=1)) if len(ps) > 1
                      else float("nan"), "n_cells": int(seeds.size),

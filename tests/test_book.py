@@ -146,3 +146,22 @@ def test_executed_quick_notebooks_pass_the_check(rel):
             pytest.fail(f"{path} was not executed (make notebooks-quick)")
         pytest.skip(f"{path} was not executed (`make test` executes the quick book first)")
     bookbuild.check_executed(path)
+
+
+@pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
+def test_every_glue_a_page_shows_is_glued_by_its_code(rel):
+    """A {glue:...}`name` in a page's prose needs a glue("name", ...) among its outputs (the
+    full build's -W would fail on it; this finds it at quick scale, in `make test`)."""
+    import re
+
+    path = STAGED / (rel + ".ipynb")
+    if not path.exists():
+        if REQUIRE_BOOK:
+            pytest.fail(f"{path} was not executed (make notebooks-quick)")
+        pytest.skip(f"{path} was not executed")
+    nb = nbformat.read(path, as_version=4)
+    shown = {m.group(1) for c in nb.cells if c.cell_type == "markdown"
+             for m in re.finditer(r"\{glue(?::\w+)?\}`([^`:]+)", c.source)}
+    glued = {o.get("metadata", {}).get("scrapbook", {}).get("name")
+             for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])}
+    assert shown - glued == set(), f"{rel}: shown but never glued: {sorted(shown - glued)}"
