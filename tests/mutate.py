@@ -6,7 +6,8 @@ in all, the mutants killed, survived and the score (killed / (killed + survived)
 count as killed, mutants no test reaches as survived), and the surviving mutants by name;
 `python -m mutmut show NAME` in the copy (printed) shows one.
 
-    python tests/mutate.py [emd stats verdicts optimisers experiment dataset] [--keep]
+    python tests/mutate.py [emd stats verdicts optimisers experiment dataset
+                            optimisers/model_ops dataset/files] [--keep]
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ MODULES: dict[str, list[str]] = {
     "optimisers": ["tests/test_optimisers.py", "tests/test_planners.py", "tests/test_mutants.py"],
     "experiment": ["tests/test_experiment.py", "tests/test_mutants.py", "tests/test_atomic.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py"],
+    # one module of a package, where the whole package is too long a run
+    "optimisers/model_ops": ["tests/test_optimisers.py", "tests/test_planners.py",
+                             "tests/test_mutants.py"],
+    "dataset/files": ["tests/test_dataset.py", "tests/test_atomic.py"],
 }
 
 
@@ -62,7 +67,7 @@ def _copy(work: Path, module: str) -> None:
 
 
 def run_module(module: str, keep: bool) -> dict:
-    work = Path(tempfile.mkdtemp(prefix=f"mutate-{module}-"))
+    work = Path(tempfile.mkdtemp(prefix=f"mutate-{module.replace('/', '-')}-"))
     _copy(work, module)
     env = {**os.environ, "PYTHONPATH": str(work)}
     t0 = time.perf_counter()
@@ -96,7 +101,7 @@ def score(stats: dict) -> tuple[int, int, float]:
 
 def main(argv: list[str]) -> int:
     keep = "--keep" in argv
-    names = [a for a in argv if not a.startswith("--")] or list(MODULES)
+    names = [a for a in argv if not a.startswith("--")] or [m for m in MODULES if "/" not in m]
     unknown = [n for n in names if n not in MODULES]
     if unknown:
         raise SystemExit(f"unknown module(s) {unknown}; choose from {list(MODULES)}")
