@@ -4,7 +4,7 @@ title: "cablerepro: dynamic cable manipulation, reproduced"
 author: cablerepro contributors
 copyright: "2026"
 only_build_toc_files: true
-exclude_patterns: [_build, .venv, "**.ipynb_checkpoints", README.md, data, tests, benchmarks]
+exclude_patterns: [_build, .venv, "**.ipynb_checkpoints", README.md, data, tests]
 
 execute:
   execute_notebooks: "off"
