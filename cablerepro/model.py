@@ -119,11 +119,12 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> ModelConfig:
+    def from_dict(cls, d: dict):
+        """The config of class `cls` from `to_dict`'s output; an unknown field is named."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"unknown ModelConfig field(s) {unknown}")
+            raise ValueError(f"unknown {cls.__name__} field(s) {unknown}")
         d = dict(d)
         if "enc_channels" in d:
             d["enc_channels"] = tuple(d["enc_channels"])
@@ -287,17 +288,7 @@ class KinConfig:
 
     to_dict = ModelConfig.to_dict
     key = ModelConfig.key
-
-    @classmethod
-    def from_dict(cls, d: dict) -> KinConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - known)
-        if unknown:
-            raise ValueError(f"unknown KinConfig field(s) {unknown}")
-        d = dict(d)
-        if "enc_channels" in d:
-            d["enc_channels"] = tuple(d["enc_channels"])
-        return cls(**d)
+    from_dict = classmethod(ModelConfig.from_dict.__func__)
 
 
 N_KIN_MAPS = 11  # channels `kinematic_maps` draws

@@ -47,12 +47,9 @@ def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> 
     else:
         scale_obj = get_scale(scale, seed)
     plt.rcParams.update(RC_PARAMS)
-    try:
-        import pandas as pd
+    import pandas as pd
 
-        pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
-    except ImportError:  # pragma: no cover - pandas is a dependency
-        pass
+    pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
     if glue:
         from IPython.display import Markdown
         from myst_nb import glue as _glue
@@ -75,12 +72,12 @@ class FigureArrays(dict):
 
 def figure_arrays(number: int, scale: Scale) -> tuple[FigureArrays, dict]:
     """(arrays, meta) of the paper's Fig. `number` (3, 4 or 5), computed if missing."""
-    from . import pipeline
+    from . import store
 
     artifacts = _figure_artifacts()
     if number not in artifacts:
         raise ValueError(f"no figure artifact for Fig. {number}; there are Figs. {sorted(artifacts)}")
-    arrays, meta = pipeline.load_npz(artifacts[number](scale))
+    arrays, meta = store.load_npz(artifacts[number](scale))
     return FigureArrays(arrays, f"Fig. {number}"), meta
 
 

@@ -17,7 +17,6 @@ import numpy as np
 
 from . import paths, store
 from .config import Scale
-from .store import load_npz  # noqa: F401 - the figure files' reader, used by the notebooks
 
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",

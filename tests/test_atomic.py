@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from cablerepro import dataset, experiment, pipeline, store
+from cablerepro import dataset, experiment, store
 from cablerepro.model import ForwardModel, save_checkpoint
 from cablerepro.real.calibration import Calibration
 
@@ -93,7 +93,7 @@ WRITERS: dict[str, tuple[Callable[[Path, int], Path], Callable[[Path], int]]] = 
     "dataset manifest": (_manifest, _read_json),
     "model checkpoint": (_checkpoint, _read_checkpoint),
     "episode file": (_episode, _read_episode),
-    "pipeline npz": (_npz, lambda p: pipeline.load_npz(p)[1]["v"]),
+    "pipeline npz": (_npz, lambda p: store.load_npz(p)[1]["v"]),
     "store manifest (JSON)": (_json, _read_json),
     "camera calibration": (_calibration, _read_calibration),
 }

@@ -36,6 +36,7 @@ The floors and the ceiling of the robot experiment, which need no model (``nothi
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
@@ -165,6 +166,15 @@ def _inputs_digest(ctx: Context, *extra) -> str:
     return digest(ctx.image_t, ctx.jt.cpu().numpy(), ctx.target_np, *extra)
 
 
+@contextlib.contextmanager
+def _planning(problem: PlanProblem):
+    """The model planners' set-up, in one place: the problem's checked `Context` (I_t encoded
+    once), then the model in eval mode on `PLAN_TORCH_THREADS` threads while planning."""
+    ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg, problem.image_target)
+    with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
+        yield ctx
+
+
 # ----------------------------------------------------------------------------- gradient
 
 
@@ -212,9 +222,7 @@ class GradientPlanner:
 
     def plan(self, problem: PlanProblem, *, seed: int) -> Plan:
         t0 = time.perf_counter()
-        ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg,
-                           problem.image_target)
-        with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
+        with _planning(problem) as ctx:
             if self.init_deg is None:
                 init01 = np.random.default_rng(int(seed)).uniform(0.0, 1.0, N_JOINTS)
             else:
@@ -230,10 +238,8 @@ class GradientPlanner:
         """Descents from each normalised start of `init01` (runs, 3) as one batch (Adam is
         elementwise, so this equals `runs` separate runs; Fig. 4); the MSEs are one batch."""
         t0 = time.perf_counter()
-        ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg,
-                           problem.image_target)
-        init01 = np.atleast_2d(np.asarray(init01, dtype=np.float64))
-        with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
+        with _planning(problem) as ctx:
+            init01 = np.atleast_2d(np.asarray(init01, dtype=np.float64))
             final01, hist = gradient_descent(ctx, init01, self.steps, self.lr,
                                              make_loss(ctx, self.loss))
         grad = denormalise(final01)
@@ -266,9 +272,7 @@ class BBOPlanner:
 
     def plan(self, problem: PlanProblem, *, seed: int) -> Plan:
         t0 = time.perf_counter()
-        ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg,
-                           problem.image_target)
-        with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
+        with _planning(problem) as ctx:
             return self._plan(ctx, seed, t0)
 
     def _plan(self, ctx: Context, seed: int, t0: float) -> Plan:
@@ -324,9 +328,7 @@ class OursPlanner:
 
     def plan(self, problem: PlanProblem, *, seed: int) -> Plan:
         t0 = time.perf_counter()
-        ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg,
-                           problem.image_target)
-        with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
+        with _planning(problem) as ctx:
             return self._plan(ctx, seed, t0)
 
     def _plan(self, ctx: Context, seed: int, t0: float) -> Plan:
