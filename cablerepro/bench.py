@@ -27,6 +27,7 @@ from .model import (
     ForwardModel,
     build_model,
     count_parameters,
+    decode_repeats,
     load_checkpoint,
     save_checkpoint,
     time_decoder,
@@ -97,10 +98,11 @@ def bench_model(args=None) -> int:
         rows.append((f"{meta['arch']} ({Path(path).name})", net))
     ms = {}
     for name, net in rows:
-        time_decoder(net, batch=batch, repeats=20, threads=1)  # warm-up of the allocator
-        ms[name] = 1e3 * time_decoder(net, batch=batch, repeats=200, threads=1)
+        n = decode_repeats(net, budget_s=20.0, most=200)  # a slow model fewer times
+        ms[name] = 1e3 * time_decoder(net, batch=batch, repeats=n, threads=1, warmup=min(20, n))
     base = ms["paper"]
-    print(f"decode of {batch} candidates against one code, 1 thread, median of 200 runs")
+    print(f"decode of {batch} candidates against one code, 1 thread, median of up to 200 runs "
+          "(about 20 s per model)")
     print(f"{'model':<34}{'params':>10}{'ms / 200':>10}{'x paper':>9}")
     for name, net in rows:
         print(f"{name:<34}{count_parameters(net):>10,}{ms[name]:>10.2f}{ms[name] / base:>9.1f}")

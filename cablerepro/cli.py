@@ -129,7 +129,7 @@ def add_train(sub) -> None:
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
                    help="default: cuda when available, else cpu")
     _add_seed(p)
-    p.add_argument("--arch", default=None, choices=("kin", "paper"),
+    p.add_argument("--arch", default=None, choices=("kin", "paper", "unet"),
                    help="forward-model architecture (default: the scale's model_arch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)

@@ -36,6 +36,10 @@ class Scale:
     kin_lr: float = 3e-3  # its peak learning rate
     kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
     kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
+    # "unet" (`model.UNetForwardModel`): the same recipe as "kin" (warm-up + cosine, mirrored
+    # pairs) at its own length and peak rate; at 3e-3 it stalls at the all-background image
+    unet_epochs: int = 10
+    unet_lr: float = 1e-3
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)

@@ -26,12 +26,13 @@ for a conventional 4 x 4 stride-2 transposed-CNN decoder (predicting the mean im
 at a tenth of the decoding time.  A planner that decodes in a loop should
 call `keep_freed_memory()` once (see there).
 
-Two architectures, named in checkpoints and chosen by `Scale.model_arch`: "paper"
-(`ForwardModel`, above) and "kin" (`KinematicForwardModel`): I_t's features computed once per
+Three architectures, named in checkpoints and chosen by `Scale.model_arch`: "paper"
+(`ForwardModel`, above); "kin" (`KinematicForwardModel`): I_t's features computed once per
 plan, and per candidate a light head on the arm's forward kinematics at J_t and J_t+1 drawn as
-maps on the grid, modulated by FiLM from [J_t, J_t+1]; no cell structure, so no block
-artefacts (`block_artefact_ratio` measures them).  Both share `encode` / `decode` /
-`forward` and `decode_broadcasts`.
+maps on the grid, modulated by FiLM from [J_t, J_t+1]; and "unet" (`UNetForwardModel`), the
+accuracy-first point: a FiLM U-Net over I_t and the drawn arm, all of it per candidate.  "kin"
+and "unet" have no cell structure, so no block artefacts (`block_artefact_ratio` measures
+them).  All share `encode` / `decode` / `forward` and `decode_broadcasts`.
 
 Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
 they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.
@@ -114,9 +115,8 @@ class ModelConfig:
         return self.grid_h // self.cell_h, self.grid_w // self.cell_w
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
-        d["enc_channels"] = list(self.enc_channels)
-        return d
+        """Every field, tuples as lists (JSON)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict):
@@ -125,10 +125,7 @@ class ModelConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise ValueError(f"unknown {cls.__name__} field(s) {unknown}")
-        d = dict(d)
-        if "enc_channels" in d:
-            d["enc_channels"] = tuple(d["enc_channels"])
-        return cls(**d)
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
     def key(self) -> str:
         """Short hash of every field, for cache keys."""
@@ -487,6 +484,145 @@ class KinematicForwardModel(nn.Module):
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
 
 
+# =========================================================================================
+# The accuracy-first model: the whole network runs per candidate
+# =========================================================================================
+@dataclass(frozen=True)
+class UNetConfig:
+    """Sizes of `UNetForwardModel`; flat named values with defaults."""
+
+    grid_h: int = GRID_H
+    grid_w: int = GRID_W
+    n_joints: int = N_JOINTS
+    channels: tuple[int, ...] = (16, 32, 64)  # full, half and quarter resolution
+    joint_hidden: int = 64  # MLP of [J_t, J_t+1] that gives every layer's FiLM
+    sweep_steps: int = 4  # as `KinConfig`: the drawn end-effector path
+    blob_sigma: float = 1.5
+    init_logit: float = -4.0
+
+    def __post_init__(self) -> None:
+        for name in ("grid_h", "grid_w", "n_joints", "joint_hidden", "sweep_steps"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 1:
+                raise ValueError(f"UNetConfig.{name} must be a positive integer, got {v!r}")
+        ch = tuple(self.channels)
+        if len(ch) != 3 or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"UNetConfig.channels must be three positive integers, got {ch!r}")
+        object.__setattr__(self, "channels", ch)
+        if not self.blob_sigma > 0:
+            raise ValueError(f"UNetConfig.blob_sigma must be > 0, got {self.blob_sigma!r}")
+
+    to_dict = ModelConfig.to_dict
+    key = ModelConfig.key
+    from_dict = classmethod(ModelConfig.from_dict.__func__)
+
+
+class UNetForwardModel(nn.Module):
+    """f_theta(I_t, J_t, J_t+1) -> I_t+1 (eq. 1), accuracy first: a U-Net over I_t, two
+    coordinate channels and the arm drawn at J_t and J_t+1 (`kinematic_maps`, at full
+    resolution), every convolution modulated by a FiLM scale and shift from an MLP of
+    [J_t, J_t+1]; three resolutions (42 x 64, 21 x 32, 11 x 16, a dilated convolution at the
+    coarsest), skip connections, sigmoid output.  Unlike "kin", the joints reach every
+    spatial layer, so the network can move I_t's cable across the grid; the price is that
+    all of it runs per candidate (`encode` computes only the first layer's I_t part once).
+    Joints normalised to [0, 1]."""
+
+    decode_broadcasts = True
+    arch = "unet"
+
+    def __init__(self, config: UNetConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or UNetConfig()
+        self.config = cfg
+        c1, c2, c3 = cfg.channels
+        self.in_img = nn.Conv2d(3, c1, 3, 1, 1)  # I_t and coordinates: once per plan
+        self.in_maps = nn.Conv2d(N_KIN_MAPS, c1, 3, 1, 1, bias=False)  # the drawn arm
+        self.convs = nn.ModuleList([
+            nn.Conv2d(c1, c1, 3, 1, 1),
+            nn.Conv2d(c1, c2, 4, 2, 1), nn.Conv2d(c2, c2, 3, 1, 1),
+            nn.Conv2d(c2, c3, 3, 2, 1), nn.Conv2d(c3, c3, 3, 1, 2, dilation=2),
+            nn.Conv2d(c2 + c3, c2, 3, 1, 1), nn.Conv2d(c1 + c2, c1, 3, 1, 1)])
+        self.widths = (c1, c1, c2, c2, c3, c3, c2, c1)  # FiLM'd: the input layer and convs
+        self.film = nn.Sequential(nn.Linear(2 * cfg.n_joints, cfg.joint_hidden), nn.ReLU(),
+                                  nn.Linear(cfg.joint_hidden, 2 * sum(self.widths)))
+        self.out = nn.Conv2d(c1, 1, 1)
+        with torch.no_grad():
+            self.film[-1].bias.zero_()
+            self.out.bias.fill_(cfg.init_logit)
+        ys, xs = torch.meshgrid(torch.arange(cfg.grid_h, dtype=torch.float32),
+                                torch.arange(cfg.grid_w, dtype=torch.float32), indexing="ij")
+        coords = torch.stack([xs / (cfg.grid_w - 1), ys / (cfg.grid_h - 1)]) * 2 - 1
+        self.register_buffer("coords", coords.unsqueeze(0), persistent=False)
+        self.register_buffer("px", (xs + 0.5).reshape(-1), persistent=False)  # cell centres
+        self.register_buffer("py", (ys + 0.5).reshape(-1), persistent=False)
+
+    def encode(self, image_t: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """I_t (B, 1, H, W) in [0, 1] -> code (B, c1, H, W): the first layer's I_t part."""
+        if check:
+            check_image_batch(image_t, self.config)
+        x = torch.cat([image_t, self.coords.expand(image_t.shape[0], -1, -1, -1)], dim=1)
+        return self.in_img(x)
+
+    def decode(self, code: torch.Tensor, joints_t: torch.Tensor, joints_next: torch.Tensor, *,
+               check: bool = True) -> torch.Tensor:
+        """(code, J_t, J_t+1) -> predicted I_t+1 (B, 1, H, W) in [0, 1]; batch-1 arguments
+        broadcast over the B candidates (decoded in chunks of `DECODE_CHUNK`);
+        differentiable in J_t+1."""
+        cfg = self.config
+        if check:
+            check_unet_code(code, cfg)
+            check_joint_batch(joints_t, cfg, "joints_t")
+            check_joint_batch(joints_next, cfg, "joints_next")
+        b = max(code.shape[0], joints_t.shape[0], joints_next.shape[0])
+        for name, t in (("code", code), ("joints_t", joints_t), ("joints_next", joints_next)):
+            if t.shape[0] not in (1, b):
+                raise ModelInputError(
+                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        parts = []
+        for i in range(0, b, DECODE_CHUNK):
+            s = slice(i, min(b, i + DECODE_CHUNK))
+            n = s.stop - s.start
+            parts.append(self._decode(*(t.expand(n, *t.shape[1:]) if t.shape[0] == 1 else t[s]
+                                        for t in (code, joints_t, joints_next))))
+        return parts[0] if len(parts) == 1 else torch.cat(parts)
+
+    def _decode(self, code: torch.Tensor, jt: torch.Tensor, jn: torch.Tensor) -> torch.Tensor:
+        cfg = self.config
+        b = code.shape[0]
+        film = self.film(torch.cat([jt, jn], dim=1)).split([2 * w for w in self.widths], dim=1)
+
+        def mod(x: torch.Tensor, k: int) -> torch.Tensor:
+            scale, shift = film[k].view(b, 2, -1, 1, 1).unbind(1)
+            return torch.addcmul(shift, x, scale + 1).relu_()
+
+        maps = kinematic_maps(jt, jn, self.px, self.py, cfg.blob_sigma, cfg.sweep_steps)
+        maps = maps.view(b, cfg.grid_h, cfg.grid_w, N_KIN_MAPS).permute(0, 3, 1, 2)
+        c = self.convs
+        d1 = mod(c[0](mod(code + self.in_maps(maps), 0)), 1)
+        d2 = mod(c[2](mod(c[1](d1), 2)), 3)
+        d3 = mod(c[3](d2), 4)
+        d3 = mod(c[4](d3), 5) + d3
+        up = F.interpolate(d3, size=d2.shape[-2:], mode="bilinear", align_corners=False)
+        u2 = mod(c[5](torch.cat([d2, up], dim=1)), 6)
+        up = F.interpolate(u2, size=d1.shape[-2:], mode="bilinear", align_corners=False)
+        u1 = mod(c[6](torch.cat([d1, up], dim=1)), 7)
+        return torch.sigmoid(self.out(u1))
+
+    def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
+                joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """f_theta(I_t, J_t, J_t+1) (eq. 1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
+        return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
+def check_unet_code(code, cfg: UNetConfig) -> None:
+    """A code from `UNetForwardModel.encode`: a tensor (B, c1, H, W)."""
+    want = (cfg.channels[0], cfg.grid_h, cfg.grid_w)
+    if not isinstance(code, torch.Tensor) or code.dim() != 4 or tuple(code.shape[1:]) != want:
+        got = tuple(code.shape) if isinstance(code, torch.Tensor) else type(code).__name__
+        raise ModelInputError(f"code must be a tensor (B, {want[0]}, {want[1]}, {want[2]}) "
+                              f"from encode(), got {got}")
+
+
 def check_kin_code(code, cfg: KinConfig) -> None:
     """A code from `KinematicForwardModel.encode`: (features (B, H/2 * W/2, C), skip (B, 1, H, W))."""
     p = (cfg.grid_h // 2) * (cfg.grid_w // 2)
@@ -639,10 +775,11 @@ def keep_freed_memory() -> bool:
 
 
 def time_decoder(model: nn.Module, batch: int = 200, repeats: int = 200,
-                 threads: int | None = 1) -> float:
+                 threads: int | None = 1, warmup: int = 20) -> float:
     """Median seconds of one `decode` of `batch` candidates J_t+1 against one code and one
     J_t (batch 1, broadcast, inputs unchecked: the MOBBO planner's inner loop, eq. 3), on
-    CPU in inference mode, after a warm-up.  Calls `keep_freed_memory()`, as a planner should."""
+    CPU in inference mode, after `warmup` untimed decodes.  Calls `keep_freed_memory()`, as
+    a planner should."""
     keep_freed_memory()
     prev = torch.get_num_threads()
     if threads is not None:
@@ -656,7 +793,7 @@ def time_decoder(model: nn.Module, batch: int = 200, repeats: int = 200,
             code = model.encode(img)
             jt = torch.full((1, cfg.n_joints), 0.5, device=dev)
             jn = torch.rand(batch, cfg.n_joints, generator=g).to(dev)
-            for _ in range(20):
+            for _ in range(warmup):
                 model.decode(code, jt, jn, check=False)
             times = []
             for _ in range(repeats):
@@ -670,18 +807,29 @@ def time_decoder(model: nn.Module, batch: int = 200, repeats: int = 200,
         torch.set_num_threads(prev)
 
 
+def decode_repeats(model: nn.Module, budget_s: float = 10.0, most: int = 50) -> int:
+    """How many timed decodes of 200 candidates fit in about `budget_s` (3 to `most`): a
+    slow model is timed fewer times than a fast one."""
+    t = time_decoder(model, batch=200, repeats=1, threads=1, warmup=1)
+    return int(min(most, max(3, budget_s / max(t, 1e-6))))
+
+
 # --- architectures -------------------------------------------------------------------
 ARCHS = {"paper": "the paper's CNN encoder, FC join and patch decoder (`ForwardModel`)",
          "kin": "I_t's features once per plan, a FiLM head on the arm's drawn kinematics "
-                "(`KinematicForwardModel`)"}
+                "(`KinematicForwardModel`)",
+         "unet": "a FiLM U-Net over I_t and the drawn arm, all of it per candidate "
+                 "(`UNetForwardModel`)"}
 
 
 def model_classes(arch: str) -> tuple[type[nn.Module], type]:
-    """(model class, config class) of an architecture name ('paper' or 'kin')."""
+    """(model class, config class) of an architecture name (a key of `ARCHS`)."""
     if arch == "paper":
         return ForwardModel, ModelConfig
     if arch == "kin":
         return KinematicForwardModel, KinConfig
+    if arch == "unet":
+        return UNetForwardModel, UNetConfig
     raise ValueError(f"unknown forward-model architecture {arch!r}; choose one of {sorted(ARCHS)}")
 
 
@@ -697,7 +845,7 @@ def build_model(arch: str = "kin", config=None) -> nn.Module:
 
 def is_forward_model(model) -> bool:
     """Whether `model` is one of this module's forward models (they take `check=False`)."""
-    return isinstance(model, (ForwardModel, KinematicForwardModel))
+    return isinstance(model, (ForwardModel, KinematicForwardModel, UNetForwardModel))
 
 
 # --- checkpoints -----------------------------------------------------------------------
@@ -729,7 +877,7 @@ def load_checkpoint(path: str | Path, expect_model_config: ModelConfig | None = 
                     device: str | torch.device | None = None) -> tuple[nn.Module, dict]:
     """Read a checkpoint written by `save_checkpoint` -> (model in eval mode, meta).
 
-    meta holds arch ('paper' or 'kin'), model_config (its config), scale (dict), data_key, history (list of
+    meta holds arch (a key of `ARCHS`), model_config (its config), scale (dict), data_key, history (list of
     per-epoch dicts), extra and torch_version.  Raises `CheckpointNotFoundError` for a
     missing file and `CheckpointError`, naming the problem, for a corrupt or unsafe file
     or one whose model configuration or data key differs from the expected one.

@@ -20,7 +20,8 @@ from .config import Scale
 
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
-                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror")
+                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
+                              "unet_epochs", "unet_lr")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
@@ -45,7 +46,8 @@ def _sim_key() -> str:
 #: Training fields that only one forward-model architecture reads: a key leaves out the other
 #: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
 ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
-               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror")}
+               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"),
+               "unet": ("unet_epochs", "unet_lr")}
 
 
 def key(scale: Scale, fields: tuple[str, ...]) -> str:

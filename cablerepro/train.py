@@ -6,7 +6,8 @@ The architecture is the scale's `model_arch`.  The paper's ("paper"): Adam with 
 size, learning rate, epoch limit and patience of the scale, stopped when the validation
 loss has not improved for `patience` epochs.  The kinematic model ("kin"): Adam for
 `kin_epochs` under a warm-up + cosine schedule peaking at `kin_lr`, a random half of every
-batch mirrored about the base's axis (`kin_mirror`).  The validation pairs are the last
+batch mirrored about the base's axis (`kin_mirror`).  The U-Net ("unet"): the same recipe
+for `unet_epochs` peaking at `unet_lr`, always mirrored.  The validation pairs are the last
 `scale.n_val_pairs` of the dataset; both keep the best validation epoch's weights.  The
 checkpoint holds the train and validation loss of every epoch, the model configuration,
 the scale, and a hash of the data it was trained on.
@@ -32,7 +33,16 @@ import torch.nn.functional as F
 
 from . import store
 from .config import Scale
-from .model import ModelConfig, build_model, model_classes, save_checkpoint, time_decoder
+from .model import (
+    ModelConfig,
+    block_artefact_ratio,
+    build_model,
+    decode_repeats,
+    load_checkpoint,
+    model_classes,
+    save_checkpoint,
+    time_decoder,
+)
 
 MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
 # Measured joints may pass +-90 deg by the servo's error, so by a little [0, 1].
@@ -169,8 +179,9 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
 
     "paper": Adam at `scale.lr`, at most `scale.epochs`, stopped after `scale.patience`
     epochs without improvement.  "kin": Adam at `scale.kin_lr` under `scale.kin_schedule`
-    for `scale.kin_epochs`, each batch with a random half mirrored when `scale.kin_mirror`.
-    Both keep the weights of the best validation epoch.
+    for `scale.kin_epochs`, each batch with a random half mirrored when `scale.kin_mirror`;
+    "unet" likewise at `scale.unet_lr` for `scale.unet_epochs`, always mirrored.  All keep
+    the weights of the best validation epoch.
     record: history (per epoch: epoch, train_loss, val_loss, seconds), best_epoch,
     best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed, arch.
     Deterministic for a seed on CPU with a fixed thread count.
@@ -184,6 +195,8 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         schedule = scale.kin_schedule
         if schedule not in SCHEDULES:
             raise ValueError(f"scale.kin_schedule must be one of {SCHEDULES}, got {schedule!r}")
+    elif arch == "unet":
+        epochs, lr, patience, mirror, schedule = scale.unet_epochs, scale.unet_lr, None, True, "cosine"
     else:
         epochs, lr, patience, mirror, schedule = scale.epochs, scale.lr, scale.patience, False, "constant"
     if not isinstance(epochs, int) or epochs < 1:
@@ -325,16 +338,34 @@ def mean_image_mse(train_pairs: PairsLike, val_pairs: PairsLike) -> float:
     return float(np.mean((val_pairs.image_next - mean) ** 2))
 
 
+def _validation_predictions(model: torch.nn.Module, val_pairs: PairsLike) -> np.ndarray:
+    img_t, jt, jn, _ = _tensors(val_pairs, torch.device("cpu"))
+    model = model.to("cpu").eval()
+    with torch.inference_mode():
+        return torch.cat([model(img_t[i:i + EVAL_BATCH], jt[i:i + EVAL_BATCH],
+                                jn[i:i + EVAL_BATCH], check=False)
+                          for i in range(0, len(img_t), EVAL_BATCH)]).numpy()
+
+
 def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
              kin_epochs: int | None = None, variants: list[dict] | None = None,
              floor: float | None = None, seed: int = 0, progress: bool = False,
-             n_train: int | None = None, threads: int | None = None) -> Path:
+             n_train: int | None = None, threads: int | None = None,
+             section: str | None = None) -> Path:
     """Train each variant on the same split and write a JSON table to `out_path`: per
     variant, what changed, validation MSE, its ratio to the simulator's noise floor
-    (`experiment.noise_floor_mse`) and to the mean image, training seconds and decode ms
-    for a batch of `scale.m_samples` on one thread.  Rewritten after every variant; a rerun
-    keeps the rows already measured for the same settings (an interrupted run resumes).
-    `n_train` keeps only the first that many training pairs (for a data-scaling curve)."""
+    (`experiment.noise_floor_mse`, None where the floor is 0) and to the mean image,
+    training seconds, decode ms for a batch of 200 candidates on one thread (and its ratio
+    to the paper architecture's in the same run, where the table has one) and the block
+    artefact ratios of its validation predictions across the paper's 7 x 8 cells and across
+    2 x 2 sub-pixels (`model.block_artefact_ratio`).  A variant with a "checkpoint" (a file
+    from `cablerepro train` on the same split, checked by its data key) is measured, not
+    trained; its row names the file and its SHA-256.
+
+    The table sits at the top of the file, or under `section` (the file's other parts are
+    kept either way).  Rewritten after every variant; a rerun keeps the rows already
+    measured for the same settings (an interrupted run resumes).  `n_train` keeps only the
+    first that many training pairs (for a data-scaling curve)."""
     from .dataset import load_dataset
 
     out_path = Path(out_path)
@@ -352,40 +383,69 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
 
         floor = noise_floor_mse(scale.sim_noise, seed=scale.seed)
     mean_mse = mean_image_mse(train_pairs, val_pairs)
-    settings = {"scale": scale.name, "data_key": pairs_key(train_pairs, val_pairs),
+    data_key = pairs_key(train_pairs, val_pairs)
+    settings = {"scale": scale.name, "data_key": data_key, "sim_noise": scale.sim_noise,
                 "kin_epochs": scale.kin_epochs, "seed": seed, "n_train": len(train_pairs.image_t),
                 "n_val": len(val_pairs.image_t)}
-    done: dict[str, dict] = {}
+    if scale.sim_noise == "default" and section is None:
+        del settings["sim_noise"]  # the top-level table's settings as they always were
+    whole: dict = {}
     if out_path.exists():
         try:
-            old = json.loads(out_path.read_text())
-            if old.get("settings") == settings:
-                done = {r["variant"]: r for r in old.get("rows", [])}
-        except (ValueError, KeyError, TypeError):
-            done = {}
+            whole = json.loads(out_path.read_text())
+        except ValueError:
+            whole = {}
+    old = whole if section is None else whole.get(section, {})
+    done: dict[str, dict] = {}
+    if isinstance(old, dict) and old.get("settings") == settings:
+        done = {r["variant"]: r for r in old.get("rows", []) if isinstance(r, dict) and "variant" in r}
+
+    def write(rows: list[dict]) -> None:
+        table = {"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse, "rows": rows}
+        if section is None:
+            merged = {**table, **{k: v for k, v in whole.items() if k not in table}}
+        else:
+            merged = {**whole, section: table}
+        store.atomic_write_json(out_path, merged, sort_keys=False)
+
     rows = []
     for v in variants or ablation_variants():
         if v["variant"] in done:
             rows.append(done[v["variant"]])
             continue
-        sc = scale.replace(**v["scale"])
-        model, rec = fit(train_pairs, val_pairs, sc, model_config=v["config"], progress=progress,
-                         seed=seed, device="cpu", threads=threads)
+        sc = scale.replace(**v.get("scale", {}))
+        if v.get("checkpoint"):
+            ck = Path(v["checkpoint"])
+            model, meta = load_checkpoint(ck, expect_data_key=data_key, device="cpu")
+            history = meta["history"]
+            rec = {"best_val_loss": evaluate(model, _tensors(val_pairs, torch.device("cpu"))),
+                   "seconds": meta["extra"].get("seconds"), "history": history,
+                   "best_epoch": meta["extra"].get("best_epoch"),
+                   "threads": meta["extra"].get("threads")}
+            source = {"checkpoint": ck.name, "checkpoint_sha256": store.sha256(ck)}
+        else:
+            model, rec = fit(train_pairs, val_pairs, sc, model_config=v.get("config"),
+                             progress=progress, seed=seed, device="cpu", threads=threads)
+            history, source = rec["history"], {}
         mse = rec["best_val_loss"]
+        pred = _validation_predictions(model, val_pairs)
         rows.append({
-            "variant": v["variant"], "change": v["change"], "arch": sc.model_arch,
-            "config": model.config.to_dict(), "val_mse": mse, "ratio_to_floor": mse / floor,
+            "variant": v["variant"], "change": v["change"], "arch": model.arch, **source,
+            "config": model.config.to_dict(), "val_mse": mse,
+            "ratio_to_floor": mse / floor if floor > 0 else None,
             "ratio_to_mean_image": mse / mean_mse, "train_seconds": rec["seconds"],
-            "epochs": len(rec["history"]), "best_epoch": rec["best_epoch"],
-            "train_mse_last": rec["history"][-1]["train_loss"], "threads": rec["threads"],
-            "decode_ms_per_200": 1e3 * time_decoder(model, batch=200, repeats=50, threads=1),
+            "epochs": len(history), "best_epoch": rec["best_epoch"],
+            "train_mse_last": history[-1]["train_loss"] if history else None,
+            "threads": rec["threads"],
+            "decode_ms_per_200": 1e3 * time_decoder(model, batch=200, repeats=(n := decode_repeats(model)),
+                                                    threads=1, warmup=min(20, n)),
+            "block_artefact_ratio_7x8": block_artefact_ratio(pred, (7, 8)),
+            "block_artefact_ratio_2x2": block_artefact_ratio(pred, (2, 2)),
         })
-        store.atomic_write_json(out_path, {"settings": settings, "floor_mse": floor,
-                                           "mean_image_mse": mean_mse, "rows": rows},
-                                sort_keys=False)
+        write(rows)
     paper = [r["decode_ms_per_200"] for r in rows if r["arch"] == "paper"]
     for r in rows:  # decode times are only comparable within one run on one machine
         r["decode_x_paper"] = r["decode_ms_per_200"] / paper[0] if paper else None
-    store.atomic_write_json(out_path, {"settings": settings, "floor_mse": floor,
-                                       "mean_image_mse": mean_mse, "rows": rows}, sort_keys=False)
+    write(rows)
     return out_path
+

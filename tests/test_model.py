@@ -28,6 +28,8 @@ from cablerepro.model import (
     KinematicForwardModel,
     ModelConfig,
     ModelInputError,
+    UNetConfig,
+    UNetForwardModel,
     block_artefact_ratio,
     build_model,
     is_forward_model,
@@ -398,7 +400,8 @@ def test_the_scale_chooses_the_architecture():
     with pytest.raises(ValueError, match="takes a KinConfig"):
         default_config(KIN, ModelConfig())
     with pytest.raises(ValueError, match="unknown forward-model architecture"):
-        default_config(KIN.replace(model_arch="unet"))
+        default_config(KIN.replace(model_arch="transformer"))
+    assert default_config(KIN.replace(model_arch="unet")) == UNetConfig()
 
 
 def test_synthetic_data_is_not_trivial(data):
@@ -536,7 +539,7 @@ def test_kin_bad_inputs_raise():
     with pytest.raises(ValueError, match="draw_arm"):
         KinConfig(draw_arm="yes")
     with pytest.raises(ValueError, match="unknown forward-model architecture"):
-        build_model("unet")
+        build_model("transformer")
     with pytest.raises(ValueError, match="takes a KinConfig"):
         build_model("kin", ModelConfig())
 
@@ -564,6 +567,75 @@ def test_kin_checkpoint_round_trip_and_old_paper_checkpoints(tmp_path):
 
 def test_kin_time_decoder_runs():
     assert time_decoder(kin_model(), batch=50, repeats=3) > 0
+
+
+# --- the U-Net architecture ("unet") ----------------------------------------------------
+def unet_model(seed: int = 0, **cfg) -> UNetForwardModel:
+    torch.manual_seed(seed)
+    m = UNetForwardModel(UNetConfig(**{"channels": (4, 8, 8), **cfg})).eval()
+    with torch.no_grad():  # weights large enough that every layer matters
+        for p in m.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    return m
+
+
+def test_unet_shapes_range_and_code():
+    m = unet_model()
+    img, jt, jn = batch(5)
+    with torch.inference_mode():
+        code = m.encode(img)
+        out = m(img, jt, jn)
+    assert code.shape == (5, 4, H, W)
+    assert out.shape == (5, 1, H, W) and out.dtype == torch.float32
+    assert float(out.min()) >= 0 and float(out.max()) <= 1
+    assert m.decode_broadcasts and m.arch == "unet" and is_forward_model(m)
+    assert isinstance(build_model("unet"), UNetForwardModel)
+
+
+@pytest.mark.parametrize("n", [6, 60])  # 60 > DECODE_CHUNK: the chunked path
+def test_unet_broadcast_equals_explicit_batch(n):
+    m = unet_model()
+    img, jt, jn = batch(n)
+    with torch.inference_mode():
+        code = m.encode(img[:1])
+        one = m.decode(code, jt[:1], jn)
+        full = m(img[:1].expand(n, -1, -1, -1), jt[:1].expand(n, -1), jn)
+        per = m.decode(code, jt, jn)
+        ref = torch.cat([m.decode(code, jt[i:i + 1], jn[i:i + 1]) for i in range(n)])
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    torch.testing.assert_close(per, ref, rtol=0, atol=1e-5)
+    assert not torch.allclose(one[0], one[1])  # the candidates really differ
+
+
+def test_unet_output_depends_on_every_input_and_gradients_reach_the_joints():
+    m = unet_model()
+    img, jt, jn = batch(3)
+    with torch.inference_mode():
+        base = m(img, jt, jn)
+        assert not torch.allclose(base, m(img.flip(-1), jt, jn))
+        assert not torch.allclose(base, m(img, jt.flip(0), jn))
+    j = jn.clone().requires_grad_(True)
+    m.decode(m.encode(img[:1]), jt[:1], j).square().mean().backward()
+    assert j.grad is not None and float(j.grad.abs().sum()) > 0
+
+
+def test_unet_bad_inputs_and_checkpoint(tmp_path):
+    m = unet_model()
+    img, jt, jn = batch(2)
+    code = m.encode(img)
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode(code[:, :2], jt, jn)
+    with pytest.raises(ModelInputError, match="batch"):
+        m.decode(code, jt, torch.rand(3, 3))
+    with pytest.raises(ValueError, match="channels"):
+        UNetConfig(channels=(4, 8))
+    p = save_checkpoint(m, tmp_path / "unet.pt", scale=QUICK.to_dict())
+    again, meta = load_checkpoint(p, expect_model_config=UNetConfig(channels=(4, 8, 8)))
+    assert isinstance(again, UNetForwardModel) and meta["arch"] == "unet"
+    with torch.inference_mode():
+        assert torch.equal(m(img, jt, jn), again(img, jt, jn))
+    with pytest.raises(CheckpointError, match="holds a 'unet' model"):
+        load_checkpoint(p, expect_model_config=KinConfig())
 
 
 # --- block artefacts ---------------------------------------------------------------------

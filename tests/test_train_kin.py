@@ -109,7 +109,18 @@ def test_kin_fit_runs_its_epochs_and_keeps_the_best():
     with pytest.raises(ValueError, match="kin_schedule"):
         T.fit(tr, va, scale.replace(kin_schedule="step"), device="cpu", progress=False)
     with pytest.raises(ValueError, match="unknown forward-model architecture"):
-        T.fit(tr, va, scale.replace(model_arch="unet"), device="cpu", progress=False)
+        T.fit(tr, va, scale.replace(model_arch="transformer"), device="cpu", progress=False)
+
+
+def test_unet_fit_runs_its_own_epochs():
+    from cablerepro.model import UNetConfig, UNetForwardModel
+
+    tr, va = fake_pairs(64, 0), fake_pairs(16, 1)
+    scale = KIN_QUICK.replace(model_arch="unet", unet_epochs=2, kin_epochs=5, batch_size=32)
+    model, rec = T.fit(tr, va, scale, model_config=UNetConfig(channels=(4, 8, 8)), device="cpu",
+                       progress=False, seed=0)
+    assert isinstance(model, UNetForwardModel) and rec["arch"] == "unet"
+    assert len(rec["history"]) == 2 and rec["stopped"] == "max_epochs"
 
 
 def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
@@ -147,10 +158,56 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
     assert again["rows"] == table["rows"]
 
 
+def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
+    """A section sits beside the top-level table without touching it; a variant with a
+    checkpoint is measured, not trained, and must have been trained on the same split."""
+    from cablerepro import store
+    from cablerepro.model import CheckpointError
+
+    tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
+
+    class FakeDataset:
+        def split(self, n_val):
+            return tr, va
+
+    import cablerepro.dataset as D
+
+    monkeypatch.setattr(D, "load_dataset", lambda path, scale=None: FakeDataset())
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    small = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)}]
+    out = tmp_path / "a.json"
+    T.ablation(scale, "unused", out, variants=small, floor=0.002)
+    top = json.loads(out.read_text())
+    model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
+                       progress=False, seed=3)
+    ck = T.save_checkpoint(model, tmp_path / "kin.pt", data_key=T.pairs_key(tr, va),
+                           history=rec["history"],
+                           extra={k: v for k, v in rec.items() if k != "history"})
+
+    def no_training(*a, **k):
+        raise AssertionError("a variant with a checkpoint was trained")
+
+    monkeypatch.setattr(T, "fit", no_training)
+    T.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
+        {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck)}])
+    both = json.loads(out.read_text())
+    assert {k: both[k] for k in top} == top  # the top-level table is untouched
+    row = both["full"]["rows"][0]
+    assert row["checkpoint"] == "kin.pt" and row["checkpoint_sha256"] == store.sha256(ck)
+    assert row["val_mse"] == pytest.approx(T.evaluate(model, T._tensors(va, torch.device("cpu"))))
+    assert row["ratio_to_floor"] is None  # a zero floor (the deterministic simulator)
+    assert row["epochs"] == 1 and row["block_artefact_ratio_7x8"] > 0
+    other = T.save_checkpoint(model, tmp_path / "other.pt", data_key="0" * 16)
+    with pytest.raises(CheckpointError, match="trained on other data"):
+        T.ablation(scale, "unused", out, section="other", floor=0.002, variants=[
+            {"variant": "kin", "change": "other data", "checkpoint": str(other)}])
+
+
 def test_model_fields_key_every_new_setting():
     from cablerepro import pipeline
 
-    for f in ("model_arch", "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"):
+    for f in ("model_arch", "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "unet_epochs",
+              "unet_lr"):
         assert f in pipeline.MODEL_FIELDS
     kin = FULL.replace(model_arch="kin")
     base = pipeline.key(kin, pipeline.MODEL_FIELDS)
@@ -160,3 +217,7 @@ def test_model_fields_key_every_new_setting():
     assert pipeline.key(FULL.replace(kin_mirror=False), pipeline.MODEL_FIELDS) == pipeline.key(
         FULL, pipeline.MODEL_FIELDS)
     assert pipeline.key(kin.replace(patience=99), pipeline.MODEL_FIELDS) == base
+    assert pipeline.key(kin.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) == base
+    unet = FULL.replace(model_arch="unet")
+    assert pipeline.key(unet.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) != pipeline.key(
+        unet, pipeline.MODEL_FIELDS)
