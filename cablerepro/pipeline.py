@@ -312,7 +312,17 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
     produced += [*evaluations(scale, into=into), fig3(scale, into=into), fig4(scale, into=into),
                  fig5(scale, into=into)]
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
-        keep = {p.name for p in produced}
-        keep |= {n for n, e in store.read_manifest().items() if e["scale"] != scale.name}
-        store.remove_stale(keep)
+        store.remove_stale(kept_results(store.read_manifest(), {p.name for p in produced}, scale))
     return produced
+
+
+def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
+    """The committed results a `reproduce` of `scale` keeps: what it produced, everything of
+    another scale, and the models of another architecture (the comparison models of the
+    Fig. 2 page, trained with `cablerepro train --arch`, which `reproduce` does not make)."""
+    def other_arch(entry: dict) -> bool:
+        arch = (entry.get("config") or {}).get("model_arch", "paper")
+        return entry.get("kind") == "model" and arch != scale.model_arch
+
+    return set(produced) | {n for n, e in manifest.items()
+                            if e.get("scale") != scale.name or other_arch(e)}

@@ -240,3 +240,22 @@ def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_
     evaluate(one, checkpoint, c, journals=True, **opts)
     assert load_evaluation(c)[0][cols].equals(df_a[cols])
     assert len(_journal_study(journal_file(c / "journals", 0, "bbo")).trials) == one.n_trials
+
+
+def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_rest():
+    from cablerepro import pipeline
+    from cablerepro.config import FULL
+
+    manifest = {
+        "model-full-a.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "paper"}},
+        "model-full-b.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "paper"}},
+        "model-full-k.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "kin"}},
+        "model-full-u.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "unet"}},
+        "fig4-full-old.npz": {"kind": "fig4", "scale": "full", "config": {"model_arch": "kin"}},
+        "model-quick-q.pt": {"kind": "model", "scale": "quick", "config": {"model_arch": "paper"}},
+    }
+    kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL)
+    assert kept == {"model-full-a.pt", "model-full-k.pt", "model-full-u.pt", "model-quick-q.pt"}
+    # a reproduce with the kinematic model keeps the paper's models and drops an old kin one
+    kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(model_arch="kin"))
+    assert "model-full-b.pt" in kept and "model-full-k.pt" not in kept
