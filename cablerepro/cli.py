@@ -135,6 +135,88 @@ def add_train(sub) -> None:
     p.set_defaults(func=_train_cli)
 
 
+# --- ablation ----------------------------------------------------------------------------
+
+
+def parse_checkpoints(items: list[str]) -> list[tuple[str, Path]]:
+    """`ARCH=PATH` items -> (arch, path); a clear error for a bad item, an unknown
+    architecture, a repeated one or a missing file."""
+    from .model import ARCHS
+
+    out: list[tuple[str, Path]] = []
+    for item in items:
+        arch, sep, path = item.partition("=")
+        if not sep or not arch or not path:
+            raise ValueError(f"--checkpoint takes ARCH=PATH, got {item!r}")
+        if arch not in ARCHS:
+            raise ValueError(f"--checkpoint {item!r}: unknown architecture {arch!r}; "
+                             f"choose one of {sorted(ARCHS)}")
+        if arch in {a for a, _ in out}:
+            raise ValueError(f"--checkpoint names {arch!r} twice")
+        if not Path(path).is_file():
+            raise ValueError(f"--checkpoint {item!r}: no file at {path}")
+        out.append((arch, Path(path)))
+    return out
+
+
+def _ablation_cli(args) -> int:
+    from .model import ARCHS
+
+    scale = get_scale(args.scale, args.seed).replace(model_arch="kin", sim_noise=args.noise)
+    try:
+        checkpoints = parse_checkpoints(args.checkpoint or [])
+        if checkpoints and args.arch:
+            raise ValueError("give --checkpoint or --arch, not both")
+        variants = None  # the screen: `train.ablation_variants()`
+        if checkpoints:
+            variants = [{"variant": a, "change": ARCHS[a], "checkpoint": str(p)}
+                        for a, p in checkpoints]
+        elif args.arch:
+            variants = [{"variant": a, "change": ARCHS[a], "scale": {"model_arch": a}, "config": None}
+                        for a in args.arch]
+        data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
+        out = Path(args.out) if args.out else paths.RESULTS / f"model-ablation-{scale.name}.json"
+        path = train.ablation(scale, data, out, variants=variants, n_train=args.n_train,
+                              kin_epochs=args.kin_epochs, section=args.section,
+                              threads=args.threads, progress=not args.quiet, seed=scale.seed)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def add_ablation(sub) -> None:
+    """Register `cablerepro ablation`."""
+    p = sub.add_parser(
+        "ablation", help="the Fig. 2 page's forward-model comparisons (train.ablation)",
+        description="Train (or, with --checkpoint, only measure) forward-model variants on one "
+        "split and write their validation MSE, noise-floor and mean-image ratios, training and "
+        "decode times and block-artefact ratios into a JSON table, resumably.  Without --arch "
+        "or --checkpoint: the screen of kin variants.  The book's tables: the screen "
+        "(--n-train 2500 --kin-epochs 4); --section full --checkpoint paper=... kin=... "
+        "unet=...; --section scaling-zero-9999 --noise zero --arch kin.")
+    p.add_argument("--scale", default="full", choices=("quick", "full"))
+    _add_seed(p)
+    p.add_argument("--noise", default="default", choices=("zero", "default", "high"),
+                   help="the simulator's noise level of the dataset (default: default)")
+    p.add_argument("--data", default=None, help="dataset path (default: the scale's dataset at "
+                   "that noise level, collected if missing)")
+    p.add_argument("--out", default=None,
+                   help="the JSON file (default: data/results/model-ablation-<scale>.json)")
+    p.add_argument("--section", default=None,
+                   help="write the table under this name (default: the file's top level)")
+    p.add_argument("--arch", nargs="+", default=None, choices=("kin", "paper", "unet"),
+                   help="train these architectures at their default sizes")
+    p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH",
+                   help="measure these trained checkpoints (same split) instead of training")
+    p.add_argument("--n-train", type=int, default=None, help="use only the first N training pairs")
+    p.add_argument("--kin-epochs", type=int, default=None, help="epochs of the kin variants")
+    p.add_argument("--threads", type=int, default=None, help="CPU threads for training")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_ablation_cli)
+
+
 # --- evaluate ----------------------------------------------------------------------------
 
 
@@ -491,7 +573,8 @@ def add_dashboard(sub) -> None:
 
 # --- the command -------------------------------------------------------------------------
 
-COMMANDS = {"collect": add_collect, "train": add_train, "evaluate": add_evaluate,
+COMMANDS = {"collect": add_collect, "train": add_train, "ablation": add_ablation,
+            "evaluate": add_evaluate,
             "bench": add_bench, "calibrate": add_calibrate, "arm": add_arm,
             "reproduce": add_reproduce, "sweep": add_sweep, "lab": add_lab,
             "dashboard": add_dashboard}

@@ -152,3 +152,21 @@ def test_the_default_paths_are_keyed_by_what_made_them(tmp_path, monkeypatch):
     assert pipeline.existing_model(QUICK.replace(lr=3e-4)) != m
     monkeypatch.setattr(pipeline, "_sim_key", lambda: "othersim")
     assert pipeline.existing_dataset(QUICK) != p  # a changed simulator gets a fresh directory
+
+
+def test_ablation_checkpoint_arguments_are_checked_before_any_work(tmp_path, capsys):
+    from cablerepro.cli import main, parse_checkpoints
+
+    ck = tmp_path / "kin.pt"
+    ck.write_bytes(b"x")
+    assert parse_checkpoints([f"kin={ck}"]) == [("kin", ck)]
+    for bad, why in (("kin", "ARCH=PATH"), ("=x", "ARCH=PATH"), (f"cnn={ck}", "unknown architecture"),
+                     ("kin=/no/such/file.pt", "no file")):
+        with pytest.raises(ValueError, match=why):
+            parse_checkpoints([bad])
+    with pytest.raises(ValueError, match="twice"):
+        parse_checkpoints([f"kin={ck}", f"kin={ck}"])
+    assert main(["ablation", "--checkpoint", "kin=/no/such/file.pt"]) == 2
+    assert "no file" in capsys.readouterr().err
+    assert main(["ablation", "--arch", "kin", "--checkpoint", f"kin={ck}"]) == 2
+    assert "not both" in capsys.readouterr().err
