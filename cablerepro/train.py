@@ -389,18 +389,22 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                 "n_val": len(val_pairs.image_t)}
     if scale.sim_noise == "default" and section is None:
         del settings["sim_noise"]  # the top-level table's settings as they always were
-    whole: dict = {}
-    if out_path.exists():
+    def read_whole() -> dict:
         try:
-            whole = json.loads(out_path.read_text())
+            whole = json.loads(out_path.read_text()) if out_path.exists() else {}
         except ValueError:
-            whole = {}
+            return {}
+        return whole if isinstance(whole, dict) else {}
+
+    whole = read_whole()
     old = whole if section is None else whole.get(section, {})
     done: dict[str, dict] = {}
     if isinstance(old, dict) and old.get("settings") == settings:
         done = {r["variant"]: r for r in old.get("rows", []) if isinstance(r, dict) and "variant" in r}
 
     def write(rows: list[dict]) -> None:
+        # the file as it is now: another section may have been written while this one trained
+        whole = read_whole()
         table = {"settings": settings, "floor_mse": floor, "mean_image_mse": mean_mse, "rows": rows}
         if section is None:
             merged = {**table, **{k: v for k, v in whole.items() if k not in table}}

@@ -192,6 +192,16 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
         {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck)}])
     both = json.loads(out.read_text())
     assert {k: both[k] for k in top} == top  # the top-level table is untouched
+    # a section written while another variant trained is not lost when that one finishes
+    def fit_while_another_writes(*a, **k):
+        out.write_text(json.dumps({**json.loads(out.read_text()), "meanwhile": {"rows": []}}))
+        return model, rec
+
+    monkeypatch.setattr(T, "fit", fit_while_another_writes)
+    T.ablation(scale, "unused", out, section="late", floor=0.002, variants=small)
+    after = json.loads(out.read_text())
+    assert "meanwhile" in after and after["late"]["rows"][0]["variant"] == "kin"
+    monkeypatch.setattr(T, "fit", no_training)
     row = both["full"]["rows"][0]
     assert row["checkpoint"] == "kin.pt" and row["checkpoint_sha256"] == store.sha256(ck)
     assert row["val_mse"] == pytest.approx(T.evaluate(model, T._tensors(va, torch.device("cpu"))))
