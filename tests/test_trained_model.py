@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cablerepro import paths, store
+from cablerepro import paths, pipeline, store
 from cablerepro.config import FULL
 from cablerepro.experiment import make_episode
 from cablerepro.model import load_checkpoint
@@ -13,10 +13,11 @@ from cablerepro.rigfactory import make_rig
 
 @pytest.fixture(scope="module")
 def trained():
-    names = [n for n, e in store.read_manifest().items()
-             if e["kind"] == "model" and e["scale"] == "full"]
-    assert names, "no committed full-scale model in data/results (make reproduce)"
-    net, meta = load_checkpoint(paths.RESULTS / names[0])
+    path = pipeline.existing_model(FULL)  # the model the book uses (not a comparison model)
+    assert path.parent == paths.RESULTS and path.name in store.read_manifest(), \
+        "no committed full-scale model in data/results (make reproduce)"
+    net, meta = load_checkpoint(path)
+    assert meta["arch"] == FULL.model_arch
     return net, meta
 
 
