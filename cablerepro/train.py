@@ -453,3 +453,37 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     write(rows)
     return out_path
 
+
+
+#: The project's bars for the forward model: validation MSE at paper-scale data, and the time
+#: to decode a planning batch of 200 candidates on one CPU thread (Ours, 1000 trials, in 30 s).
+BARS = {"val_mse": 0.0060, "decode_ms": 25.0}
+
+
+def architecture_choice(rows: list[dict], bars: dict | None = None) -> dict:
+    """Which of the measured architectures (`ablation` rows: variant, val_mse,
+    decode_ms_per_200) meet the bars, and which the book should use: the most accurate one
+    within the decode budget.  Returns most_accurate, in_budget, accurate (within the MSE
+    bar), met_both, best_in_budget (None when none is fast enough) and a sentence."""
+    bars = {**BARS, **(bars or {})}
+    if not rows:
+        raise ValueError("architecture_choice needs at least one measured architecture")
+    by = {r["variant"]: r for r in rows}
+    most_accurate = min(by, key=lambda v: by[v]["val_mse"])
+    in_budget = [v for v, r in by.items() if r["decode_ms_per_200"] <= bars["decode_ms"]]
+    accurate = [v for v, r in by.items() if r["val_mse"] <= bars["val_mse"]]
+    met_both = [v for v in in_budget if v in accurate]
+    best_in_budget = min(in_budget, key=lambda v: by[v]["val_mse"]) if in_budget else None
+    if met_both:
+        sentence = f"**{', '.join(met_both)} meets both bars**"
+    elif accurate:
+        sentence = (f"**no architecture meets both bars**: {', '.join(accurate)} reaches the "
+                    "accuracy bar but decodes too slowly to plan with")
+    else:
+        best = by[most_accurate]
+        sentence = (f"**no architecture reaches the accuracy bar**, let alone both: the most "
+                    f"accurate, {most_accurate}, is {best['val_mse'] / bars['val_mse']:.2f} times "
+                    f"the bar and {best['decode_ms_per_200'] / bars['decode_ms']:.0f} times the "
+                    "decode budget")
+    return {"most_accurate": most_accurate, "in_budget": in_budget, "accurate": accurate,
+            "met_both": met_both, "best_in_budget": best_in_budget, "sentence": sentence}

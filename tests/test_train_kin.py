@@ -231,3 +231,22 @@ def test_model_fields_key_every_new_setting():
     unet = FULL.replace(model_arch="unet")
     assert pipeline.key(unet.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) != pipeline.key(
         unet, pipeline.MODEL_FIELDS)
+
+
+def test_architecture_choice_comes_out_each_way():
+    def rows(*specs):
+        return [{"variant": v, "val_mse": m, "decode_ms_per_200": ms} for v, m, ms in specs]
+
+    both = T.architecture_choice(rows(("paper", 0.009, 5), ("fast", 0.005, 20), ("slow", 0.004, 900)))
+    assert both["met_both"] == ["fast"] and both["best_in_budget"] == "fast"
+    assert both["most_accurate"] == "slow" and "fast meets both bars" in both["sentence"]
+    slow = T.architecture_choice(rows(("paper", 0.009, 5), ("slow", 0.005, 900)))
+    assert slow["met_both"] == [] and slow["accurate"] == ["slow"]
+    assert slow["best_in_budget"] == "paper" and "decodes too slowly" in slow["sentence"]
+    none = T.architecture_choice(rows(("paper", 0.0092, 5.8), ("unet", 0.0079, 979)))
+    assert none["accurate"] == [] and none["best_in_budget"] == "paper"
+    assert "1.32 times the bar and 39 times the decode budget" in none["sentence"]
+    over = T.architecture_choice(rows(("kin", 0.008, 80)))
+    assert over["best_in_budget"] is None and over["in_budget"] == []
+    with pytest.raises(ValueError, match="at least one"):
+        T.architecture_choice([])
