@@ -201,11 +201,7 @@ class ForwardModel(nn.Module):
             check_code(code, cfg)
             check_joint_batch(joints_t, cfg, "joints_t")
             check_joint_batch(joints_next, cfg, "joints_next")
-        b = max(code.shape[0], joints_t.shape[0], joints_next.shape[0])
-        for name, t in (("code", code), ("joints_t", joints_t), ("joints_next", joints_next)):
-            if t.shape[0] not in (1, b):
-                raise ModelInputError(
-                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        b = common_batch(code=code, joints_t=joints_t, joints_next=joints_next)
         joints = torch.cat([joints_t.expand(b, -1), joints_next.expand(b, -1)], dim=1)
         e = F.relu(self.joint_embed(joints), inplace=True)
         h = self.fc1_joints(e).add_(self.fc1_code(code))  # a batch-1 code broadcasts
@@ -440,11 +436,7 @@ class KinematicForwardModel(nn.Module):
             check_joint_batch(joints_t, cfg, "joints_t")
             check_joint_batch(joints_next, cfg, "joints_next")
         feat, skip = code
-        b = max(feat.shape[0], joints_t.shape[0], joints_next.shape[0])
-        for name, t in (("code", feat), ("joints_t", joints_t), ("joints_next", joints_next)):
-            if t.shape[0] not in (1, b):
-                raise ModelInputError(
-                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        b = common_batch(code=feat, joints_t=joints_t, joints_next=joints_next)
         jn = joints_next.expand(b, -1)
         jt = joints_t if joints_t.shape[0] == 1 and feat.shape[0] == 1 else joints_t.expand(b, -1)
         if feat.shape[0] == 1 and b > DECODE_CHUNK:
@@ -573,11 +565,7 @@ class UNetForwardModel(nn.Module):
             check_unet_code(code, cfg)
             check_joint_batch(joints_t, cfg, "joints_t")
             check_joint_batch(joints_next, cfg, "joints_next")
-        b = max(code.shape[0], joints_t.shape[0], joints_next.shape[0])
-        for name, t in (("code", code), ("joints_t", joints_t), ("joints_next", joints_next)):
-            if t.shape[0] not in (1, b):
-                raise ModelInputError(
-                    f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+        b = common_batch(code=code, joints_t=joints_t, joints_next=joints_next)
         parts = []
         for i in range(0, b, DECODE_CHUNK):
             s = slice(i, min(b, i + DECODE_CHUNK))
@@ -676,6 +664,17 @@ def check_joint_batch(j: torch.Tensor, cfg: ModelConfig, name: str) -> None:
         raise ModelInputError(f"{name} must be float32 (normalised joints), got {j.dtype}")
     if not bool(torch.isfinite(j).all()):
         raise ModelInputError(f"{name} contains NaN or inf")
+
+
+def common_batch(**inputs: torch.Tensor) -> int:
+    """The batch size B of a decode whose inputs each have batch 1 (broadcast) or B; a
+    clear error naming the input that has neither."""
+    b = max(t.shape[0] for t in inputs.values())
+    for name, t in inputs.items():
+        if t.shape[0] not in (1, b):
+            raise ModelInputError(
+                f"{name} has batch size {t.shape[0]}; each input must have batch 1 or {b}")
+    return b
 
 
 def model_device(model: nn.Module) -> torch.device:

@@ -286,8 +286,10 @@ def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
     h = rec["history"]
     assert rec["stopped"] == "plateau" and len(h) == rec["best_epoch"] + 2 < 30
     assert h[-1]["val_loss"] != h[rec["best_epoch"] - 1]["val_loss"]
-    # the model returned is the best epoch's, not the last one's
-    assert evaluate(model, _tensors(va, torch.device("cpu"))) == rec["best_val_loss"]
+    # the model returned is the best epoch's, not the last one's (compared by distance: the
+    # sums are summed in another order under another thread count)
+    again = evaluate(model, _tensors(va, torch.device("cpu")))
+    assert abs(again - rec["best_val_loss"]) < abs(again - h[-1]["val_loss"])
 
 
 def test_training_is_deterministic_for_a_seed(data):
@@ -437,13 +439,18 @@ def test_training_and_loading_on_cuda(data, tmp_path):
 
 
 # --- the kinematic architecture ("kin") --------------------------------------------------
+def perturbed(model: torch.nn.Module) -> torch.nn.Module:
+    """`model` in eval mode with weights large enough that every layer matters (drawn from
+    torch's global generator, which the caller seeds)."""
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    return model.eval()
+
+
 def kin_model(seed: int = 0, **cfg) -> KinematicForwardModel:
     torch.manual_seed(seed)
-    m = KinematicForwardModel(KinConfig(**cfg)).eval()
-    with torch.no_grad():  # weights large enough that every layer matters
-        for p in m.parameters():
-            p.add_(0.2 * torch.randn_like(p))
-    return m
+    return perturbed(KinematicForwardModel(KinConfig(**cfg)))
 
 
 def test_kin_shapes_range_and_code():
@@ -572,11 +579,7 @@ def test_kin_time_decoder_runs():
 # --- the U-Net architecture ("unet") ----------------------------------------------------
 def unet_model(seed: int = 0, **cfg) -> UNetForwardModel:
     torch.manual_seed(seed)
-    m = UNetForwardModel(UNetConfig(**{"channels": (4, 8, 8), **cfg})).eval()
-    with torch.no_grad():  # weights large enough that every layer matters
-        for p in m.parameters():
-            p.add_(0.2 * torch.randn_like(p))
-    return m
+    return perturbed(UNetForwardModel(UNetConfig(**{"channels": (4, 8, 8), **cfg})))
 
 
 def test_unet_shapes_range_and_code():
