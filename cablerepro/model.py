@@ -245,6 +245,22 @@ class ForwardModel(nn.Module):
 MM_TO_CELLS = GRID_W / WORKSPACE_MM[0]  # grid cells per mm (64 cells across 785 mm)
 
 
+def _check_sizes(cfg, positive: tuple[str, ...], channels: str) -> None:
+    """The checks `KinConfig` and `UNetConfig` share: the named fields positive integers,
+    `channels` three positive integers (stored as a tuple), blob_sigma > 0."""
+    name = type(cfg).__name__
+    for f in positive:
+        v = getattr(cfg, f)
+        if not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name}.{f} must be a positive integer, got {v!r}")
+    ch = tuple(getattr(cfg, channels))
+    if len(ch) != 3 or not all(isinstance(c, int) and c >= 1 for c in ch):
+        raise ValueError(f"{name}.{channels} must be three positive integers, got {ch!r}")
+    object.__setattr__(cfg, channels, ch)
+    if not cfg.blob_sigma > 0:
+        raise ValueError(f"{name}.blob_sigma must be > 0, got {cfg.blob_sigma!r}")
+
+
 @dataclass(frozen=True)
 class KinConfig:
     """Sizes of `KinematicForwardModel`; flat named values with defaults."""
@@ -262,22 +278,14 @@ class KinConfig:
     init_logit: float = -4.0  # initial output bias, about the cable's share of the grid
 
     def __post_init__(self) -> None:
-        for name in ("grid_h", "grid_w", "n_joints", "features", "joint_hidden", "sweep_steps"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"KinConfig.{name} must be a positive integer, got {v!r}")
+        _check_sizes(self, ("grid_h", "grid_w", "n_joints", "features", "joint_hidden",
+                            "sweep_steps"), "enc_channels")
         if not isinstance(self.head_blocks, int) or self.head_blocks < 0:
             raise ValueError(f"KinConfig.head_blocks must be an integer >= 0, got {self.head_blocks!r}")
-        ch = tuple(self.enc_channels)
-        if len(ch) != 3 or not all(isinstance(c, int) and c >= 1 for c in ch):
-            raise ValueError(f"KinConfig.enc_channels must be three positive integers, got {ch!r}")
-        object.__setattr__(self, "enc_channels", ch)
         if self.grid_h % 2 or self.grid_w % 2:
             raise ValueError(f"the grid ({self.grid_h} x {self.grid_w}) must have even sides")
         if not isinstance(self.draw_arm, bool):
             raise ValueError(f"KinConfig.draw_arm must be True or False, got {self.draw_arm!r}")
-        if not self.blob_sigma > 0:
-            raise ValueError(f"KinConfig.blob_sigma must be > 0, got {self.blob_sigma!r}")
 
     to_dict = ModelConfig.to_dict
     key = ModelConfig.key
@@ -493,16 +501,8 @@ class UNetConfig:
     init_logit: float = -4.0
 
     def __post_init__(self) -> None:
-        for name in ("grid_h", "grid_w", "n_joints", "joint_hidden", "sweep_steps"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 1:
-                raise ValueError(f"UNetConfig.{name} must be a positive integer, got {v!r}")
-        ch = tuple(self.channels)
-        if len(ch) != 3 or not all(isinstance(c, int) and c >= 1 for c in ch):
-            raise ValueError(f"UNetConfig.channels must be three positive integers, got {ch!r}")
-        object.__setattr__(self, "channels", ch)
-        if not self.blob_sigma > 0:
-            raise ValueError(f"UNetConfig.blob_sigma must be > 0, got {self.blob_sigma!r}")
+        _check_sizes(self, ("grid_h", "grid_w", "n_joints", "joint_hidden", "sweep_steps"),
+                     "channels")
 
     to_dict = ModelConfig.to_dict
     key = ModelConfig.key

@@ -387,8 +387,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     settings = {"scale": scale.name, "data_key": data_key, "sim_noise": scale.sim_noise,
                 "kin_epochs": scale.kin_epochs, "seed": seed, "n_train": len(train_pairs.image_t),
                 "n_val": len(val_pairs.image_t)}
-    if scale.sim_noise == "default" and section is None:
-        del settings["sim_noise"]  # the top-level table's settings as they always were
+
     def read_whole() -> dict:
         try:
             whole = json.loads(out_path.read_text()) if out_path.exists() else {}
@@ -417,22 +416,22 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         if v["variant"] in done:
             rows.append(done[v["variant"]])
             continue
-        sc = scale.replace(**v.get("scale", {}))
         if v.get("checkpoint"):
             ck = Path(v["checkpoint"])
             model, meta = load_checkpoint(ck, expect_data_key=data_key, device="cpu")
-            history = meta["history"]
-            rec = {"best_val_loss": evaluate(model, _tensors(val_pairs, torch.device("cpu"))),
-                   "seconds": meta["extra"].get("seconds"), "history": history,
-                   "best_epoch": meta["extra"].get("best_epoch"),
-                   "threads": meta["extra"].get("threads")}
+            history, extra = meta["history"], meta["extra"]
+            rec = {"seconds": extra.get("seconds"), "best_epoch": extra.get("best_epoch"),
+                   "threads": extra.get("threads")}
             source = {"checkpoint": ck.name, "checkpoint_sha256": store.sha256(ck)}
         else:
-            model, rec = fit(train_pairs, val_pairs, sc, model_config=v.get("config"),
-                             progress=progress, seed=seed, device="cpu", threads=threads)
+            model, rec = fit(train_pairs, val_pairs, scale.replace(**v.get("scale", {})),
+                             model_config=v.get("config"), progress=progress, seed=seed,
+                             device="cpu", threads=threads)
             history, source = rec["history"], {}
-        mse = rec["best_val_loss"]
         pred = _validation_predictions(model, val_pairs)
+        # a checkpoint's MSE from the same predictions (one pass over the validation set)
+        mse = rec["best_val_loss"] if "best_val_loss" in rec else float(
+            np.mean((pred[:, 0].astype(np.float64) - val_pairs.image_next) ** 2))
         rows.append({
             "variant": v["variant"], "change": v["change"], "arch": model.arch, **source,
             "config": model.config.to_dict(), "val_mse": mse,
@@ -452,7 +451,6 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         r["decode_x_paper"] = r["decode_ms_per_200"] / paper[0] if paper else None
     write(rows)
     return out_path
-
 
 
 #: The project's bars for the forward model: validation MSE at paper-scale data, and the time

@@ -23,10 +23,9 @@ from ..imaging import GRID_SHAPE
 from ..kinematics import N_JOINTS, random_target
 from ..rig import Observation, Rig, SnapshotRig
 from ..rigfactory import make_rig
-from .files import (  # noqa: F401 - the format this module writes
+from .files import (
     _TAG_RESET,
     _TAG_TARGET,
-    COLLECTION_FIELDS,
     FORMAT,
     FORMAT_VERSION,
     IDENTITY_FIELDS,
@@ -40,7 +39,6 @@ from .files import (  # noqa: F401 - the format this module writes
     _chain_frames,
     _check_shard,
     _DirLock,
-    _hash,
     _identity_hash,
     _jsonable,
     _now,
