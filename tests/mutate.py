@@ -6,8 +6,10 @@ in all, the mutants killed, survived and the score (killed / (killed + survived)
 count as killed, mutants no test reaches as survived), and the surviving mutants by name;
 `python -m mutmut show NAME` in the copy (printed) shows one.
 
-    python tests/mutate.py [emd stats verdicts optimisers experiment dataset
-                            optimisers/model_ops dataset/files] [--keep]
+    python tests/mutate.py [emd stats verdicts optimisers experiment dataset] [--keep]
+    python tests/mutate.py optimisers/planners dataset/files      # one file of a package
+    python tests/mutate.py --again /tmp/mutate-emd-XXXX ...        # a kept run's survivors,
+                                                                   # against today's tests
 """
 
 from __future__ import annotations
@@ -29,14 +31,29 @@ MODULES: dict[str, list[str]] = {
     "verdicts": ["tests/test_book.py", "tests/test_table1.py", "tests/test_verdicts_checks.py",
                  "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
                  "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
-    "optimisers": ["tests/test_optimisers.py", "tests/test_planners.py", "tests/test_mutants.py"],
-    "experiment": ["tests/test_experiment.py", "tests/test_mutants.py", "tests/test_atomic.py"],
-    "dataset": ["tests/test_dataset.py", "tests/test_atomic.py"],
-    # one module of a package, where the whole package is too long a run
-    "optimisers/model_ops": ["tests/test_optimisers.py", "tests/test_planners.py",
-                             "tests/test_mutants.py"],
-    "dataset/files": ["tests/test_dataset.py", "tests/test_atomic.py"],
+    "optimisers": ["tests/test_model_ops.py", "tests/test_optimisers.py", "tests/test_planners.py",
+                   "tests/test_mutants.py"],
+    "experiment": ["tests/test_experiment.py", "tests/test_repeat_spread.py",
+                   "tests/test_real_e2e.py::test_evaluate_on_emulated_rig_replays_each_episode",
+                   "tests/test_mutants.py", "tests/test_atomic.py"],
+    "dataset": ["tests/test_dataset.py", "tests/test_atomic.py",
+                "tests/test_real_e2e.py::test_collect_resume_on_emulated_rig"],
 }
+
+
+def tests_of(module: str) -> list[str]:
+    """The tests of `module`; one file of a package ("optimisers/planners") has the
+    package's tests."""
+    name = module.split("/")[0]
+    if name not in MODULES or ("/" in module and not
+                               (ROOT / "cablerepro" / f"{module}.py").is_file()):
+        raise SystemExit(f"unknown module {module!r}; choose from {list(MODULES)} or "
+                         "PACKAGE/FILE for one file of a package")
+    return MODULES[name]
+
+
+IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
+MODULE_FILE = ".mutate-module"
 
 
 def mutated_files(module: str) -> str:
@@ -47,35 +64,50 @@ def mutated_files(module: str) -> str:
 
 
 def _copy(work: Path, module: str) -> None:
-    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
-    for d in ("cablerepro", "tests"):
-        shutil.copytree(ROOT / d, work / d, ignore=ignore)
-    shutil.copytree(ROOT / "book", work / "book", ignore=ignore)  # tests/test_book.py reads it
+    for d in ("cablerepro", "tests", "book"):  # tests/test_book.py reads the book
+        shutil.copytree(ROOT / d, work / d, ignore=IGNORE)
     for f in ("_toc.yml", "_config.yml"):
         shutil.copy2(ROOT / f, work / f)
     (work / "data").mkdir()
     shutil.copytree(ROOT / "data" / "results", work / "data" / "results")
-    tests = MODULES[module]
+    (work / MODULE_FILE).write_text(module)
+    _configure(work, module)
+
+
+def _configure(work: Path, module: str) -> None:
     cfg = (ROOT / "pyproject.toml").read_text()
     cfg += ("\n[tool.mutmut]\n"
             'source_paths = ["cablerepro"]\n'
             f'only_mutate = ["{mutated_files(module)}"]\n'
-            f"pytest_add_cli_args_test_selection = {json.dumps(tests)}\n"
+            f"pytest_add_cli_args_test_selection = {json.dumps(tests_of(module))}\n"
             'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q"]\n'
-            'also_copy = ["data", "book", "_toc.yml", "_config.yml"]\n')
+            'also_copy = ["data", "book", "_toc.yml", "_config.yml"]\n'
+            # torch's thread pool is not fork-safe: a worker forked from a process that ran
+            # the suite can hang until its time limit, which mutmut counts as a kill
+            'process_isolation = "forkserver"\n')
     (work / "pyproject.toml").write_text(cfg)
 
 
-def run_module(module: str, keep: bool) -> dict:
-    work = Path(tempfile.mkdtemp(prefix=f"mutate-{module.replace('/', '-')}-"))
-    _copy(work, module)
-    env = {**os.environ, "PYTHONPATH": str(work)}
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=work, env=env,
+def _env(work: Path) -> dict:
+    # one thread per mutant: mutmut already runs one worker per core, and its time limit is
+    # CPU seconds, which a multi-threaded test spends faster than wall time
+    return {**os.environ, "PYTHONPATH": str(work), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _mutmut(work: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "mutmut", *args], cwd=work, env=_env(work),
                           capture_output=True, text=True)
-    seconds = time.perf_counter() - t0
-    subprocess.run([sys.executable, "-m", "mutmut", "export-cicd-stats"], cwd=work, env=env,
-                   capture_output=True, text=True)
+
+
+def survivors_in(work: Path) -> list[str]:
+    """The mutants of a run in `work` that no test killed, by name."""
+    return [ln.split(":")[0].strip() for ln in _mutmut(work, "results").stdout.splitlines()
+            if ln.strip() and not ln.strip().endswith("killed")]
+
+
+def _collect(work: Path, module: str, proc: subprocess.CompletedProcess, seconds: float,
+             keep: bool) -> dict:
+    _mutmut(work, "export-cicd-stats")
     stats_file = work / "mutants" / "mutmut-cicd-stats.json"
     if not stats_file.exists():
         print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
@@ -84,13 +116,54 @@ def run_module(module: str, keep: bool) -> dict:
     if stats.get("killed", 0) + stats.get("survived", 0) + stats.get("no_tests", 0) == 0:
         print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
         raise SystemExit(f"mutmut checked no mutant of {module} (did the tests fail unmutated? {work})")
-    res = subprocess.run([sys.executable, "-m", "mutmut", "results"], cwd=work, env=env,
-                         capture_output=True, text=True).stdout
+    res = _mutmut(work, "results").stdout
     survivors = [ln.strip() for ln in res.splitlines() if ln.strip() and not ln.strip().endswith("killed")]
     if not keep:
         shutil.rmtree(work, ignore_errors=True)
     return {"module": module, "stats": stats, "survivors": survivors, "seconds": seconds,
             "work": str(work) if keep else None}
+
+
+def run_module(module: str, keep: bool) -> dict:
+    work = Path(tempfile.mkdtemp(prefix=f"mutate-{module.replace('/', '-')}-"))
+    _copy(work, module)
+    t0 = time.perf_counter()
+    proc = _mutmut(work, "run")
+    return _collect(work, module, proc, time.perf_counter() - t0, keep)
+
+
+def _verdicts(work: Path) -> dict[Path, dict]:
+    """Every mutant's exit code in the copy `work`, per mutmut result file."""
+    return {f: json.loads(f.read_text()) for f in (work / "mutants").rglob("*.meta")}
+
+
+def run_again(work: Path) -> dict:
+    """The survivors of a kept run (`--keep`) run again against today's tests (the library
+    copy stays as it was mutated): what new tests kill, without mutating everything anew.
+
+    mutmut forgets every verdict when the test selection changes; the kills of the first run
+    are carried over (the tests were only added to, so what they killed stays killed), the
+    survivors get the verdict of this run."""
+    work = Path(work)
+    if not (work / MODULE_FILE).is_file():
+        raise SystemExit(f"{work} is no copy that `mutate.py --keep` left")
+    module = (work / MODULE_FILE).read_text().strip()
+    before = _verdicts(work)
+    names = survivors_in(work)
+    shutil.rmtree(work / "tests")
+    shutil.copytree(ROOT / "tests", work / "tests", ignore=IGNORE)
+    _configure(work, module)
+    t0 = time.perf_counter()
+    proc = _mutmut(work, "run", *names) if names else subprocess.CompletedProcess([], 0, "", "")
+    seconds = time.perf_counter() - t0
+    for f, old in before.items():
+        meta = json.loads(f.read_text())
+        codes = meta["exit_code_by_key"]
+        for k, code in old["exit_code_by_key"].items():
+            if codes.get(k) is None:
+                codes[k] = code
+        f.write_text(json.dumps(meta))
+    return _collect(work, module, proc, seconds, keep=True)
 
 
 def score(stats: dict) -> tuple[int, int, float]:
@@ -101,17 +174,25 @@ def score(stats: dict) -> tuple[int, int, float]:
 
 def main(argv: list[str]) -> int:
     keep = "--keep" in argv
-    names = [a for a in argv if not a.startswith("--")] or [m for m in MODULES if "/" not in m]
-    unknown = [n for n in names if n not in MODULES]
-    if unknown:
-        raise SystemExit(f"unknown module(s) {unknown}; choose from {list(MODULES)}")
+    again = "--again" in argv
+    args = [a for a in argv if not a.startswith("--")]
+    if again:
+        if not args:
+            raise SystemExit("--again needs the folders a --keep run printed")
+        runs = [lambda w=w: run_again(Path(w)) for w in args]
+    else:
+        names = args or list(MODULES)
+        for name in names:
+            tests_of(name)
+        runs = [lambda n=n: run_module(n, keep) for n in names]
     total_k = total_s = 0
-    for name in names:
-        r = run_module(name, keep)
+    for run in runs:
+        r = run()
+        name = r["module"]
         k, s, sc = score(r["stats"])
         total_k, total_s = total_k + k, total_s + s
         print(f"[mutate] {name}: {k} killed, {s} survived, score {sc:.1%} "
-              f"({r['seconds']:.0f} s; tests {' '.join(MODULES[name])})"
+              f"({r['seconds']:.0f} s; tests {' '.join(tests_of(name))})"
               + (f"; copy in {r['work']}" if r["work"] else ""), flush=True)
         print(f"[mutate]   mutmut: {json.dumps(r['stats'])}")
         for line in r["survivors"]:

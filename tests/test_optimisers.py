@@ -228,6 +228,23 @@ def test_journal_storage_resumes_with_only_the_missing_trials(blob, tmp_path):
     assert s.meta["study_name"] != q.meta["study_name"]
 
 
+def test_a_study_is_named_by_every_input_of_its_plan(blob, tmp_path):
+    """A journal resumes only the plan of the same (I_t, J_t, I_target, seed): another input
+    gets a study of its own, not the trials of another problem."""
+    target = blob_image(blob, [30.0, -20.0, 10.0])
+    path = tmp_path / "studies.log"
+
+    def name(*args, seed=0):
+        return O.plan("bbo", blob, *args, SCALE, seed, storage=path, n_trials=2).meta["study_name"]
+
+    first = name(I_T, J_T, target)
+    assert name(I_T, J_T, target) == first
+    others = [name(blob_image(blob, [0.0, 10.0, 0.0]), J_T, target),
+              name(I_T, [5.0, 0.0, 0.0], target), name(I_T, J_T, blob_image(blob, [0.0, 0.0, 40.0])),
+              name(I_T, J_T, target, seed=1)]
+    assert len({first, *others}) == 5
+
+
 def test_bad_inputs_get_clear_errors(blob):
     good = np.zeros((GRID_H, GRID_W), np.float32)
     with pytest.raises(O.PlanInputError, match="shape"):

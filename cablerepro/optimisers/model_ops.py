@@ -15,6 +15,7 @@ import torch
 import torch.nn.functional as F
 
 from ..kinematics import N_JOINTS, denormalise, normalise
+from ..model import is_forward_model
 from .checks import PlanInputError, check_image, check_plan_joints
 
 # Torch intra-op threads while planning [choice]: one batch of 200 small images does not
@@ -28,14 +29,6 @@ def _device(model: torch.nn.Module) -> torch.device:
         return next(model.parameters()).device
     except (StopIteration, AttributeError):
         return torch.device("cpu")
-
-
-def _is_forward_model(model) -> bool:
-    try:
-        from ..model import is_forward_model
-    except ImportError:
-        return False
-    return is_forward_model(model)
 
 
 class Context:
@@ -57,7 +50,7 @@ class Context:
         # cablerepro.model.ForwardModel broadcasts a batch-1 code and J_t itself (its first
         # layer then multiplies the code once, not B times) and validates its inputs on
         # every call; the inputs here are already validated, so that check is skipped.
-        fast = _is_forward_model(model)
+        fast = is_forward_model(model)
         self.broadcast = fast or bool(getattr(model, "decode_broadcasts", False))
         self.decode_kwargs = {"check": False} if fast else {}
 
@@ -65,9 +58,8 @@ class Context:
         """f(I_t, J_t, J) for a batch of normalised joints (B, 3) -> (B, 1, H, W)."""
         if self.broadcast:
             return self.model.decode(self.code, self.jt, joints01, **self.decode_kwargs)
-        b = joints01.shape[0]
-        return self.model.decode(self.code.expand(b, -1), self.jt.expand(b, -1), joints01,
-                                 **self.decode_kwargs)
+        b = joints01.shape[0]  # another model: plain decode(code, J_t, J), one row each
+        return self.model.decode(self.code.expand(b, -1), self.jt.expand(b, -1), joints01)
 
     def mse(self, pred: torch.Tensor) -> torch.Tensor:
         """Per-image MSE against the target: (B,)."""
