@@ -387,9 +387,18 @@ def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8
         for _ in range(repeats):
             rig.restore(snap, stream=False)  # the same state, the rig's noise runs on
             outcomes.append(rig.move(command).image)
-        p = np.mean(outcomes, axis=0)
-        floors.append(float(np.mean(p * (1 - p))) * repeats / (repeats - 1))
+        floors.append(outcome_variance(outcomes))
     return float(np.mean(floors))
+
+
+def outcome_variance(outcomes) -> float:
+    """The MSE by which the best prediction of repeated outcomes, their per-pixel mean,
+    misses a further outcome: the per-pixel variance over the repeats (unbiased, ddof = 1),
+    averaged over the pixels.  `outcomes`: (repeats >= 2, H, W)."""
+    a = np.asarray(outcomes, np.float64)
+    if a.ndim < 2 or a.shape[0] < 2:
+        raise ValueError(f"outcome_variance needs at least 2 repeats, got shape {a.shape}")
+    return float(np.var(a, axis=0, ddof=1).mean())
 
 
 @dataclass(frozen=True)

@@ -195,6 +195,77 @@ def test_noise_floor_is_zero_without_noise_and_positive_with_it():
     assert noise_floor_mse("default", n_states=3, repeats=4) > 0.0
 
 
+def test_noise_floor_is_the_unbiased_variance_of_the_repeats():
+    """Outcomes drawn per pixel from Bernoulli(q): the best prediction (their mean) misses a
+    further outcome by q(1 - q) on average, which the floor must recover already from 2
+    repeats (the biased variance would give half of it)."""
+    from cablerepro.experiment import noise_floor_mse, outcome_variance
+
+    rng = np.random.default_rng(3)
+    q = rng.uniform(0, 1, (100, 200))
+    truth = float(np.mean(q * (1 - q)))
+    for repeats in (2, 3, 8):
+        outcomes = rng.uniform(size=(repeats, *q.shape)) < q
+        assert outcome_variance(outcomes) == pytest.approx(truth, rel=0.03)
+    assert outcome_variance(np.ones((2, 4, 4))) == 0.0
+    with pytest.raises(ValueError, match="at least 2 repeats"):
+        outcome_variance(np.ones((1, 4, 4)))
+    for bad in ({"n_states": 0}, {"repeats": 1}):
+        with pytest.raises(ValueError, match=r"^noise_floor_mse needs n_states >= 1 and repeats >= 2$"):
+            noise_floor_mse("zero", **{"n_states": 1, "repeats": 2, **bad})
+    assert noise_floor_mse("zero", n_states=1, repeats=2) == 0.0
+
+
+def test_episode_files_give_back_what_was_written(tmp_path):
+    """Images (stored as 8-bit), rows, joints and arrays of every episode, under their
+    names, in episode order; a folder with too few or no episodes is named."""
+    from cablerepro.experiment import _write_episode
+
+    rng = np.random.default_rng(0)
+    written = []
+    for i in range(2):
+        res = {"images": {"target": rng.integers(0, 256, (42, 64)) / 255.0,
+                          "bbo_robot": rng.integers(0, 256, (42, 64)) / 255.0},
+               "rows": [{"episode": i, "method": "bbo", "emd_target_robot_w2": 1.5 + i}],
+               "joints_t": [i, 2.0, 3.0], "joints_target": [4.0, i, 6.0],
+               "arrays": {"oracle_costs": [3.0 - i, 2.0, 1.0]}}
+        _write_episode(tmp_path, i, res)
+        written.append(res)
+    df, images, arrays = load_evaluation(tmp_path, 2)
+    assert df.to_dict("records") == [r for res in written for r in res["rows"]]
+    assert sorted(images) == ["bbo_robot", "target"] and sorted(arrays) == [
+        "joints_t", "joints_target", "oracle_costs"]
+    for k in images:
+        want = np.stack([res["images"][k] for res in written])
+        np.testing.assert_allclose(images[k], want, atol=1e-6)
+        assert images[k].dtype == np.float32
+    np.testing.assert_array_equal(arrays["joints_t"], [[0, 2, 3], [1, 2, 3]])
+    np.testing.assert_array_equal(arrays["oracle_costs"], [[3, 2, 1], [2, 2, 1]])
+    with pytest.raises(ValueError, match=r"holds 2 episodes, expected 3 \(incomplete run\? run "
+                                         r"the same command again to continue\)"):
+        load_evaluation(tmp_path, 3)
+    with pytest.raises(ValueError, match="x holds no episodes$"):
+        load_evaluation(tmp_path / "x")
+
+
+def test_a_saved_journal_is_the_study_under_its_own_name(tmp_path):
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    from cablerepro.experiment import save_journal
+
+    study = optuna.create_study(study_name="bbo-abc", directions=["minimize", "maximize"])
+    study.set_user_attr("method", "ours")
+    study.optimize(lambda t: (t.suggest_float("x", 0, 1), t.suggest_float("y", 0, 1)), n_trials=4)
+    path = save_journal(study, tmp_path / "j.log")
+    back = optuna.load_study(study_name="bbo-abc",
+                             storage=JournalStorage(JournalFileBackend(str(path))))
+    assert back.user_attrs == {"method": "ours"} and back.directions == study.directions
+    assert [t.params for t in back.trials] == [t.params for t in study.trials]
+    assert [t.values for t in back.trials] == [t.values for t in study.trials]
+
+
 def _journal_study(path):
     import optuna
     from optuna.storages import JournalStorage
