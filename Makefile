@@ -52,11 +52,13 @@ $(QUICK_BOOK): $(QUICK_SOURCES) $(BIN)/.installed
 	touch $@
 
 # Mutation testing (mutmut) of the modules that make the paper's numbers, each against the
-# tests that are about it (not in CI: tens of minutes).  MUTATE names the modules; tests/mutate.py
-# maps each to its tests and prints the score and the surviving mutants per module.
-MUTATE ?= emd stats verdicts optimisers experiment dataset
+# tests that are about it (not in CI: hours for every mutant on two cores).  MUTATE names the
+# modules; tests/mutate.py maps each to its tests and prints the score and the surviving mutants
+# per module; MUTATE_ARGS="--sample N" scores a seeded sample of N mutants per module.
+MUTATE ?= emd stats verdicts optimisers experiment dataset store
+MUTATE_ARGS ?=
 mutate: setup
-	$(BIN)/python tests/mutate.py $(MUTATE)
+	$(BIN)/python tests/mutate.py $(MUTATE) $(MUTATE_ARGS)
 
 # Regenerate every committed full-scale result from nothing (dataset, model, studies, evaluation).
 reproduce: setup

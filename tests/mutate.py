@@ -8,14 +8,17 @@ count as killed, mutants no test reaches as survived), and the surviving mutants
 
     python tests/mutate.py [emd stats verdicts optimisers experiment dataset] [--keep]
     python tests/mutate.py optimisers/planners dataset/files      # one file of a package
-    python tests/mutate.py --again /tmp/mutate-emd-XXXX ...        # a kept run's survivors,
-                                                                   # against today's tests
+    python tests/mutate.py experiment --sample 150 --keep         # a seeded sample of mutants
+    python tests/mutate.py --again /tmp/mutate-emd-XXXX ... [--sample N]
+                                    # a kept run's survivors (and unrun), against today's tests
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import random
 import shutil
 import subprocess
 import sys
@@ -38,6 +41,11 @@ MODULES: dict[str, list[str]] = {
                    "tests/test_mutants.py", "tests/test_atomic.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py",
                 "tests/test_real_e2e.py::test_collect_resume_on_emulated_rig"],
+    # the writers every artifact goes through (atomic files, npz, the results manifest)
+    "store": ["tests/test_atomic.py",
+              "tests/test_experiment.py::test_artifact_computes_once_and_checks_committed_hashes",
+              "tests/test_experiment.py::test_reproduce_keeps_other_scales_and_the_comparison_"
+              "models_and_drops_the_rest", "tests/test_trained_model.py"],
 }
 
 
@@ -99,71 +107,136 @@ def _mutmut(work: Path, *args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True)
 
 
-def survivors_in(work: Path) -> list[str]:
-    """The mutants of a run in `work` that no test killed, by name."""
-    return [ln.split(":")[0].strip() for ln in _mutmut(work, "results").stdout.splitlines()
-            if ln.strip() and not ln.strip().endswith("killed")]
+# mutmut's exit codes by verdict (mutmut.stats.status_by_exit_code); a timeout counts as a kill
+KILLED, TIMEOUT, SURVIVED, NO_TESTS = {1, 3}, {36, -24, 24, 152, 255}, {0}, {5, 33}
 
 
-def _collect(work: Path, module: str, proc: subprocess.CompletedProcess, seconds: float,
-             keep: bool) -> dict:
-    _mutmut(work, "export-cicd-stats")
-    stats_file = work / "mutants" / "mutmut-cicd-stats.json"
-    if not stats_file.exists():
-        print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
-        raise SystemExit(f"mutmut produced no results for {module} (in {work})")
-    stats = json.loads(stats_file.read_text())
-    if stats.get("killed", 0) + stats.get("survived", 0) + stats.get("no_tests", 0) == 0:
+def _codes(work: Path) -> dict[str, int | None]:
+    """Every mutant of the copy `work` and its verdict (exit code; None: not run yet)."""
+    codes: dict[str, int | None] = {}
+    for f in sorted((work / "mutants").rglob("*.meta")):
+        codes.update(json.loads(f.read_text())["exit_code_by_key"])
+    return codes
+
+
+def _summary(codes: dict[str, int | None], pool: list[str]) -> tuple[dict, list[str]]:
+    stats = {"killed": 0, "timeout": 0, "survived": 0, "no_tests": 0, "not_checked": 0, "other": 0}
+    survivors = []
+    for name in pool:
+        c = codes.get(name)
+        key = ("killed" if c in KILLED else "timeout" if c in TIMEOUT else
+               "survived" if c in SURVIVED else "no_tests" if c in NO_TESTS else
+               "not_checked" if c is None else "other")
+        stats[key] += 1
+        if key in ("survived", "no_tests"):
+            survivors.append(f"{name}: {key.replace('_', ' ')}")
+    return stats, survivors
+
+
+def _pool(codes: dict, sample: int | None) -> list[str]:
+    """The mutants a score is over: all, or a seeded uniform sample of `sample` of them."""
+    names = sorted(codes)
+    return names if sample is None or sample >= len(names) else sorted(
+        random.Random(0).sample(names, sample))
+
+
+def _result(work: Path, module: str, proc, seconds: float, pool: list[str], keep: bool) -> dict:
+    codes = _codes(work)
+    stats, survivors = _summary(codes, pool)
+    if stats["killed"] + stats["timeout"] + stats["survived"] + stats["no_tests"] == 0:
         print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
         raise SystemExit(f"mutmut checked no mutant of {module} (did the tests fail unmutated? {work})")
-    res = _mutmut(work, "results").stdout
-    survivors = [ln.strip() for ln in res.splitlines() if ln.strip() and not ln.strip().endswith("killed")]
     if not keep:
         shutil.rmtree(work, ignore_errors=True)
     return {"module": module, "stats": stats, "survivors": survivors, "seconds": seconds,
-            "work": str(work) if keep else None}
+            "pool": len(pool), "mutants": len(codes), "work": str(work) if keep else None}
 
 
-def run_module(module: str, keep: bool) -> dict:
+# mutmut 3.8's first steps of `run` (copy, then mutate every file), without running a test
+GENERATE = ("import mutmut.__main__ as m; m.copy_src_dir(); m.copy_also_copy_files(); "
+            "m.setup_source_paths(); m.create_mutants(os.cpu_count() or 2)")
+GENERATE = "import os; " + GENERATE
+
+
+def run_module(module: str, keep: bool, sample: int | None = None) -> dict:
+    """Mutate `module` in a fresh copy and run its tests against every mutant, or against a
+    seeded uniform sample of `sample` mutants (a score with a known sampling error, where all
+    of them take hours)."""
     work = Path(tempfile.mkdtemp(prefix=f"mutate-{module.replace('/', '-')}-"))
     _copy(work, module)
     t0 = time.perf_counter()
-    proc = _mutmut(work, "run")
-    return _collect(work, module, proc, time.perf_counter() - t0, keep)
+    if sample is None:
+        proc = _mutmut(work, "run")
+    else:  # only generate the mutants (mutmut's own steps of `run`), then run the sample
+        proc = subprocess.run([sys.executable, "-c", GENERATE], cwd=work, env=_env(work),
+                              capture_output=True, text=True)
+        codes = _codes(work)
+        if not codes:
+            print(proc.stdout[-3000:], proc.stderr[-3000:], sep="\n")
+            raise SystemExit(f"mutmut made no mutants of {module} (in {work})")
+        todo = [n for n in _pool(codes, sample) if codes[n] is None]
+        if todo:
+            proc = _mutmut(work, "run", *todo)
+    pool = _pool(_codes(work), sample)
+    return _result(work, module, proc, time.perf_counter() - t0, pool, keep)
 
 
-def _verdicts(work: Path) -> dict[Path, dict]:
-    """Every mutant's exit code in the copy `work`, per mutmut result file."""
-    return {f: json.loads(f.read_text()) for f in (work / "mutants").rglob("*.meta")}
+def _metas(work: Path) -> dict[Path, dict]:
+    return {f.relative_to(work): json.loads(f.read_text())
+            for f in (work / "mutants").rglob("*.meta")}
 
 
-def run_again(work: Path) -> dict:
-    """The survivors of a kept run (`--keep`) run again against today's tests (the library
-    copy stays as it was mutated): what new tests kill, without mutating everything anew.
+def _function(key: str) -> str:
+    """The mangled function a mutant key belongs to (the keys of hash_by_function_name)."""
+    return key.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[1]
 
-    mutmut forgets every verdict when the test selection changes; the kills of the first run
-    are carried over (the tests were only added to, so what they killed stays killed), the
-    survivors get the verdict of this run."""
+
+def _carry(work: Path, old: dict[Path, dict]) -> None:
+    """Give every mutant without a verdict the one it had in `old`, where its function's
+    source is unchanged (the same mutant then)."""
+    for rel, before in old.items():
+        f = work / rel
+        if not f.exists():
+            continue
+        meta = json.loads(f.read_text())
+        codes, hashes = meta["exit_code_by_key"], meta.get("hash_by_function_name", {})
+        old_hashes = before.get("hash_by_function_name", {})
+        for k, code in before["exit_code_by_key"].items():
+            fn = _function(k)
+            if k in codes and codes[k] is None and hashes.get(fn) == old_hashes.get(fn):
+                codes[k] = code
+        f.write_text(json.dumps(meta))
+
+
+def run_again(work: Path, sample: int | None = None) -> dict:
+    """A kept copy (`--keep`) run again against today's tests and library: the mutants of its
+    pool (all, or a seeded sample) that no test had killed, that were not run yet, or whose
+    function changed since; what new tests kill, without running every mutant anew.
+
+    mutmut forgets every verdict when the test selection changes; a kill already made is
+    carried over where the function's source is unchanged (tests are only added to, so what
+    they killed stays killed)."""
     work = Path(work)
     if not (work / MODULE_FILE).is_file():
         raise SystemExit(f"{work} is no copy that `mutate.py --keep` left")
     module = (work / MODULE_FILE).read_text().strip()
-    before = _verdicts(work)
-    names = survivors_in(work)
-    shutil.rmtree(work / "tests")
-    shutil.copytree(ROOT / "tests", work / "tests", ignore=IGNORE)
+    old = _metas(work)
+    for d in ("cablerepro", "tests"):
+        shutil.rmtree(work / d)
+        shutil.copytree(ROOT / d, work / d, ignore=IGNORE)
     _configure(work, module)
     t0 = time.perf_counter()
-    proc = _mutmut(work, "run", *names) if names else subprocess.CompletedProcess([], 0, "", "")
-    seconds = time.perf_counter() - t0
-    for f, old in before.items():
-        meta = json.loads(f.read_text())
-        codes = meta["exit_code_by_key"]
-        for k, code in old["exit_code_by_key"].items():
-            if codes.get(k) is None:
-                codes[k] = code
-        f.write_text(json.dumps(meta))
-    return _collect(work, module, proc, seconds, keep=True)
+    proc = subprocess.run([sys.executable, "-c", GENERATE], cwd=work, env=_env(work),
+                          capture_output=True, text=True)
+    _carry(work, old)
+    codes = _codes(work)
+    pool = _pool(codes, sample)
+    todo = [n for n in pool if codes[n] not in KILLED | TIMEOUT]
+    carried = _metas(work)
+    if todo:
+        proc = _mutmut(work, "run", *todo)
+        _carry(work, carried)
+    return _result(work, module, proc, time.perf_counter() - t0, pool, keep=True)
 
 
 def score(stats: dict) -> tuple[int, int, float]:
@@ -172,29 +245,48 @@ def score(stats: dict) -> tuple[int, int, float]:
     return killed, survived, killed / max(killed + survived, 1)
 
 
+def _option(argv: list[str], name: str) -> int | None:
+    if name not in argv:
+        return None
+    i = argv.index(name)
+    try:
+        value = int(argv[i + 1])
+    except (IndexError, ValueError):
+        raise SystemExit(f"{name} needs a number of mutants, e.g. {name} 150") from None
+    if value < 1:
+        raise SystemExit(f"{name} must be >= 1, got {value}")
+    del argv[i:i + 2]
+    return value
+
+
 def main(argv: list[str]) -> int:
+    argv = list(argv)
+    sample = _option(argv, "--sample")
     keep = "--keep" in argv
     again = "--again" in argv
     args = [a for a in argv if not a.startswith("--")]
     if again:
         if not args:
             raise SystemExit("--again needs the folders a --keep run printed")
-        runs = [lambda w=w: run_again(Path(w)) for w in args]
+        runs = [lambda w=w: run_again(Path(w), sample) for w in args]
     else:
         names = args or list(MODULES)
         for name in names:
             tests_of(name)
-        runs = [lambda n=n: run_module(n, keep) for n in names]
+        runs = [lambda n=n: run_module(n, keep, sample) for n in names]
     total_k = total_s = 0
     for run in runs:
         r = run()
         name = r["module"]
         k, s, sc = score(r["stats"])
         total_k, total_s = total_k + k, total_s + s
-        print(f"[mutate] {name}: {k} killed, {s} survived, score {sc:.1%} "
+        over = (f"all {r['mutants']} mutants" if r["pool"] == r["mutants"] else
+                f"a seeded sample of {r['pool']} of {r['mutants']} mutants, "
+                f"+-{100 * math.sqrt(sc * (1 - sc) / max(k + s, 1)):.1f} points (1 s.e.)")
+        print(f"[mutate] {name}: {k} killed, {s} survived, score {sc:.1%} over {over} "
               f"({r['seconds']:.0f} s; tests {' '.join(tests_of(name))})"
               + (f"; copy in {r['work']}" if r["work"] else ""), flush=True)
-        print(f"[mutate]   mutmut: {json.dumps(r['stats'])}")
+        print(f"[mutate]   verdicts: {json.dumps(r['stats'])}")
         for line in r["survivors"]:
             print(f"[mutate]   {line}")
     print(f"[mutate] all: {total_k} killed, {total_s} survived, score "

@@ -134,11 +134,19 @@ def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint,
     cols = [c for c in df_a.columns if not c.endswith("_s")]  # timings differ
     assert df_a[cols].equals(df_b[cols])
     assert all(np.array_equal(img_a[k], img_b[k]) for k in img_a)
+    # by default every plan is also executed at the other uncertainty levels (the ablation)
+    assert {f"emd_target_robot_{lvl}_w2" for lvl in ABLATION_LEVELS} <= set(df_a.columns)
+    assert json.loads((full / "config.json").read_text())["rig"] == "sim"
+    # episodes in parallel processes give the same rows and images
+    par = evaluate(TINY, checkpoint, tmp_path / "c", workers=2, progress=False)
+    df_c, img_c, _ = load_evaluation(par, TINY.n_episodes)
+    assert df_a[cols].equals(df_c[cols])
+    assert all(np.array_equal(img_a[k], img_c[k]) for k in img_a)
 
 
 def test_evaluate_refuses_a_folder_of_another_configuration(checkpoint, tmp_path):
     evaluate(TINY.replace(n_episodes=1), checkpoint, tmp_path, workers=1, progress=False)
-    with pytest.raises(ValueError, match="another configuration"):
+    with pytest.raises(ValueError, match="another configuration; use another folder or remove it$"):
         evaluate(TINY.replace(n_episodes=1, n_trials=9), checkpoint, tmp_path, workers=1,
                  progress=False)
     with pytest.raises(ValueError, match="another configuration"):  # another model seed

@@ -280,3 +280,87 @@ def test_the_oracle_gives_the_values_it_gave_before(seed):
     joints, costs = PINNED_ORACLE[seed]
     assert p.joints_deg.tolist() == joints
     np.testing.assert_allclose(p.trace, costs, rtol=1e-9)
+
+
+def test_a_plan_records_the_settings_it_ran_under(problem, tmp_path):
+    """meta: the trial budget, the TPE settings, where the study is stored, the loss and steps
+    of gradient descent, and the study's timing split (the model's share and the sampler's
+    are the study's whole, wall and CPU); the study carries the plan's identity."""
+    log = tmp_path / "s.log"
+    for name in ("bbo", "ours"):
+        for storage in (None, log):
+            p = O.get_planner(name, SMALL, n_trials=3, storage=storage).plan(problem, seed=1)
+            m = p.meta
+            assert m["n_trials"] == 3 and m["tpe"] == O.TPE_SETTINGS
+            assert m["tpe_fixed"] == O.TPE_FIXED_DEFAULTS
+            assert m["storage"] == (None if storage is None else str(log))
+            assert m["sampler_seconds"] == pytest.approx(m["study_seconds"] - m["model_seconds"])
+            assert m["sampler_cpu_seconds"] == pytest.approx(
+                m["study_cpu_seconds"] - m["model_cpu_seconds"])
+            assert m["torch_threads"] == O.PLAN_TORCH_THREADS
+            attrs = p.study.user_attrs
+            assert attrs["method"] == name and attrs["seed"] == 1 and len(attrs["inputs"]) > 8
+            assert attrs["bbo_range"] == list(SMALL.bbo_range)
+    assert "J = mu + sigma^2 * eps (as written in the paper)" == p.meta["reparameterisation"]
+    for name, loss in (("gradient", "MSE"), ("gradient_dt", O.DT_LOSS)):
+        g = O.get_planner(name, SMALL).plan(problem, seed=0)
+        assert g.meta["loss"] == loss and g.meta["steps"] == SMALL.grad_steps
+
+
+def test_a_study_is_named_by_its_search_range_band_and_samples(problem, tmp_path):
+    log = tmp_path / "s.log"
+
+    def name(method, **options):
+        return O.get_planner(method, SMALL, n_trials=1, storage=log, **options).plan(
+            problem, seed=0).meta["study_name"]
+
+    bbo = {name("bbo"), name("bbo", bbo_range=(-79, 80)), name("bbo", bbo_range=(-80, 79))}
+    ours = {name("ours"), name("ours", bbo_range=(-79, 80)), name("ours", bbo_range=(-80, 79)),
+            name("ours", sigma2_range=(0.01, 0.05)), name("ours", sigma2_range=(0.0, 0.04)),
+            name("ours", m_samples=SMALL.m_samples + 1)}
+    assert len(bbo) == 3 and len(ours) == 6 and not bbo & ours
+    assert all(n.startswith("bbo-") for n in bbo) and all(n.startswith("ours-") for n in ours)
+
+
+def test_a_named_study_refuses_the_trials_of_other_inputs(problem, tmp_path):
+    log = tmp_path / "s.log"
+    opts = {"n_trials": 2, "storage": log, "study_name": "mine"}
+    O.get_planner("bbo", SMALL, **opts).plan(problem, seed=0)
+    other = O.PlanProblem(problem.image_t, problem.joints_t_deg, problem.image_t,
+                          model=problem.model)
+    with pytest.raises(O.PlanInputError, match="^study 'mine' was made for other inputs$"):
+        O.get_planner("bbo", SMALL, **opts).plan(other, seed=0)
+
+
+def test_planner_options_are_stored_as_checked(problem):
+    ours = O.get_planner("ours", SMALL, n_trials="7", m_samples=5.0)
+    assert ours.n_trials == 7 and type(ours.n_trials) is int
+    assert ours.m_samples == 5 and type(ours.m_samples) is int
+    assert O.get_planner("oracle", SMALL, n_trials=1).n_trials == 1
+    assert O.get_planner("gradient", SMALL, loss="dt").loss == "dt"
+    with pytest.raises(O.PlanInputError, match="^the gradient_dt planner's loss is fixed \\(dt\\)$"):
+        O.get_planner("gradient_dt", SMALL, loss="mse")
+    with pytest.raises(O.PlanInputError, match="convert camera masks with cablerepro.imaging.to_grid"):
+        O.check_image(np.zeros((GRID_H, GRID_W), np.uint8))
+    with pytest.raises(O.PlanInputError, match="^joints: "):
+        O.joint_gradient(problem.model, problem.image_t, problem.joints_t_deg,
+                         problem.image_target, [0.0, np.nan, 0.0])
+
+
+def test_the_oracle_draws_fresh_noise_for_every_trial():
+    """Every trial is executed from the same state with the rig's noise running on (as a
+    real rig would repeat it): one command, repeated, scores differently under noise and
+    identically without it."""
+    for noise, differ in (("default", True), ("zero", False)):
+        rig = SimRig(config=sim_config(noise))
+        ep = make_episode(rig, QUICK, 1)
+        study = O.oracle_search(rig, ep.snapshot, ep.target_mask, n_trials=3, bbo_range=(0, 0),
+                                seed=0)
+        costs = [t.value for t in study.trials]
+        assert {tuple(t.params.values()) for t in study.trials} == {(0, 0, 0)}
+        assert (len(set(costs)) > 1) is differ
+
+
+def test_best_so_far_is_the_running_minimum():
+    np.testing.assert_array_equal(O.best_so_far([3.0, 1.0, 2.0, 0.5]), [3.0, 1.0, 1.0, 0.5])
+    assert O.best_so_far([]).shape == (0,)

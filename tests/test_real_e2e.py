@@ -85,3 +85,5 @@ def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
     for m in TABLE_METHODS:
         assert images[f"{m}_target"].shape == (1, 42, 64)
     assert np.isfinite(df["emd_target_robot_w2"]).all() and np.isfinite(df["emd_target_robot_w1"]).all()
+    config = json.loads((tmp_path / "eval" / "config.json").read_text())
+    assert config["rig"] == type(rig).__name__ != "sim"

@@ -34,6 +34,15 @@ def test_same_state_and_command_for_every_level(spread):
     np.testing.assert_array_equal(spread["zero"].joints_start, spread["high"].joints_start)
 
 
+def test_the_command_is_one_joint_target_and_the_state_may_be_the_reset_itself():
+    from cablerepro.kinematics import JOINT_LIMIT_DEG
+
+    s = repeat_spread(("zero",), repeats=2, seed=1, warmup_moves=0)["zero"]
+    assert s.command.shape == (3,) and s.command.dtype == np.float64
+    assert (np.abs(s.command) <= JOINT_LIMIT_DEG).all()
+    assert s.joints_start.shape == (3,) and (np.abs(s.joints_start) <= JOINT_LIMIT_DEG).all()
+
+
 @pytest.mark.parametrize("kwargs, word", [({"repeats": 1}, "repeats"),
                                           ({"levels": ("loud",)}, "noise level"),
                                           ({"levels": ()}, "noise level"),
