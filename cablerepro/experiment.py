@@ -159,7 +159,8 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
     arrays: dict[str, np.ndarray] = {}
 
-    def execute(ep_m: Episode, joints) -> tuple:
+    def execute(joints) -> tuple:
+        """Execute from the episode's state (restored; a replaying rig is there already)."""
         t0 = time.perf_counter()
         if not replay:
             rig.restore(ep.snapshot)
@@ -181,7 +182,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         p = planner.plan(problem, seed=episode_seed(scale.seed, index, 10 + m_i))
         if journals is not None and p.study is not None:
             save_journal(p.study, journal_file(journals, index, method))
-        obs, robot_mask, exec_s = execute(ep_m, p.executed_deg)
+        obs, robot_mask, exec_s = execute(p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
             "episode": index, "method": method, "model": model_label, "model_seed": model_seed,
@@ -217,7 +218,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
             else:
                 if replay:
                     make_episode(rig, scale, index)
-                obs, robot, exec_s = execute(ep, joints)
+                obs, robot, exec_s = execute(joints)
                 robot_img = obs.image
             row = {"episode": index, "method": method, "model": "none", "model_seed": -1,
                    **{f"j{k + 1}": float(joints[k]) for k in range(3)},

@@ -33,6 +33,12 @@ def checkpoint(tmp_path_factory):
     return path
 
 
+def test_an_episode_needs_its_target_within_its_steps():
+    rig = make_rig("sim:zero")
+    with pytest.raises(ValueError, match="^target_step 7 is not within 6 steps$"):
+        make_episode(rig, QUICK.replace(target_step=7), 0)
+
+
 def test_episode_is_reproducible_and_target_precedes_start():
     a = make_episode(make_rig("sim:default"), TINY, 3)
     b = make_episode(make_rig("sim:default"), TINY, 3)
@@ -134,6 +140,9 @@ def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint,
     cols = [c for c in df_a.columns if not c.endswith("_s")]  # timings differ
     assert df_a[cols].equals(df_b[cols])
     assert all(np.array_equal(img_a[k], img_b[k]) for k in img_a)
+    methods = (*TABLE_METHODS, *REFERENCE_METHODS)
+    assert set(img_a) == {"target", "start", "target_mask", *(f"{m}_robot" for m in methods),
+                          *(f"{m}_inferred" for m in TABLE_METHODS)}
     # by default every plan is also executed at the other uncertainty levels (the ablation)
     assert {f"emd_target_robot_{lvl}_w2" for lvl in ABLATION_LEVELS} <= set(df_a.columns)
     assert json.loads((full / "config.json").read_text())["rig"] == "sim"
