@@ -278,6 +278,67 @@ def test_corrupt_shard_is_named(tmp_path, fake_ref, damage):
         ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)
 
 
+def test_resume_checks_the_shard_it_continues_from(tmp_path, fake_ref):
+    """A chain continues from its last complete shard only if that shard is the one the
+    manifest hashed: a valid archive with other contents is refused, not built upon."""
+    out = tmp_path / "copy"
+    shutil.copytree(fake_ref, out)
+    m = json.loads((out / ds.MANIFEST).read_text())
+    m["complete"] = False
+    for e in m["chains"]:
+        e["shards"] = e["shards"][:2]
+    (out / ds.MANIFEST).write_text(json.dumps(m))
+    for f in out.glob("chain*-shard*.npz"):
+        if int(f.stem[-4:]) >= 2:
+            f.unlink()
+    last = out / ds.shard_name(0, 1)
+    with np.load(last) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["joints"] = arrays["joints"] + 1.0  # another state, still a readable shard
+    np.savez(last, **arrays)
+    with pytest.raises(ds.DatasetError, match=f"shard .*{last.name} is corrupt"):
+        ds.collect(SMALL, 5, out, rig=FAKE, workers=1, progress=False)
+
+
+def test_the_smallest_collection_and_its_bounds(tmp_path):
+    """One chain of one frame, one frame per shard and no camera frame are a collection;
+    one fewer of any is refused by name; the folder may be several levels new."""
+    one = SMALL.replace(n_chains=1, frames_per_chain=1)
+    out = ds.collect(one, 5, tmp_path / "a" / "b" / "c", rig=FAKE, workers=1, progress=False,
+                     shard_frames=1, rgb_frames=0)
+    manifest = json.loads((out / ds.MANIFEST).read_text())
+    assert manifest["complete"] and manifest["created"] <= manifest["completed"]
+    assert ds.load_dataset(out).images.shape == (1, *GRID_SHAPE)
+    for bad in ({"n_chains": 0}, {"frames_per_chain": 0}):
+        with pytest.raises(ValueError, match="^a collection needs n_chains >= 1 and "
+                                             "frames_per_chain >= 1$"):
+            ds.collect(one.replace(**bad), 5, tmp_path / "x", rig=FAKE, progress=False)
+    for bad in ({"shard_frames": 0}, {"rgb_frames": -1}):
+        with pytest.raises(ValueError, match="^shard_frames must be >= 1 and rgb_frames >= 0$"):
+            ds.collect(one, 5, tmp_path / "x", rig=FAKE, progress=False, **bad)
+
+
+def test_a_folder_another_collection_holds_is_refused(tmp_path):
+    from cablerepro.dataset.files import _DirLock
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    with _DirLock(out), pytest.raises(ds.DatasetError, match="another collection is writing to"):
+        ds.collect(SMALL.replace(n_chains=1, frames_per_chain=2), 5, out, rig=FAKE, workers=1,
+                   progress=False)
+
+
+def test_a_manifest_that_names_another_shard_is_refused(tmp_path, fake_ref):
+    out = tmp_path / "copy"
+    shutil.copytree(fake_ref, out)
+    m = json.loads((out / ds.MANIFEST).read_text())
+    m["chains"][0]["shards"][1]["file"] = ds.shard_name(0, 2)
+    (out / ds.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(ds.DatasetError, match=f"lists {ds.shard_name(0, 2)} where "
+                                              f"{ds.shard_name(0, 1)} belongs$"):
+        ds.load_dataset(out)
+
+
 def test_mismatched_configuration_is_refused(tmp_path, fake_ref):
     out = tmp_path / "copy"
     shutil.copytree(fake_ref, out)
