@@ -42,7 +42,7 @@ MODULES: dict[str, list[str]] = {
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py",
                 "tests/test_real_e2e.py::test_collect_resume_on_emulated_rig"],
     # the writers every artifact goes through (atomic files, npz, the results manifest)
-    "store": ["tests/test_atomic.py",
+    "store": ["tests/test_store.py", "tests/test_atomic.py",
               "tests/test_experiment.py::test_artifact_computes_once_and_checks_committed_hashes",
               "tests/test_experiment.py::test_reproduce_keeps_other_scales_and_the_comparison_"
               "models_and_drops_the_rest", "tests/test_trained_model.py"],

@@ -328,6 +328,15 @@ def test_a_folder_another_collection_holds_is_refused(tmp_path):
                    progress=False)
 
 
+def test_identity_hashes_do_not_depend_on_key_order(tmp_path):
+    from cablerepro.dataset.files import _hash
+
+    assert _hash({"a": 1, "b": {"x": 2, "y": 3}}) == _hash({"b": {"y": 3, "x": 2}, "a": 1})
+    (tmp_path / ds.MANIFEST).write_text("[1, 2]")
+    with pytest.raises(ds.DatasetError, match="is not a cablerepro-dataset manifest$"):
+        ds.load_dataset(tmp_path)
+
+
 def test_a_manifest_that_names_another_shard_is_refused(tmp_path, fake_ref):
     out = tmp_path / "copy"
     shutil.copytree(fake_ref, out)
