@@ -205,8 +205,8 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         problem = PlanProblem(ep.image_t, ep.joints_t, ep.target_mask,
                               rig=None if replay else rig, snapshot=ep.snapshot,
                               joints_target_deg=ep.joints_target)
-        budget = {"oracle": {"n_trials": scale.oracle_trials}}  # a robot-experiment field
-        plans = {method: get_planner(method, scale, **budget.get(method, {})).plan(
+        # (the oracle's trial budget is scale.oracle_trials, a robot-experiment field)
+        plans = {method: get_planner(method, scale).plan(
                      problem, seed=episode_seed(scale.seed, index, REFERENCE_STREAMS[method]))
                  for method in oracle.REFERENCE_METHODS if not (replay and method == "oracle")}
         if "oracle" in plans:

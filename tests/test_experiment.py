@@ -140,6 +140,9 @@ def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint,
     cols = [c for c in df_a.columns if not c.endswith("_s")]  # timings differ
     assert df_a[cols].equals(df_b[cols])
     assert all(np.array_equal(img_a[k], img_b[k]) for k in img_a)
+    assert df_a.episode.tolist() == sorted(df_a.episode.tolist()) and set(df_a.episode) == {0, 1}
+    oracle = df_a[df_a.method == "oracle"]
+    assert len(oracle) == 2 and np.isfinite(oracle.emd_target_robot_w2).all()
     methods = (*TABLE_METHODS, *REFERENCE_METHODS)
     assert set(img_a) == {"target", "start", "target_mask", *(f"{m}_robot" for m in methods),
                           *(f"{m}_inferred" for m in TABLE_METHODS)}
