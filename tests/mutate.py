@@ -28,10 +28,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 MODULES: dict[str, list[str]] = {
-    "emd": ["tests/test_emd.py", "tests/test_emd_checks.py", "tests/test_properties.py"],
-    "stats": ["tests/test_emd.py", "tests/test_stats_checks.py", "tests/test_mutants.py",
-              "tests/test_table1.py"],
-    "verdicts": ["tests/test_book.py", "tests/test_table1.py", "tests/test_verdicts_checks.py",
+    "emd": ["tests/test_emd.py", "tests/test_emd_checks.py", "tests/test_emd_grid.py",
+            "tests/test_properties.py"],
+    "stats": ["tests/test_stats.py", "tests/test_emd.py", "tests/test_stats_checks.py",
+              "tests/test_mutants.py", "tests/test_table1.py"],
+    "verdicts": ["tests/test_verdicts.py", "tests/test_verdicts_checks.py", "tests/test_units.py",
+                 "tests/test_paper.py", "tests/test_display_helpers.py", "tests/test_table1.py",
+                 "tests/test_book.py",
                  "tests/test_mutants.py::test_verdict_interval_covers_the_truth_at_its_level",
                  "tests/test_mutants.py::test_paired_compare_interval_covers_the_true_difference"],
     "optimisers": ["tests/test_model_ops.py", "tests/test_optimisers.py", "tests/test_planners.py",
