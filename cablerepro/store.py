@@ -242,8 +242,7 @@ def record(path: Path, *, kind: str, scale: Scale, key: str, config: dict | None
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "bytes": size_bytes(path), "sha256": sha256(path),
     }
-    paths.RESULTS.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(paths.RESULTS / MANIFEST, manifest)
+    atomic_write_json(paths.RESULTS / MANIFEST, manifest)  # makes the folder if need be
 
 
 def remove_stale(names_kept: set[str]) -> list[str]:

@@ -67,6 +67,7 @@ def test_a_recorded_result_carries_what_it_needs_to_be_trusted(folders, monkeypa
 def test_remove_stale_drops_the_files_and_entries_not_kept(folders):
     _, results = folders
     keep = store.artifact("a", QUICK, "k", _writer([]), into=results)
+    assert keep.name == f"a-{QUICK.name}-k"  # no suffix unless given
 
     def folder(work):
         work.mkdir()
