@@ -22,7 +22,7 @@ def _hazy(a: np.ndarray, level: float = 0.05) -> np.ndarray:
     return b
 
 
-@pytest.mark.parametrize("units", ["grid", "camera"])
+@pytest.mark.parametrize("units", ["grid", "camera", "mm"])
 def test_the_floor_drops_faint_mass_on_either_image(units):
     a, b = _cable(), _cable(row=22)
     clean = E.emd(a, b, units=units)
@@ -83,7 +83,7 @@ def test_unit_factors():
         E.emd_points(np.zeros((1, 2)), np.ones(1), np.zeros((1, 2)), np.ones(1), "manhattan")
 
 
-@pytest.mark.parametrize("units", ["grid", "camera"])
+@pytest.mark.parametrize("units", ["grid", "camera", "mm"])
 def test_errors_name_the_image(units):
     good, empty = _cable(), np.zeros(GRID_SHAPE)
     for first, second, which in ((empty, good, "first image"), (good, empty, "second image")):
@@ -95,6 +95,29 @@ def test_errors_name_the_image(units):
             E.emd(first, second, units=units, floor=0.1)
     with pytest.raises(E.EMDInputError, match="second image must be numeric"):
         E.emd(good, good.astype(str), units=units)
+
+
+def test_the_common_grid_names_what_it_refuses_and_drops_a_leading_axis():
+    a = _cable()
+    np.testing.assert_array_equal(E.to_common_grid(a[None]), E.to_common_grid(a))
+    with pytest.raises(E.EMDInputError, match="^image must be a 2-D image"):
+        E.to_common_grid(np.stack([a, a]))
+    with pytest.raises(E.EMDInputError, match=r"^mine of shape \(40, 64\) is not on the 64 x 42 "
+                                              r"grid; only a uint8 camera mask \(0/255\) is brought to it$"):
+        E.to_common_grid(np.zeros((40, 64)), "mine")
+    with pytest.raises(E.EMDInputError, match="does not cover the workspace at the grid's "
+                                              "aspect 64 x 42$"):
+        E.to_common_grid(np.zeros((300, 160), np.uint8))
+    for first, second, which in ((a[:40], a, "first image"), (a, a[:40], "second image")):
+        with pytest.raises(E.EMDInputError, match=f"^{which} of shape"):
+            E.emd_table(first, second)
+    with pytest.raises(E.EMDInputError, match="^image is empty"):
+        E.check_mass(np.zeros(GRID_SHAPE))
+
+
+def test_no_cable_gives_nan_for_both_costs():
+    out = E.emd_table(np.zeros(GRID_SHAPE), _cable())
+    assert sorted(out) == ["w1", "w2"] and all(np.isnan(v) for v in out.values())
 
 
 def test_emd_many_is_emd_of_each_pair():
