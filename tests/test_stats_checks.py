@@ -84,3 +84,22 @@ def test_summarise_passes_its_options_and_formats_the_row():
     summary = {"mean": 712.25, "std": 10.04, "within": {125.0: {"mean": 40.0, "std": 4.56},
                                                          175.0: {"mean": 62.5, "std": 5.0}}}
     assert S.format_row(summary) == "712.2 +- 10.0 | 40.0 +- 4.6 | 62.5 +- 5.0"
+
+
+def test_evaluation_cells_name_what_they_cannot_align():
+    import pandas as pd
+
+    row = {"episode": 0, "method": "bbo", "model": "main", "model_seed": 0,
+           "emd_target_robot_w2": 1.0}
+    df = pd.DataFrame([row, {**row, "episode": 1}])
+    with pytest.raises(ValueError, match="^no methods asked$"):
+        S.evaluation_cells(df, "target_robot", "w2", [])
+    dup = pd.DataFrame([row, row])
+    with pytest.raises(ValueError, match=r"^evaluation frame has duplicate rows for \['model_seed', "
+                                         r"'episode', 'method'\]: \[\{'model_seed': 0, 'episode': 0"):
+        S.evaluation_cells(dup, "target_robot", "w2", ["bbo"])
+    with pytest.raises(ValueError, match=r"^no \(seed, episode\) cell has a row for every one of"):
+        S.evaluation_cells(pd.DataFrame([row, {**row, "method": "ours", "episode": 1}]),
+                           "target_robot", "w2", ["bbo", "ours"])
+    with pytest.raises(ValueError, match=r"^weights must have shape \(n_boot, 3\), got \(2, 2\)$"):
+        S.weighted_mean(np.ones(3), np.ones((2, 2)))
