@@ -249,6 +249,17 @@ def score(stats: dict) -> tuple[int, int, float]:
     return killed, survived, killed / max(killed + survived, 1)
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a share k / n (the sampled score's error; unlike the
+    normal one it does not shrink to a point at 0 or 100 %)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
 def _option(argv: list[str], name: str) -> int | None:
     if name not in argv:
         return None
@@ -284,9 +295,10 @@ def main(argv: list[str]) -> int:
         name = r["module"]
         k, s, sc = score(r["stats"])
         total_k, total_s = total_k + k, total_s + s
+        lo, hi = wilson(k, k + s)
         over = (f"all {r['mutants']} mutants" if r["pool"] == r["mutants"] else
-                f"a seeded sample of {r['pool']} of {r['mutants']} mutants, "
-                f"+-{100 * math.sqrt(sc * (1 - sc) / max(k + s, 1)):.1f} points (1 s.e.)")
+                f"a seeded sample of {r['pool']} of {r['mutants']} mutants, 95 % interval "
+                f"[{lo:.1%}, {hi:.1%}]")
         print(f"[mutate] {name}: {k} killed, {s} survived, score {sc:.1%} over {over} "
               f"({r['seconds']:.0f} s; tests {' '.join(tests_of(name))})"
               + (f"; copy in {r['work']}" if r["work"] else ""), flush=True)
