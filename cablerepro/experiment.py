@@ -205,8 +205,11 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         problem = PlanProblem(ep.image_t, ep.joints_t, ep.target_mask,
                               rig=None if replay else rig, snapshot=ep.snapshot,
                               joints_target_deg=ep.joints_target)
-        # (the oracle's trial budget is scale.oracle_trials, a robot-experiment field)
-        plans = {method: get_planner(method, scale).plan(
+        # The oracle's budget is the robot-experiment field oracle_trials.  Its registered
+        # factory defaults to the same; it is read here, where the evaluation's cache key
+        # (tests/test_keys.py follows direct calls, not the planner registry) can see it.
+        budget = {"oracle": {"n_trials": scale.oracle_trials}}
+        plans = {method: get_planner(method, scale, **budget.get(method, {})).plan(
                      problem, seed=episode_seed(scale.seed, index, REFERENCE_STREAMS[method]))
                  for method in oracle.REFERENCE_METHODS if not (replay and method == "oracle")}
         if "oracle" in plans:
