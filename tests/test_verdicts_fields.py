@@ -53,3 +53,22 @@ def test_the_fields_and_durations_the_pages_show():
     v = V.compare(np.arange(10.0), np.arange(10.0) + 1, nanmean, "less", claim="c")
     assert list(v.as_row())[:3] == ["claim", "A", "B"] and v.as_row()["claim"] == "c"
     assert V.format_duration(119.4) == "119 s" and V.format_duration(120) == "2.0 min"
+
+
+def test_the_unit_free_scores_seed_spread_is_the_sample_sd_of_the_per_seed_scores():
+    from test_verdicts_frames import frame
+
+    df = frame({"gradient": 50.0, "bbo": 20.0, "ours": 15.0}, episodes={0: 30, 1: 30, 2: 30},
+               floors={"random": 80.0, "oracle": 5.0})
+    out = V.unit_free_scores(df, n_boot=200).set_index("key")
+    col = "emd_target_robot_w2"
+    floors = df[df.model == "none"].set_index("episode")
+    per_seed = []
+    for s in (0, 1, 2):
+        rows = df[(df.model == "main") & (df.model_seed == s)]
+        r = np.median(floors[floors.method == "random"][col].loc[rows.episode.unique()])
+        o = np.median(floors[floors.method == "oracle"][col].loc[rows.episode.unique()])
+        m = np.median(rows[rows.method == "ours"][col])
+        per_seed.append((r - m) / (r - o))
+    assert out.loc["ours", "seed_sd"] == pytest.approx(np.std(per_seed, ddof=1), rel=1e-9)
+    assert out.loc["ours", "n_seeds"] == 3
