@@ -115,12 +115,15 @@ def _mutmut(work: Path, *args: str) -> subprocess.CompletedProcess:
 KILLED, TIMEOUT, SURVIVED, NO_TESTS = {1, 3}, {36, -24, 24, 152, 255}, {0}, {5, 33}
 
 
+def _metas(work: Path) -> dict[Path, dict]:
+    """mutmut's result file of every mutated source file in the copy `work`, by path."""
+    return {f.relative_to(work): json.loads(f.read_text())
+            for f in sorted((work / "mutants").rglob("*.meta"))}
+
+
 def _codes(work: Path) -> dict[str, int | None]:
     """Every mutant of the copy `work` and its verdict (exit code; None: not run yet)."""
-    codes: dict[str, int | None] = {}
-    for f in sorted((work / "mutants").rglob("*.meta")):
-        codes.update(json.loads(f.read_text())["exit_code_by_key"])
-    return codes
+    return {k: v for meta in _metas(work).values() for k, v in meta["exit_code_by_key"].items()}
 
 
 def _summary(codes: dict[str, int | None], pool: list[str]) -> tuple[dict, list[str]]:
@@ -157,9 +160,8 @@ def _result(work: Path, module: str, proc, seconds: float, pool: list[str], keep
 
 
 # mutmut 3.8's first steps of `run` (copy, then mutate every file), without running a test
-GENERATE = ("import mutmut.__main__ as m; m.copy_src_dir(); m.copy_also_copy_files(); "
+GENERATE = ("import os, mutmut.__main__ as m; m.copy_src_dir(); m.copy_also_copy_files(); "
             "m.setup_source_paths(); m.create_mutants(os.cpu_count() or 2)")
-GENERATE = "import os; " + GENERATE
 
 
 def run_module(module: str, keep: bool, sample: int | None = None) -> dict:
@@ -183,11 +185,6 @@ def run_module(module: str, keep: bool, sample: int | None = None) -> dict:
             proc = _mutmut(work, "run", *todo)
     pool = _pool(_codes(work), sample)
     return _result(work, module, proc, time.perf_counter() - t0, pool, keep)
-
-
-def _metas(work: Path) -> dict[Path, dict]:
-    return {f.relative_to(work): json.loads(f.read_text())
-            for f in (work / "mutants").rglob("*.meta")}
 
 
 def _function(key: str) -> str:

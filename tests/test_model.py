@@ -465,24 +465,6 @@ def test_kin_shapes_range_and_code():
     assert m.decode_broadcasts and m.arch == "kin" and is_forward_model(m)
 
 
-@pytest.mark.parametrize("n", [6, 60])  # 60 > DECODE_CHUNK: the chunked path
-def test_kin_broadcast_equals_explicit_batch(n):
-    m = kin_model()
-    img, jt, jn = batch(n)
-    with torch.inference_mode():
-        code = m.encode(img[:1])
-        one = m.decode(code, jt[:1], jn)  # one code and J_t, n candidates J_t+1
-        each = m.decode(tuple(c.expand(n, *c.shape[1:]) for c in code), jt[:1].expand(n, -1), jn)
-        full = m(img[:1].expand(n, -1, -1, -1), jt[:1].expand(n, -1), jn)
-    torch.testing.assert_close(one, each, rtol=0, atol=1e-5)
-    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
-    assert not torch.allclose(one[0], one[1])  # the candidates really differ
-    with torch.inference_mode():  # a per-candidate J_t against one code (chunked as well)
-        per = m.decode(code, jt, jn)
-        ref = torch.cat([m.decode(code, jt[i:i + 1], jn[i:i + 1]) for i in range(n)])
-    torch.testing.assert_close(per, ref, rtol=0, atol=1e-5)
-
-
 def test_kin_gradients_reach_the_joints_through_the_drawn_arm():
     img, jt, jn = batch(3)
     for m in (kin_model(), kin_model(draw_arm=False)):
@@ -596,18 +578,26 @@ def test_unet_shapes_range_and_code():
 
 
 @pytest.mark.parametrize("n", [6, 60])  # 60 > DECODE_CHUNK: the chunked path
-def test_unet_broadcast_equals_explicit_batch(n):
-    m = unet_model()
+@pytest.mark.parametrize("make", [kin_model, unet_model], ids=["kin", "unet"])
+def test_broadcast_equals_explicit_batch(make, n):
+    m = make()
     img, jt, jn = batch(n)
+
+    def expand(c):  # the code of one I_t repeated for n candidates
+        return tuple(expand(x) for x in c) if isinstance(c, tuple) else c.expand(n, *c.shape[1:])
+
     with torch.inference_mode():
         code = m.encode(img[:1])
-        one = m.decode(code, jt[:1], jn)
+        one = m.decode(code, jt[:1], jn)  # one code and J_t, n candidates J_t+1
+        each = m.decode(expand(code), jt[:1].expand(n, -1), jn)
         full = m(img[:1].expand(n, -1, -1, -1), jt[:1].expand(n, -1), jn)
+    torch.testing.assert_close(one, each, rtol=0, atol=1e-5)
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    assert not torch.allclose(one[0], one[1])  # the candidates really differ
+    with torch.inference_mode():  # a per-candidate J_t against one code (chunked as well)
         per = m.decode(code, jt, jn)
         ref = torch.cat([m.decode(code, jt[i:i + 1], jn[i:i + 1]) for i in range(n)])
-    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
     torch.testing.assert_close(per, ref, rtol=0, atol=1e-5)
-    assert not torch.allclose(one[0], one[1])  # the candidates really differ
 
 
 def test_unet_output_depends_on_every_input_and_gradients_reach_the_joints():
