@@ -279,9 +279,12 @@ def _reproduce(args) -> int:
               f"{get_scale(args.scale).seed}; add --no-commit to compute seed {scale.seed} into "
               f"the cache", file=sys.stderr)
         return 2
-    produced = pipeline.reproduce(scale, into=paths.RESULTS if args.commit else None)
+    timings: dict[str, float] = {}
+    produced = pipeline.reproduce(scale, into=paths.RESULTS if args.commit else None,
+                                  timings=timings)
     for p in produced:
-        print(p)
+        print(f"{p}  ({timings[p.name] / 60:.1f} min)")
+    print(f"total: {sum(timings.values()) / 60:.1f} min")
     return 0
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from functools import cache
 from pathlib import Path
 
@@ -152,9 +153,13 @@ def evaluations(scale: Scale, into: Path | None = None, workers: int | None = No
     """Every evaluation folder of the headline: the main one, then one per further seed of
     `scale.model_seeds`."""
     out = [evaluation(scale, into=into, workers=workers)]
-    out += [seed_evaluation(scale, s, into=into, workers=workers)
-            for s in scale.model_seeds if int(s) != scale.seed]
+    out += [seed_evaluation(scale, s, into=into, workers=workers) for s in further_seeds(scale)]
     return out
+
+
+def further_seeds(scale: Scale) -> list[int]:
+    """The training seeds of `scale.model_seeds` other than the scale's own seed."""
+    return [int(s) for s in scale.model_seeds if int(s) != scale.seed]
 
 
 def evaluation_frame(scale: Scale, into: Path | None = None):
@@ -304,13 +309,26 @@ def fig5(scale: Scale, into: Path | None = None) -> Path:
                             into=into)
 
 
-def reproduce(scale: Scale, into: Path | None = paths.RESULTS) -> list[Path]:
+def reproduce(scale: Scale, into: Path | None = paths.RESULTS,
+              timings: dict[str, float] | None = None) -> list[Path]:
     """Compute every result the book reads; with `into=data/results` also commit-ready,
-    listed in the manifest, and stale committed results of this scale removed."""
-    produced = [model(scale, into=into)]
-    produced += [model(scale, into=into, train_seed=s) for s in scale.model_seeds if int(s) != scale.seed]
-    produced += [*evaluations(scale, into=into), fig3(scale, into=into), fig4(scale, into=into),
-                 fig5(scale, into=into)]
+    listed in the manifest, and stale committed results of this scale removed.
+
+    `timings`, when given, receives each result's file name and the wall-clock seconds its
+    step took, in the order made (the first model's include collecting its dataset; a result
+    that is already there takes about none)."""
+    steps = [lambda: model(scale, into=into)]
+    steps += [lambda s=s: model(scale, into=into, train_seed=s) for s in further_seeds(scale)]
+    steps += [lambda: evaluation(scale, into=into)]
+    steps += [lambda s=s: seed_evaluation(scale, s, into=into) for s in further_seeds(scale)]
+    steps += [lambda: fig3(scale, into=into), lambda: fig4(scale, into=into),
+              lambda: fig5(scale, into=into)]
+    produced = []
+    for step in steps:
+        t0 = time.perf_counter()
+        produced.append(step())
+        if timings is not None:
+            timings[produced[-1].name] = time.perf_counter() - t0
     if into is not None and Path(into).resolve() == paths.RESULTS.resolve():
         store.remove_stale(kept_results(store.read_manifest(), {p.name for p in produced}, scale))
     return produced

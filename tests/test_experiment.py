@@ -350,3 +350,38 @@ def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_re
     # a reproduce with the kinematic model keeps the paper's models and drops an old kin one
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(model_arch="kin"))
     assert "model-full-b.pt" in kept and "model-full-k.pt" not in kept
+
+
+def test_reproduce_times_every_step_in_the_order_made(monkeypatch, tmp_path):
+    """`reproduce(timings=...)` names each result once, in the order made, with the seconds
+    its own step took: the models (one per training seed), the evaluations, Figs. 3-5."""
+    import time
+
+    from cablerepro import pipeline
+    from cablerepro.config import QUICK
+
+    calls = []
+
+    def step(name, seconds=0.0):
+        def run(scale, *args, **kw):
+            label = f"{name}-{kw.get('train_seed', args[0] if args else '')}"
+            calls.append(label)
+            time.sleep(seconds)
+            return tmp_path / label
+        return run
+
+    monkeypatch.setattr(pipeline, "model", step("model"))
+    monkeypatch.setattr(pipeline, "evaluation", step("evaluation", 0.05))
+    monkeypatch.setattr(pipeline, "seed_evaluation", step("seed"))
+    for fig in ("fig3", "fig4", "fig5"):
+        monkeypatch.setattr(pipeline, fig, step(fig))
+    scale = QUICK.replace(model_seeds=(0, 1, 2))
+    timings = {}
+    produced = pipeline.reproduce(scale, into=None, timings=timings)
+    assert [p.name for p in produced] == calls == list(timings)
+    assert calls == ["model-", "model-1", "model-2", "evaluation-", "seed-1", "seed-2",
+                     "fig3-", "fig4-", "fig5-"]
+    assert timings["evaluation-"] >= 0.05 > max(v for k, v in timings.items() if k != "evaluation-")
+    # without `timings` the same results are made
+    calls.clear()
+    assert [p.name for p in pipeline.reproduce(scale, into=None)] == list(timings)
