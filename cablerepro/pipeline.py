@@ -152,9 +152,14 @@ def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
     """Every evaluation folder of the headline: the main one, then one per further seed of
     `scale.model_seeds`."""
-    out = [evaluation(scale, into=into, workers=workers)]
-    out += [seed_evaluation(scale, s, into=into, workers=workers) for s in further_seeds(scale)]
-    return out
+    return [step() for step in evaluation_steps(scale, into, workers)]
+
+
+def evaluation_steps(scale: Scale, into: Path | None = None, workers: int | None = None) -> list:
+    """`evaluations(scale)` as one callable per folder, in order (for timing each)."""
+    return [lambda: evaluation(scale, into=into, workers=workers)] + [
+        lambda s=s: seed_evaluation(scale, s, into=into, workers=workers)
+        for s in further_seeds(scale)]
 
 
 def further_seeds(scale: Scale) -> list[int]:
@@ -319,8 +324,7 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS,
     that is already there takes about none)."""
     steps = [lambda: model(scale, into=into)]
     steps += [lambda s=s: model(scale, into=into, train_seed=s) for s in further_seeds(scale)]
-    steps += [lambda: evaluation(scale, into=into)]
-    steps += [lambda s=s: seed_evaluation(scale, s, into=into) for s in further_seeds(scale)]
+    steps += evaluation_steps(scale, into=into)
     steps += [lambda: fig3(scale, into=into), lambda: fig4(scale, into=into),
               lambda: fig5(scale, into=into)]
     produced = []
