@@ -41,6 +41,9 @@ class Scale:
     # pairs) at its own length and peak rate; at 3e-3 it stalls at the all-background image
     unet_epochs: int = 10
     unet_lr: float = 1e-3
+    # "frame" (`model.FrameForwardModel`): the same recipe (warm-up + cosine, mirrored pairs)
+    frame_epochs: int = 8
+    frame_lr: float = 3e-3
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)

@@ -22,8 +22,11 @@ from cablerepro.config import QUICK
 from cablerepro.model import (
     N_KIN_MAPS,
     CheckpointError,
+    CABLE_CELLS,
     CheckpointNotFoundError,
     ForwardModel,
+    FrameConfig,
+    FrameForwardModel,
     KinConfig,
     KinematicForwardModel,
     ModelConfig,
@@ -32,6 +35,7 @@ from cablerepro.model import (
     UNetForwardModel,
     block_artefact_ratio,
     build_model,
+    end_effector_frame,
     is_forward_model,
     joints_to_cells,
     kinematic_maps,
@@ -564,6 +568,13 @@ def unet_model(seed: int = 0, **cfg) -> UNetForwardModel:
     return perturbed(UNetForwardModel(UNetConfig(**{"channels": (4, 8, 8), **cfg})))
 
 
+def frame_model(seed: int = 0, **cfg) -> FrameForwardModel:
+    torch.manual_seed(seed)
+    small = {"enc_channels": (4, 8, 8), "features": 4, "global_features": 4, "window": 8,
+             "width": 8}
+    return perturbed(FrameForwardModel(FrameConfig(**{**small, **cfg})))
+
+
 def test_unet_shapes_range_and_code():
     m = unet_model()
     img, jt, jn = batch(5)
@@ -578,7 +589,8 @@ def test_unet_shapes_range_and_code():
 
 
 @pytest.mark.parametrize("n", [6, 60])  # 60 > DECODE_CHUNK: the chunked path
-@pytest.mark.parametrize("make", [kin_model, unet_model], ids=["kin", "unet"])
+@pytest.mark.parametrize("make", [kin_model, unet_model, lambda: frame_model()],
+                         ids=["kin", "unet", "frame"])
 def test_broadcast_equals_explicit_batch(make, n):
     m = make()
     img, jt, jn = batch(n)
@@ -661,3 +673,127 @@ def test_the_kin_model_has_no_block_artefacts_and_the_paper_model_does(data):
     # after 4 epochs the kin model's 2 x 2 sub-pixels (every 8th column boundary is one of
     # theirs) still show a little; the trained full-scale model measures 1.2 (paper: 2.8)
     assert kin_ratio < 1.6 and kin_ratio < paper_ratio
+
+
+# --- the gripper-frame architecture ("frame") ---------------------------------------------
+def test_frame_shapes_range_code_and_nothing_beyond_the_cable():
+    m = frame_model()
+    img, jt, jn = batch(5)
+    with torch.inference_mode():
+        feat, g = m.encode(img)
+        out = m(img, jt, jn)
+    assert feat.shape == (5, 4, H, W) and g.shape == (5, 4)
+    assert out.shape == (5, 1, H, W) and out.dtype == torch.float32
+    assert float(out.min()) >= 0 and float(out.max()) <= 1 and float(out.max()) > 0.1
+    assert m.decode_broadcasts and m.arch == "frame" and is_forward_model(m)
+    assert isinstance(build_model("frame"), FrameForwardModel)
+    # the cable hangs from the end-effector at J_t+1: nothing beyond the window's corners
+    # (and the half sub-pixel that bilinear sampling reaches past its edge)
+    cfg = m.config
+    ee, _ = end_effector_frame(jn)
+    ys, xs = torch.meshgrid(torch.arange(H) + 0.5, torch.arange(W) + 0.5, indexing="ij")
+    dist = torch.hypot(xs - ee[:, 0, None, None], ys - ee[:, 1, None, None])
+    far = dist > cfg.radius * 2 ** 0.5 + cfg.radius / cfg.window
+    assert far.any() and float(out[:, 0][far].abs().max()) == 0.0
+    assert FrameConfig().radius > CABLE_CELLS  # the window holds the whole cable
+
+
+def test_end_effector_frame_follows_the_kinematics():
+    deg = np.array([[0.0, 0.0, 0.0], [30.0, -45.0, 60.0], [-80.0, 20.0, -10.0]])
+    pos, axis = end_effector_frame(torch.tensor(kinematics.normalise(deg), dtype=torch.float64))
+    mm = kinematics.joint_positions(deg)
+    scale = W / kinematics.WORKSPACE_MM[0]
+    want = np.stack([mm[:, 3, 0], kinematics.WORKSPACE_MM[1] - mm[:, 3, 1]], -1) * scale
+    np.testing.assert_allclose(pos.numpy(), want, atol=1e-9)
+    link = mm[:, 3] - mm[:, 2]
+    link = np.stack([link[:, 0], -link[:, 1]], -1)  # rows grow downwards
+    np.testing.assert_allclose(axis.numpy(), link / np.linalg.norm(link, axis=1, keepdims=True),
+                               atol=1e-9)
+
+
+def _passing_model(sample: int) -> FrameForwardModel:
+    """A frame model whose features are I_t itself and whose head passes the window's
+    `sample`-th sampling of it (0: where the window lies at t+1, 1: where it lay at J_t)
+    through a steep sigmoid: its output is I_t as that sampling sees it."""
+    m = FrameForwardModel(FrameConfig(enc_channels=(1, 1, 1), features=1, global_features=1,
+                                      width=1, head_blocks=0))
+    with torch.no_grad():
+        for p in m.parameters():
+            p.zero_()
+        m.enc1.weight[0, 0, 1, 1] = 1.0  # e1 = I_t
+        m.merge.weight[0, 0] = 1.0  # features = e1
+        m.inp.weight[0, sample] = 1.0
+        m.out.weight.fill_(20.0)
+        m.out.bias.fill_(-10.0)
+    return m.eval()
+
+
+def test_frame_samples_carry_the_cable_with_the_gripper_and_leave_it_in_place():
+    """A turn of the base joint alone moves the whole arm rigidly about the base: the
+    sampling at J_t carries a cable held near the gripper through the same turn (its
+    centroid keeps its distance from the base and turns by the joint's angle), and the
+    sampling at J_t+1 sees the cable where it lay."""
+    j0 = np.array([[10.0, 30.0, -20.0]])
+    turn = 60.0
+    jt = torch.tensor(kinematics.normalise(j0), dtype=torch.float32)
+    jn = torch.tensor(kinematics.normalise(j0 + [turn, 0.0, 0.0]), dtype=torch.float32)
+    (ex, ey), (ax, ay) = (t[0].numpy() for t in end_effector_frame(jt))
+    img, core = torch.zeros(1, 1, H, W), torch.zeros(H, W, dtype=torch.bool)
+    for k in range(2, 16):  # a straight cable, 3 cells wide, leaving the gripper along its link
+        for side in (-1, 0, 1):
+            row, col = int(ey + k * ay + side * ax), int(ex + k * ax - side * ay)
+            img[0, 0, row, col] = 1.0
+            core[row, col] |= side == 0
+    x, y = joints_to_cells(jt)
+    base = np.array([float(x[0, 0]), float(y[0, 0])])
+
+    def centroid(a):
+        a = a[0, 0].numpy()
+        rows, cols = np.nonzero(a > 0.5)
+        return np.array([cols.mean() + 0.5, rows.mean() + 0.5])
+
+    with torch.inference_mode():
+        carried = _passing_model(1)(img, jt, jn)
+        stayed = _passing_model(0)(img, jt, jn)
+    before, after = centroid(img) - base, centroid(carried) - base
+    assert abs(np.hypot(*after) - np.hypot(*before)) < 0.7
+    angle = np.degrees(np.arctan2(after[1], after[0]) - np.arctan2(before[1], before[0]))
+    assert abs(abs(angle) - turn) < 2.0
+    # the sampling at J_t+1 keeps I_t's cells as they are, inside the new window only
+    (nx, ny), (bx, by) = (t[0].numpy() for t in end_effector_frame(jn))
+    rows, cols = np.nonzero(core.numpy())
+    du, dv = cols + 0.5 - nx, rows + 0.5 - ny
+    u, v = du * bx + dv * by, -du * by + dv * bx
+    r = FrameConfig().radius
+    inside = (np.abs(u) < r - 1) & (np.abs(v) < r - 1)
+    outside = (np.abs(u) > r + 1) | (np.abs(v) > r + 1)
+    assert inside.any() and outside.any()  # the turn takes part of the cable out of view
+    seen = stayed[0, 0].numpy() > 0.5
+    assert seen[rows[inside], cols[inside]].all() and not seen[rows[outside], cols[outside]].any()
+    band = cv2.dilate(img[0, 0].numpy(), np.ones((3, 3), np.uint8)) > 0
+    assert not (seen & ~band).any()
+
+
+def test_frame_gradients_reach_the_joints_and_bad_inputs_raise(tmp_path):
+    m = frame_model()
+    img, jt, jn = batch(3)
+    j = jn.clone().requires_grad_(True)
+    m.decode(m.encode(img[:1]), jt[:1], j).square().mean().backward()
+    assert j.grad is not None and float(j.grad.abs().sum()) > 0
+    feat, g = m.encode(img)
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode((feat[:, :2], g), jt, jn)
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode(feat, jt, jn)
+    with pytest.raises(ModelInputError, match="batch"):
+        m.decode((feat, g), jt, torch.rand(2, 3))
+    with pytest.raises(ValueError, match="radius"):
+        FrameConfig(radius=0.0)
+    with pytest.raises(ValueError, match="window"):
+        FrameConfig(window=0)
+    cfg = m.config
+    p = save_checkpoint(m, tmp_path / "frame.pt", scale=QUICK.to_dict())
+    again, meta = load_checkpoint(p, expect_model_config=cfg)
+    assert isinstance(again, FrameForwardModel) and meta["arch"] == "frame"
+    with torch.inference_mode():
+        assert torch.equal(m(img, jt, jn), again(img, jt, jn))
