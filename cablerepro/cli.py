@@ -129,7 +129,7 @@ def add_train(sub) -> None:
     p.add_argument("--device", default=None, choices=("cpu", "cuda"),
                    help="default: cuda when available, else cpu")
     _add_seed(p)
-    p.add_argument("--arch", default=None, choices=("kin", "paper", "unet"),
+    p.add_argument("--arch", default=None, choices=("kin", "paper", "unet", "frame"),
                    help="forward-model architecture (default: the scale's model_arch)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)
@@ -163,6 +163,10 @@ def _ablation_cli(args) -> int:
     from .model import ARCHS
 
     scale = get_scale(args.scale, args.seed).replace(model_arch="kin", sim_noise=args.noise)
+    if args.unseen_floor:
+        out = Path(args.out) if args.out else paths.RESULTS / f"model-ablation-{scale.name}.json"
+        print(train.record_unseen_floor(out, args.section or "unseen-state", seed=scale.seed))
+        return 0
     try:
         checkpoints = parse_checkpoints(args.checkpoint or [])
         if checkpoints and args.arch:
@@ -175,10 +179,13 @@ def _ablation_cli(args) -> int:
             variants = [{"variant": a, "change": ARCHS[a], "scale": {"model_arch": a}, "config": None}
                         for a in args.arch]
         data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
+        extra = (pipeline.extra_dataset(scale, args.extra_chains, progress=not args.quiet)
+                 if args.extra_chains else None)
         out = Path(args.out) if args.out else paths.RESULTS / f"model-ablation-{scale.name}.json"
         path = train.ablation(scale, data, out, variants=variants, n_train=args.n_train,
                               kin_epochs=args.kin_epochs, section=args.section,
-                              threads=args.threads, progress=not args.quiet, seed=scale.seed)
+                              threads=args.threads, progress=not args.quiet, seed=scale.seed,
+                              extra_data=extra)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -195,7 +202,8 @@ def add_ablation(sub) -> None:
         "decode times and block-artefact ratios into a JSON table, resumably.  Without --arch "
         "or --checkpoint: the screen of kin variants.  The book's tables: the screen "
         "(--n-train 2500 --kin-epochs 4); --section full --checkpoint paper=... kin=... "
-        "unet=...; --section scaling-zero-9999 --noise zero --arch kin.")
+        "unet=...; --section scaling-zero-9999 --noise zero --arch kin; --section "
+        "scaling-paper-30000 --arch paper --n-train 30000 --extra-chains 4.")
     p.add_argument("--scale", default="full", choices=("quick", "full"))
     _add_seed(p)
     p.add_argument("--noise", default="default", choices=("zero", "default", "high"),
@@ -206,13 +214,19 @@ def add_ablation(sub) -> None:
                    help="the JSON file (default: data/results/model-ablation-<scale>.json)")
     p.add_argument("--section", default=None,
                    help="write the table under this name (default: the file's top level)")
-    p.add_argument("--arch", nargs="+", default=None, choices=("kin", "paper", "unet"),
+    p.add_argument("--arch", nargs="+", default=None, choices=("kin", "paper", "unet", "frame"),
                    help="train these architectures at their default sizes")
     p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH",
                    help="measure these trained checkpoints (same split) instead of training")
     p.add_argument("--n-train", type=int, default=None, help="use only the first N training pairs")
+    p.add_argument("--extra-chains", type=int, default=None, metavar="N",
+                   help="append N further chains collected with the next seed to the training "
+                   "pairs (pipeline.extra_dataset; for --n-train beyond the dataset's own)")
     p.add_argument("--kin-epochs", type=int, default=None, help="epochs of the kin variants")
     p.add_argument("--threads", type=int, default=None, help="CPU threads for training")
+    p.add_argument("--unseen-floor", action="store_true",
+                   help="train nothing: measure what the cable's state that I_t does not show "
+                   "costs (experiment.unseen_state_floor) into --section (default unseen-state)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_ablation_cli)
 
@@ -232,6 +246,19 @@ def _cli_evaluate(args) -> int:
             experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet,
                                 journals=args.keep_journals)
         print(args.out)
+        return 0
+    if args.compare_arch:
+        if args.out or args.model:
+            raise SystemExit("evaluate --compare-arch takes neither --out nor --model: it "
+                             "evaluates the pipeline's model of that architecture")
+        try:
+            out = pipeline.arch_evaluation(scale, args.compare_arch,
+                                           into=paths.RESULTS if args.commit else None,
+                                           workers=args.workers, progress=not args.quiet)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(out)
         return 0
     if args.out:
         model_path = args.model or pipeline.model(scale, progress=not args.quiet)
@@ -258,6 +285,12 @@ def add_evaluate(sub) -> None:
     p.add_argument("--out", default=None, help="results folder (resumable; default: the "
                    "scale's evaluation in the cache, data/cache/evaluation-<scale>-<key>/)")
     p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--compare-arch", default=None, choices=("kin", "paper", "unet", "frame"),
+                   help="the planners with the model of this architecture on the first "
+                   "seed_episodes episodes (pipeline.arch_evaluation), for Table I's comparison")
+    p.add_argument("--commit", action="store_true",
+                   help="with --compare-arch: compute into data/results/ and list it in the "
+                   "manifest")
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
     p.add_argument("--keep-journals", action="store_true",

@@ -405,6 +405,64 @@ def outcome_variance(outcomes) -> float:
     return float(np.var(a, axis=0, ddof=1).mean())
 
 
+def bend_cable(snap: dict, rng: np.random.Generator, sigma_deg: float, segment_mm: float) -> dict:
+    """A copy of a SimRig snapshot whose cable is bent a little: every joint between
+    neighbouring segments turned by an independent N(0, sigma_deg) angle, the first segment
+    kept where it is clamped to the end-effector and the chain rebuilt from there, so it stays
+    closed and the cable keeps its length (segments of `segment_mm`).  Velocities and
+    everything else are unchanged."""
+    if not sigma_deg >= 0:
+        raise ValueError(f"sigma_deg must be >= 0, got {sigma_deg!r}")
+    out = {k: np.array(v, copy=True) for k, v in snap.items()}
+    angle = np.asarray(snap["seg_angle"], np.float64)
+    pos = np.asarray(snap["seg_pos"], np.float64)
+    n, half = angle.size, segment_mm / 2
+    turns = np.concatenate([[0.0], rng.normal(0.0, np.radians(sigma_deg), n - 1)])
+    new_angle = angle + np.cumsum(turns)
+    d = np.stack([np.cos(new_angle), np.sin(new_angle)], axis=-1) * half
+    head = pos[0] - np.array([np.cos(angle[0]), np.sin(angle[0])]) * half
+    heads = head + np.concatenate([np.zeros((1, 2)), np.cumsum(2 * d, axis=0)[:-1]])
+    out["seg_angle"], out["seg_pos"] = new_angle, heads + d
+    return out
+
+
+def unseen_state_floor(sigmas_deg=(0.25, 0.5, 1.0), noise: str = "zero", n_states: int = 40,
+                       repeats: int = 8, seed: int = 0) -> list[dict]:
+    """The MSE that what the camera cannot see costs a model of I_t: for `n_states` random
+    (state, command) pairs, as `noise_floor_mse`, the command is executed from `repeats`
+    copies of the state whose cable was bent by `bend_cable(sigma_deg)` (changes too small
+    to show well on the 42 x 64 grid) at uncertainty level `noise` (default: none, so the
+    spread comes from the bending alone).  Per sigma: sigma_deg, image_change (the MSE
+    between I_t and the bent cable's image, averaged: how visible the bending is),
+    floor_mse (the outcomes' per-pixel variance, as `outcome_variance`), n_states, repeats."""
+    if n_states < 1 or repeats < 2:
+        raise ValueError("unseen_state_floor needs n_states >= 1 and repeats >= 2")
+    rig = _sim_rig(noise)
+    rng = np.random.default_rng(episode_seed(seed, 0, 7))
+    cases = []
+    for k in range(n_states):
+        rig.reset(seed=episode_seed(seed, k, 8))
+        for _ in range(2):
+            rig.move(kinematics.random_target(rng))
+        cases.append((rig.snapshot(), rig.observe().image.astype(np.float64),
+                      kinematics.random_target(rng)))
+    rows = []
+    for sigma in sigmas_deg:
+        bend = np.random.default_rng(episode_seed(seed, int(round(sigma * 1000)), 9))
+        change, floors = [], []
+        for snap, image, command in cases:
+            outcomes = []
+            for _ in range(repeats):
+                rig.restore(bend_cable(snap, bend, sigma, rig.config.segment_mm), stream=False)
+                change.append(float(np.mean((rig.observe().image - image) ** 2)))
+                outcomes.append(rig.move(command).image)
+            floors.append(outcome_variance(outcomes))
+        rows.append({"sigma_deg": float(sigma), "image_change": float(np.mean(change)),
+                     "floor_mse": float(np.mean(floors)), "n_states": n_states,
+                     "repeats": repeats, "noise": noise})
+    return rows
+
+
 @dataclass(frozen=True)
 class RepeatSpread:
     """One command executed `repeats` times from one restored state (Fig. 1, section I: the

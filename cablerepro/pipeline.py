@@ -22,7 +22,7 @@ from .config import Scale
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
                               "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
-                              "unet_epochs", "unet_lr")
+                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
@@ -48,7 +48,8 @@ def _sim_key() -> str:
 #: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
 ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
                "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"),
-               "unet": ("unet_epochs", "unet_lr")}
+               "unet": ("unet_epochs", "unet_lr"),
+               "frame": ("frame_epochs", "frame_lr")}
 
 
 def key(scale: Scale, fields: tuple[str, ...]) -> str:
@@ -67,6 +68,17 @@ def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) 
         collect(scale, scale.seed, work, rig="sim", workers=workers, progress=progress)
 
     return store.artifact("dataset", scale, key(scale, DATA_FIELDS), compute)
+
+
+def extra_dataset(scale: Scale, n_chains: int, *, workers: int | None = None,
+                  progress: bool = True) -> Path:
+    """More training data for the Fig. 2 page's data-scaling curve: `n_chains` chains of the
+    scale's length collected with the next seed (`scale.seed + 1`), so none repeats a chain
+    (or a validation pair) of the scale's own dataset; keyed and resumable as `dataset`."""
+    if not isinstance(n_chains, int) or n_chains < 1:
+        raise ValueError(f"n_chains must be a positive integer, got {n_chains!r}")
+    return dataset(scale.replace(seed=scale.seed + 1, n_chains=n_chains), workers=workers,
+                   progress=progress)
 
 
 def existing_dataset(scale: Scale) -> Path:
@@ -147,6 +159,30 @@ def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
 
     return store.artifact("evaluation", scale, key(scale, SEED_EVAL_FIELDS) +
                             _seed_suffix(scale, train_seed), compute, into=into)
+
+
+def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
+                    workers: int | None = None, *, progress: bool = True) -> Path:
+    """The planners of Table I with the forward model of another architecture (`arch`, e.g.
+    "kin") trained on the same data, on the same first `scale.seed_episodes` episodes with
+    the same planner seeds as the main evaluation; planners only, rows labelled `arch`.  It
+    tells what a more accurate model buys the planners, beside the book's model."""
+    from .experiment import evaluate
+    from .model import ARCHS
+
+    if arch not in ARCHS:
+        raise ValueError(f"unknown architecture {arch!r}; choose one of {sorted(ARCHS)}")
+    if arch == scale.model_arch:
+        raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
+    other = scale.replace(model_arch=arch)
+    ckpt = model(other, into=into, progress=progress)
+
+    def compute(work: Path) -> None:
+        evaluate(other, ckpt, work, workers=workers, model_label=arch, references=False,
+                 ablation=False, n_episodes=min(scale.seed_episodes, scale.n_episodes),
+                 progress=progress)
+
+    return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
 
 
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
@@ -340,11 +376,12 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS,
 
 def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     """The committed results a `reproduce` of `scale` keeps: what it produced, everything of
-    another scale, and the models of another architecture (the comparison models of the
-    Fig. 2 page, trained with `cablerepro train --arch`, which `reproduce` does not make)."""
+    another scale, and the models and evaluations of another architecture (the comparison
+    models of the Fig. 2 page, trained with `cablerepro train --arch`, and their Table I runs,
+    `cablerepro evaluate --compare-arch`, which `reproduce` does not make)."""
     def other_arch(entry: dict) -> bool:
         arch = (entry.get("config") or {}).get("model_arch", "paper")
-        return entry.get("kind") == "model" and arch != scale.model_arch
+        return entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
 
     return set(produced) | {n for n, e in manifest.items()
                             if e.get("scale") != scale.name or other_arch(e)}

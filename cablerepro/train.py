@@ -197,6 +197,8 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             raise ValueError(f"scale.kin_schedule must be one of {SCHEDULES}, got {schedule!r}")
     elif arch == "unet":
         epochs, lr, patience, mirror, schedule = scale.unet_epochs, scale.unet_lr, None, True, "cosine"
+    elif arch == "frame":
+        epochs, lr, patience, mirror, schedule = scale.frame_epochs, scale.frame_lr, None, True, "cosine"
     else:
         epochs, lr, patience, mirror, schedule = scale.epochs, scale.lr, scale.patience, False, "constant"
     if not isinstance(epochs, int) or epochs < 1:
@@ -351,7 +353,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
              kin_epochs: int | None = None, variants: list[dict] | None = None,
              floor: float | None = None, seed: int = 0, progress: bool = False,
              n_train: int | None = None, threads: int | None = None,
-             section: str | None = None) -> Path:
+             section: str | None = None, extra_data: str | Path | None = None) -> Path:
     """Train each variant on the same split and write a JSON table to `out_path`: per
     variant, what changed, validation MSE, its ratio to the simulator's noise floor
     (`experiment.noise_floor_mse`, None where the floor is 0) and to the mean image,
@@ -365,12 +367,31 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     The table sits at the top of the file, or under `section` (the file's other parts are
     kept either way).  Rewritten after every variant; a rerun keeps the rows already
     measured for the same settings (an interrupted run resumes).  `n_train` keeps only the
-    first that many training pairs (for a data-scaling curve)."""
+    first that many training pairs (for a data-scaling curve); `extra_data`, a further
+    collection from other seeds (`pipeline.extra_dataset`), appends all its pairs to the
+    training pairs first, so a curve can pass the dataset's own size on the same
+    validation pairs."""
     from .dataset import load_dataset
 
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
-    train_pairs, val_pairs = load_dataset(data_path, scale=scale).split(scale.n_val_pairs)
+    base = load_dataset(data_path, scale=scale)
+    train_pairs, val_pairs = base.split(scale.n_val_pairs)
+    if extra_data is not None:
+        more = load_dataset(extra_data)
+        if more.meta.get("seed") == base.meta.get("seed"):
+            raise ValueError(f"extra_data {extra_data} was collected with the dataset's own seed "
+                             f"({base.meta.get('seed')}): its chains would repeat the dataset's, "
+                             "validation pairs included")
+        mine, theirs = (d.meta.get("collection", {}).get("sim_noise") for d in (base, more))
+        if mine != theirs or more.meta.get("rig") != base.meta.get("rig"):
+            raise ValueError(f"extra_data {extra_data} comes from rig {more.meta.get('rig')!r} "
+                             f"at noise {theirs!r}, the dataset from {base.meta.get('rig')!r} at "
+                             f"{mine!r}: a curve must not mix them")
+        added = more.take(more.pairs())
+        train_pairs = dataclasses.replace(train_pairs, **{
+            f.name: np.concatenate([getattr(train_pairs, f.name), getattr(added, f.name)])
+            for f in dataclasses.fields(train_pairs)})
     if n_train is not None:
         if not 1 <= n_train <= len(train_pairs.image_t):
             raise ValueError(f"n_train must be in [1, {len(train_pairs.image_t)}], got {n_train}")
@@ -450,6 +471,27 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     for r in rows:  # decode times are only comparable within one run on one machine
         r["decode_x_paper"] = r["decode_ms_per_200"] / paper[0] if paper else None
     write(rows)
+    return out_path
+
+
+def record_unseen_floor(out_path: str | Path, section: str = "unseen-state", *,
+                        sigmas_deg=(0.0, 0.25, 0.5, 1.0, 2.0), n_states: int = 40,
+                        repeats: int = 8, seed: int = 0) -> Path:
+    """Write `experiment.unseen_state_floor` into the ablation file under `section` (the
+    file's other parts are kept): what the cable's state that I_t does not show costs a
+    model, beside the noise floor."""
+    from .experiment import unseen_state_floor
+
+    out_path = Path(out_path)
+    rows = unseen_state_floor(sigmas_deg, n_states=n_states, repeats=repeats, seed=seed)
+    try:
+        whole = json.loads(out_path.read_text()) if out_path.exists() else {}
+    except ValueError:
+        whole = {}
+    whole = whole if isinstance(whole, dict) else {}
+    whole[section] = {"settings": {"n_states": n_states, "repeats": repeats, "seed": seed,
+                                   "noise": "zero"}, "rows": rows}
+    store.atomic_write_json(out_path, whole, sort_keys=False)
     return out_path
 
 

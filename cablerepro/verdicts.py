@@ -786,6 +786,39 @@ def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: i
     return pd.DataFrame(rows)
 
 
+def model_comparison(df, other: str, base: str = "main", pair: str = "target_robot",
+                     cost: str = "w2", n_boot: int = 2000, seed: int = 0, level: float = 0.95):
+    """Does a planner land closer to I_target with the forward model `other` than with
+    `base`?  Per method of Table I, on the (model seed, episode) cells both models have: the
+    median EMD of each (a miss counts as +inf), and the paired verdict 'the median under
+    `other` is less than under `base`' (bootstrap over those cells; claimed effect 10 % of
+    the base median).  Returns a DataFrame: method (label), key, n_cells, base, other (the
+    medians), lo, hi (interval of other - base), verdict, sentence."""
+    import pandas as pd
+
+    rows = []
+    for m in TABLE1_METHODS:
+        if not (df["method"] == m).any():
+            continue
+        a = df[(df["method"] == m) & (df["model"] == other)].set_index(["model_seed", "episode"])
+        b = df[(df["method"] == m) & (df["model"] == base)].set_index(["model_seed", "episode"])
+        common = a.index.intersection(b.index)
+        if common.empty:
+            raise ValueError(f"models {base!r} and {other!r} share no (model seed, episode) "
+                             f"cell for {m!r}")
+        col = stats.emd_column(pair, cost)
+        xa, xb = as_misses(a.loc[common, col]), as_misses(b.loc[common, col])
+        ver = compare(xa, xb, lambda x, axis: np.median(x, axis=axis), "less", paired=True,
+                      n_boot=n_boot, seed=seed, level=level, a_label=other, b_label=base,
+                      claim=f"{METHOD_LABELS[m]} lands closer with {other!r} than with {base!r}")
+        rows.append({"method": METHOD_LABELS[m], "key": m, "n_cells": int(len(common)),
+                     "base": ver.b, "other": ver.a, "lo": ver.lo, "hi": ver.hi,
+                     "verdict": ver.verdict, "sentence": ver.sentence})
+    if not rows:
+        raise ValueError("the frame holds no Table I planner rows")
+    return pd.DataFrame(rows)
+
+
 # --------------------------------------------------------------------------- the paper's numbers
 
 #: The comparisons the paper draws from Table I: (better, worse), for every pair and statistic.

@@ -1,6 +1,7 @@
 """The robot-experiment protocol (section V-D) and the keyed result cache."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -236,6 +237,53 @@ def test_noise_floor_is_the_unbiased_variance_of_the_repeats():
     assert noise_floor_mse("zero", n_states=1, repeats=2) == 0.0
 
 
+def test_bending_the_cable_keeps_it_clamped_closed_and_as_long():
+    """`bend_cable`: the first segment stays where it is clamped, every joint stays closed
+    (the cable keeps its length), a bend changes the shape by about its size, 0 changes
+    nothing but closing the chain, and velocities are untouched."""
+    from cablerepro.experiment import bend_cable
+    from cablerepro.sim import SimRig, sim_config
+
+    rig = SimRig(sim_config("zero"), seed=3)
+    rig.move(np.array([30.0, -40.0, 20.0]))
+    snap = rig.snapshot()
+    ends0 = rig.cable_points()
+    for sigma in (0.0, 1.0, 3.0):
+        bent = bend_cable(snap, np.random.default_rng(1), sigma, rig.config.segment_mm)
+        assert set(bent) == set(snap) and bent is not snap
+        np.testing.assert_array_equal(bent["seg_vel"], snap["seg_vel"])
+        np.testing.assert_array_equal(bent["joints"], snap["joints"])
+        rig.restore(bent)
+        pts = rig.cable_points()
+        np.testing.assert_allclose(pts[0], ends0[0], atol=1e-9)  # clamped end in place
+        np.testing.assert_allclose(bent["seg_angle"][0], snap["seg_angle"][0])
+        d = np.stack([np.cos(bent["seg_angle"]), np.sin(bent["seg_angle"])], -1) * (
+            rig.config.segment_mm / 2)
+        heads, tails = bent["seg_pos"] - d, bent["seg_pos"] + d
+        np.testing.assert_allclose(tails[:-1], heads[1:], atol=1e-9)  # every joint closed
+        tip = np.linalg.norm(pts[-1] - ends0[-1])
+        if sigma == 0.0:
+            assert tip < 1.0
+        else:  # 24 bent joints: the free end moves by about L sqrt(24/3) sigma (rad) on average
+            assert 0.3 < tip / (250.0 * np.sqrt(8) * np.radians(sigma)) < 3.0
+    with pytest.raises(ValueError, match="sigma_deg"):
+        bend_cable(snap, np.random.default_rng(0), -1.0, rig.config.segment_mm)
+
+
+def test_unseen_state_floor_is_zero_unbent_and_grows_with_the_bend():
+    """Without noise and without bending every copy of a state gives the same outcome; bent
+    copies spread, and a larger bend changes I_t and the outcomes more."""
+    from cablerepro.experiment import unseen_state_floor
+
+    rows = unseen_state_floor(sigmas_deg=(0.0, 0.5, 3.0), n_states=3, repeats=3)
+    assert [r["sigma_deg"] for r in rows] == [0.0, 0.5, 3.0]
+    assert rows[0]["floor_mse"] == 0.0
+    assert 0.0 < rows[1]["floor_mse"] < rows[2]["floor_mse"]
+    assert rows[1]["image_change"] < rows[2]["image_change"]
+    with pytest.raises(ValueError, match="n_states >= 1 and repeats >= 2"):
+        unseen_state_floor(n_states=1, repeats=1)
+
+
 def test_episode_files_give_back_what_was_written(tmp_path):
     """Images (stored as 8-bit), rows, joints and arrays of every episode, under their
     names, in episode order; a folder with too few or no episodes is named."""
@@ -334,6 +382,7 @@ def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_
 
 
 def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_rest():
+    """Kept: other scales, and the models and Table I runs of another architecture."""
     from cablerepro import pipeline
     from cablerepro.config import FULL
 
@@ -343,10 +392,14 @@ def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_re
         "model-full-k.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "kin"}},
         "model-full-u.pt": {"kind": "model", "scale": "full", "config": {"model_arch": "unet"}},
         "fig4-full-old.npz": {"kind": "fig4", "scale": "full", "config": {"model_arch": "kin"}},
+        "evaluation-full-k": {"kind": "evaluation", "scale": "full", "config": {"model_arch": "kin"}},
+        "evaluation-full-old": {"kind": "evaluation", "scale": "full",
+                                "config": {"model_arch": "paper"}},
         "model-quick-q.pt": {"kind": "model", "scale": "quick", "config": {"model_arch": "paper"}},
     }
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL)
-    assert kept == {"model-full-a.pt", "model-full-k.pt", "model-full-u.pt", "model-quick-q.pt"}
+    assert kept == {"model-full-a.pt", "model-full-k.pt", "model-full-u.pt", "model-quick-q.pt",
+                    "evaluation-full-k"}
     # a reproduce with the kinematic model keeps the paper's models and drops an old kin one
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(model_arch="kin"))
     assert "model-full-b.pt" in kept and "model-full-k.pt" not in kept
@@ -385,3 +438,68 @@ def test_reproduce_times_every_step_in_the_order_made(monkeypatch, tmp_path):
     # without `timings` the same results are made
     calls.clear()
     assert [p.name for p in pipeline.reproduce(scale, into=None)] == list(timings)
+
+
+def test_arch_evaluation_runs_the_planners_with_the_other_model_on_the_seed_episodes(
+        monkeypatch, tmp_path):
+    """`arch_evaluation(scale, "kin")`: the kin model of the same data, the planners only,
+    rows labelled "kin", the first `seed_episodes` episodes, into its own keyed folder; the
+    scale's own or an unknown architecture is refused."""
+    from cablerepro import experiment, paths, pipeline
+    from cablerepro.config import QUICK
+
+    monkeypatch.setattr(paths, "cache_dir", lambda: tmp_path)
+    asked = {}
+
+    def model(scale, into=None, **kw):
+        asked["model_arch"] = scale.model_arch
+        return tmp_path / "kin.pt"
+
+    def evaluate(scale, ckpt, work, **kw):
+        asked.update(kw, ckpt=ckpt, arch=scale.model_arch)
+        Path(work).mkdir()
+
+    monkeypatch.setattr(pipeline, "model", model)
+    monkeypatch.setattr(experiment, "evaluate", evaluate)
+    scale = QUICK.replace(seed_episodes=2, n_episodes=5)
+    out = pipeline.arch_evaluation(scale, "kin", workers=1, progress=False)
+    assert out.exists() and out.parent == tmp_path
+    assert asked["model_arch"] == asked["arch"] == "kin" and asked["ckpt"] == tmp_path / "kin.pt"
+    assert asked["model_label"] == "kin" and asked["n_episodes"] == 2
+    assert asked["references"] is False and asked["ablation"] is False
+    names = {out.name, pipeline.existing_evaluation(scale).name}
+    assert len(names) == 2  # not the main evaluation's folder
+    with pytest.raises(ValueError, match="own architecture"):
+        pipeline.arch_evaluation(scale, "paper")
+    with pytest.raises(ValueError, match="unknown architecture"):
+        pipeline.arch_evaluation(scale, "nope")
+
+
+def test_extra_data_comes_from_the_next_seed_and_its_own_key(monkeypatch):
+    from cablerepro import pipeline
+    from cablerepro.config import FULL
+
+    asked = []
+    monkeypatch.setattr(pipeline, "dataset", lambda scale, **kw: asked.append(scale) or scale)
+    got = pipeline.extra_dataset(FULL, 4, progress=False)
+    assert got.seed == FULL.seed + 1 and got.n_chains == 4
+    assert got.frames_per_chain == FULL.frames_per_chain and got.sim_noise == FULL.sim_noise
+    assert pipeline.key(got, pipeline.DATA_FIELDS) != pipeline.key(FULL, pipeline.DATA_FIELDS)
+    for bad in (0, 2.5):
+        with pytest.raises(ValueError, match="n_chains"):
+            pipeline.extra_dataset(FULL, bad)
+
+
+def test_unseen_floor_is_written_beside_the_other_sections(monkeypatch, tmp_path):
+    from cablerepro import experiment
+    from cablerepro import train as T
+
+    out = tmp_path / "a.json"
+    out.write_text(json.dumps({"rows": [1], "full": {"rows": [2]}}))
+    monkeypatch.setattr(experiment, "unseen_state_floor",
+                        lambda sigmas, **kw: [{"sigma_deg": s, **kw} for s in sigmas])
+    T.record_unseen_floor(out, sigmas_deg=(0.0, 1.0), n_states=3, repeats=2)
+    whole = json.loads(out.read_text())
+    assert whole["rows"] == [1] and whole["full"] == {"rows": [2]}
+    assert [r["sigma_deg"] for r in whole["unseen-state"]["rows"]] == [0.0, 1.0]
+    assert whole["unseen-state"]["settings"]["n_states"] == 3

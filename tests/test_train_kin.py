@@ -213,6 +213,58 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
             {"variant": "kin", "change": "other data", "checkpoint": str(other)}])
 
 
+def test_ablation_extra_data_joins_training_only_and_must_be_other_chains(tmp_path, monkeypatch):
+    """`extra_data` appends a further collection's pairs to the training pairs (so n_train
+    can pass the dataset's own size) and leaves the validation pairs alone; a collection with
+    the dataset's own seed (its chains again) or at another noise level is refused."""
+    import cablerepro.dataset as D
+
+    tr, va, more = fake_pairs(40, 0), fake_pairs(16, 1), fake_pairs(30, 2)
+
+    class Fake:
+        def __init__(self, pairs, seed, noise="default"):
+            self.meta = {"seed": seed, "rig": "sim", "collection": {"sim_noise": noise}}
+            self._pairs = pairs
+
+        def split(self, n_val):
+            return tr, va
+
+        def pairs(self):
+            return np.zeros((len(self._pairs.image_t), 2), np.int64)
+
+        def take(self, index):
+            return self._pairs
+
+    sets = {"base": Fake(tr, 0), "more": Fake(more, 1), "same": Fake(more, 0),
+            "zero": Fake(more, 1, "zero")}
+    monkeypatch.setattr(D, "load_dataset", lambda path, scale=None: sets[str(path)])
+    seen = {}
+
+    def fit(train_pairs, val_pairs, scale, **kw):
+        seen["train"], seen["val"] = train_pairs, val_pairs
+        return real_fit(train_pairs, val_pairs, scale, **kw)
+
+    real_fit = T.fit
+    monkeypatch.setattr(T, "fit", fit)
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    small = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)}]
+    out = T.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
+                     extra_data="more", n_train=60, section="scaling-60")
+    table = json.loads(out.read_text())["scaling-60"]
+    assert table["settings"]["n_train"] == 60 and len(seen["train"].image_t) == 60
+    np.testing.assert_array_equal(seen["train"].image_t[:40], tr.image_t)
+    np.testing.assert_array_equal(seen["train"].image_t[40:], more.image_t[:20])
+    assert seen["val"] is va
+    with pytest.raises(ValueError, match="n_train must be in"):
+        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002, n_train=60)
+    with pytest.raises(ValueError, match="own seed"):
+        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
+                   extra_data="same")
+    with pytest.raises(ValueError, match="must not mix"):
+        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
+                   extra_data="zero")
+
+
 def test_model_fields_key_every_new_setting():
     from cablerepro import pipeline
 

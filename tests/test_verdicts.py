@@ -439,3 +439,41 @@ def test_scale_note_says_quick_numbers_only_prove_the_code_runs():
 
     assert "only show that the code runs" in verdicts.scale_note(QUICK)
     assert "paper's sizes" in verdicts.scale_note(FULL)
+
+
+# --- a second forward model beside the book's ---------------------------------------------
+def _two_models(other_mm: float, base_mm: float = 100.0, n: int = 40, noise: float = 0.3):
+    """The planners' rows under the book's model ('main') and under another ('kin') on the
+    same episodes; every method at the given RMS shift."""
+    a = frame({m: base_mm for m in ("ours", "bbo", "gradient")}, episodes={0: n}, noise=noise,
+              rng_seed=1)
+    b = frame({m: other_mm for m in ("ours", "bbo", "gradient")}, episodes={0: n}, noise=noise,
+              rng_seed=2)
+    return pd.concat([a, b.assign(model="kin")], ignore_index=True)
+
+
+@pytest.mark.parametrize("other_mm, n, noise, verdict", [
+    (60.0, 40, 0.3, HOLDS), (160.0, 40, 0.3, DOES_NOT), (100.0, 200, 0.1, DOES_NOT),
+    (100.0, 10, 0.3, UNDECIDED)])
+def test_model_comparison_comes_out_each_way(other_mm, n, noise, verdict):
+    """A model whose planners land closer gives 'holds', one whose planners land farther
+    'does not hold'; as close: 'does not hold' on many episodes, 'undecided' on few.  The
+    medians are those of the rows."""
+    df = _two_models(other_mm, n=n, noise=noise)
+    out = verdicts.model_comparison(df, "kin", n_boot=500)
+    assert list(out["key"]) == list(verdicts.TABLE1_METHODS) and (out["n_cells"] == n).all()
+    assert (out["verdict"] == verdict).all(), out[["key", "verdict", "lo", "hi"]]
+    for m in verdicts.TABLE1_METHODS:
+        col = df[(df.method == m)]
+        row = out.set_index("key").loc[m]
+        assert row["base"] == pytest.approx(col[col.model == "main"]["emd_target_robot_w2"].median())
+        assert row["other"] == pytest.approx(col[col.model == "kin"]["emd_target_robot_w2"].median())
+
+
+def test_model_comparison_pairs_only_shared_cells_and_needs_some():
+    df = _two_models(60.0)
+    fewer = df[~((df.model == "kin") & (df.episode >= 10))]
+    assert (verdicts.model_comparison(fewer, "kin", n_boot=200)["n_cells"] == 10).all()
+    with pytest.raises(ValueError, match="share no"):
+        verdicts.model_comparison(df[~((df.model == "kin") & (df.method == "bbo"))], "kin",
+                                  n_boot=100)
