@@ -95,7 +95,12 @@ def test_g1_on_a_spot_model_grows_with_sigma2_far_beyond_rounding():
 
 
 def _committed_episodes(n: int):
-    files = sorted(glob.glob(str(ROOT / "data/results/evaluation-full-*/episode-*.npz")))[:n]
+    """The first n episodes of the main full-scale evaluation (the book's model's plans;
+    another architecture's evaluation sits beside it)."""
+    from cablerepro import pipeline
+
+    folder = pipeline.existing_evaluation(FULL)
+    files = sorted(glob.glob(str(folder / "episode-*.npz")))[:n]
     out = []
     for f in files:
         with np.load(f) as z:

@@ -16,7 +16,9 @@ import pytest
 from cablerepro import experiment, verdicts
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = sorted(glob.glob(str(ROOT / "data/results/evaluation-full-*")))
+#: The committed evaluations of the book's model (another architecture's are labelled apart).
+FOLDERS = sorted(f for f in glob.glob(str(ROOT / "data/results/evaluation-full-*"))
+                 if json.loads((Path(f) / "config.json").read_text()).get("model_label") == "main")
 #: The width (mm) of the table area the camera sees, over which a paper pixel is measured,
 #: written out here apart from `cablerepro.kinematics`: 1 px of a W px wide image is 785 / W mm.
 TABLE_MM = 785.0
