@@ -27,11 +27,12 @@ class Scale:
     lr: float = 1e-3
     patience: int = 6  # epochs without validation improvement before stopping
     # forward-model architecture: "paper" (`model.ForwardModel`, trained with epochs/lr/patience
-    # above), "kin" (`model.KinematicForwardModel`, trained with the kin_* fields below) or
-    # "unet" (`model.UNetForwardModel`, the unet_* fields).  The book's results use "paper",
-    # the one that decodes a planning batch within budget: "kin" and "unet" predict better
-    # (Fig. 2 page) but decode it many times more slowly, which puts the full robot experiment
-    # over its time budget (book/specification.md, section The forward model).
+    # above), "kin" (`model.KinematicForwardModel`, trained with the kin_* fields below),
+    # "unet" (`model.UNetForwardModel`, the unet_* fields) or "frame"
+    # (`model.FrameForwardModel`, the frame_* fields).  The book's results use "paper", the
+    # one that decodes a planning batch within budget: the others predict better (Fig. 2
+    # page) but decode it many times more slowly, which puts the full robot experiment over
+    # its time budget (book/specification.md, section The forward model).
     model_arch: str = "paper"
     kin_epochs: int = 8  # "kin" trains this many epochs (no early stop; best kept)
     kin_lr: float = 3e-3  # its peak learning rate

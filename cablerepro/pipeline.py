@@ -185,6 +185,13 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
 
 
+def existing_arch_evaluation(scale: Scale, arch: str) -> Path | None:
+    """Where `arch_evaluation(scale, arch)` already is (committed, else cached), or None:
+    the book shows the comparison only where it was run."""
+    other = scale.replace(model_arch=arch)
+    return store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
+
+
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
     """Every evaluation folder of the headline: the main one, then one per further seed of
     `scale.model_seeds`."""

@@ -808,11 +808,18 @@ def model_comparison(df, other: str, base: str = "main", pair: str = "target_rob
                              f"cell for {m!r}")
         col = stats.emd_column(pair, cost)
         xa, xb = as_misses(a.loc[common, col]), as_misses(b.loc[common, col])
-        ver = compare(xa, xb, lambda x, axis: np.median(x, axis=axis), "less", paired=True,
-                      n_boot=n_boot, seed=seed, level=level, a_label=other, b_label=base,
-                      claim=f"{METHOD_LABELS[m]} lands closer with {other!r} than with {base!r}")
+        with np.errstate(all="ignore"):  # misses make some bootstrap differences huge
+            ver = compare(xa, xb, lambda x, axis: np.median(x, axis=axis), "less",
+                          paired=True, n_boot=n_boot, seed=seed, level=level, a_label=other,
+                          b_label=base, claim=f"{METHOD_LABELS[m]} lands closer with "
+                          f"{other!r} than with {base!r}")
+
+        def shown(x):  # a difference that involves a miss is infinite
+            return float(np.sign(x) * np.inf) if abs(x) >= MISS / 4 else float(x)
+
         rows.append({"method": METHOD_LABELS[m], "key": m, "n_cells": int(len(common)),
-                     "base": ver.b, "other": ver.a, "lo": ver.lo, "hi": ver.hi,
+                     "base": shown(ver.b), "other": shown(ver.a), "lo": shown(ver.lo),
+                     "hi": shown(ver.hi),
                      "verdict": ver.verdict, "sentence": ver.sentence})
     if not rows:
         raise ValueError("the frame holds no Table I planner rows")

@@ -469,6 +469,8 @@ def test_arch_evaluation_runs_the_planners_with_the_other_model_on_the_seed_epis
     assert asked["references"] is False and asked["ablation"] is False
     names = {out.name, pipeline.existing_evaluation(scale).name}
     assert len(names) == 2  # not the main evaluation's folder
+    assert pipeline.existing_arch_evaluation(scale, "kin") == out
+    assert pipeline.existing_arch_evaluation(scale, "unet") is None
     with pytest.raises(ValueError, match="own architecture"):
         pipeline.arch_evaluation(scale, "paper")
     with pytest.raises(ValueError, match="unknown architecture"):
