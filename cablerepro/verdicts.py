@@ -128,7 +128,13 @@ def combine(verdicts: Sequence) -> str:
 
 
 def _g(x: float) -> str:
-    return f"{x:+.3g}" if np.isfinite(x) else "n/a"
+    """A signed number for a sentence; a difference that involves a miss (`MISS`) reads as
+    an infinity, as it does in the tables."""
+    if not np.isfinite(x):
+        return "n/a"
+    if abs(x) >= MISS / 4:
+        return "+∞" if x > 0 else "−∞"
+    return f"{x:+.3g}"
 
 
 @dataclass(frozen=True)

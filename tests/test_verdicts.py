@@ -73,6 +73,15 @@ def test_sentence_says_each_verdict_once_and_why():
             assert s.count(word) == (1 if word == v.verdict else 0), s
 
 
+def test_sentence_reads_a_difference_with_a_miss_as_infinite():
+    m = verdicts.MISS
+    v = verdicts.make_verdict("c", "less", 10.0, 20.0, -m / 2, m / 2)
+    assert "[−∞, +∞]" in v.sentence and "e+" not in v.sentence
+    assert "= -10" in v.sentence  # finite parts are printed as before
+    w = verdicts.make_verdict("c", "less", m, 5.0, m / 2, m)
+    assert "= +∞" in w.sentence
+
+
 def test_as_row_names_no_column_after_a_method():
     v = verdicts.make_verdict("c", "less", 1.0, 2.0, -2, -0.5, a_label="Ours", b_label="BBO")
     row = v.as_row()
