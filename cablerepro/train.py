@@ -527,3 +527,32 @@ def architecture_choice(rows: list[dict], bars: dict | None = None) -> dict:
                     "decode budget")
     return {"most_accurate": most_accurate, "in_budget": in_budget, "accurate": accurate,
             "met_both": met_both, "best_in_budget": best_in_budget, "sentence": sentence}
+
+
+def pairs_to_reach(n_train, val_mse, target: float = BARS["val_mse"]) -> dict:
+    """Where a data-scaling curve heads: from its last two points (training pairs, validation
+    MSE), the local power law MSE ∝ n^slope and the pairs that would reach `target` if that
+    rate held.  Returns slope, the percent gain of the last step, the step's factor in pairs,
+    and pairs (the last n when it is already at or below `target`; inf when the last step
+    bought nothing, so more data alone would not get there at that rate)."""
+    n = np.asarray(n_train, dtype=np.float64)
+    mse = np.asarray(val_mse, dtype=np.float64)
+    if n.ndim != 1 or n.shape != mse.shape or len(n) < 2:
+        raise ValueError("pairs_to_reach needs at least two (n_train, val_mse) points of equal "
+                         f"length, got shapes {n.shape} and {mse.shape}")
+    if not (np.all(np.isfinite(n)) and np.all(n > 0) and np.all(np.isfinite(mse))
+            and np.all(mse > 0)) or not target > 0:
+        raise ValueError("pairs_to_reach takes positive finite pair counts, MSEs and target")
+    order = np.argsort(n)
+    n, mse = n[order], mse[order]
+    if n[-2] == n[-1]:
+        raise ValueError(f"the last two points have the same number of pairs ({n[-1]:.0f})")
+    slope = float(np.log(mse[-1] / mse[-2]) / np.log(n[-1] / n[-2]))
+    if mse[-1] <= target:
+        pairs = float(n[-1])
+    elif slope >= 0:
+        pairs = float("inf")
+    else:
+        pairs = float(n[-1] * (target / mse[-1]) ** (1.0 / slope))
+    return {"slope": slope, "gain_last_pct": float(100 * (1 - mse[-1] / mse[-2])),
+            "step_factor": float(n[-1] / n[-2]), "pairs": pairs}

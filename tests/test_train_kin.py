@@ -302,3 +302,23 @@ def test_architecture_choice_comes_out_each_way():
     assert over["best_in_budget"] is None and over["in_budget"] == []
     with pytest.raises(ValueError, match="at least one"):
         T.architecture_choice([])
+
+
+def test_pairs_to_reach_comes_out_each_way():
+    # a power law MSE = 0.1 n^-0.25: the bar 0.006 is reached at (0.1 / 0.006)^4 pairs
+    n = np.array([2500, 10000, 30000])
+    law = T.pairs_to_reach(n, 0.1 * n ** -0.25, target=0.006)
+    assert law["slope"] == pytest.approx(-0.25)
+    assert law["pairs"] == pytest.approx((0.1 / 0.006) ** 4, rel=1e-9)
+    assert law["step_factor"] == pytest.approx(3.0)
+    assert law["gain_last_pct"] == pytest.approx(100 * (1 - 3 ** -0.25))
+    # the points may come in any order; only the last two (by pairs) decide
+    assert T.pairs_to_reach(n[::-1], (0.1 * n ** -0.25)[::-1], 0.006) == law
+    flat = T.pairs_to_reach([10000, 30000], [0.0090, 0.0091], target=0.006)
+    assert flat["pairs"] == float("inf") and flat["slope"] > 0 and flat["gain_last_pct"] < 0
+    there = T.pairs_to_reach([10000, 30000], [0.0070, 0.0055], target=0.006)
+    assert there["pairs"] == 30000
+    for bad in (([1], [0.1]), ([1, 2], [0.1]), ([0, 2], [0.1, 0.1]), ([1, 2], [0.1, np.nan]),
+                ([5, 5], [0.1, 0.2])):
+        with pytest.raises(ValueError):
+            T.pairs_to_reach(*bad)
