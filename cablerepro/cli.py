@@ -203,7 +203,9 @@ def add_ablation(sub) -> None:
         "or --checkpoint: the screen of kin variants.  The book's tables: the screen "
         "(--n-train 2500 --kin-epochs 4); --section full --checkpoint paper=... kin=... "
         "unet=...; --section scaling-zero-9999 --noise zero --arch kin; --section "
-        "scaling-paper-30000 --arch paper --n-train 30000 --extra-chains 4.")
+        "scaling-paper-30000 --arch paper --n-train 30000 --extra-chains 4 (and 100000 with "
+        "--extra-chains 16: a chain depends only on the seed and its index, so the 4 chains "
+        "are the 16's first).")
     p.add_argument("--scale", default="full", choices=("quick", "full"))
     _add_seed(p)
     p.add_argument("--noise", default="default", choices=("zero", "default", "high"),

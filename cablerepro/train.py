@@ -91,8 +91,13 @@ def check_pairs(pairs: PairsLike, cfg: ModelConfig, name: str = "pairs") -> int:
 def pairs_key(train: PairsLike, val: PairsLike) -> str:
     """SHA-256 (16 hex digits) of the training and validation arrays: the data key a
     checkpoint is checked against (`load_checkpoint(..., expect_data_key=...)`)."""
+    return arrays_key(train, val)
+
+
+def arrays_key(*parts: PairsLike) -> str:
+    """SHA-256 (16 hex digits) of the arrays of these pairs, in order."""
     h = hashlib.sha256()
-    for part in (train, val):
+    for part in parts:
         for k in ("image_t", "joints_t", "joints_next", "image_next"):
             a = np.ascontiguousarray(getattr(part, k))
             h.update(f"{k}{a.shape}{a.dtype}".encode())
@@ -405,9 +410,10 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         floor = noise_floor_mse(scale.sim_noise, seed=scale.seed)
     mean_mse = mean_image_mse(train_pairs, val_pairs)
     data_key = pairs_key(train_pairs, val_pairs)
-    settings = {"scale": scale.name, "data_key": data_key, "sim_noise": scale.sim_noise,
-                "kin_epochs": scale.kin_epochs, "seed": seed, "n_train": len(train_pairs.image_t),
-                "n_val": len(val_pairs.image_t)}
+    # val_key names the validation pairs alone: points of one scaling curve share it
+    settings = {"scale": scale.name, "data_key": data_key, "val_key": arrays_key(val_pairs),
+                "sim_noise": scale.sim_noise, "kin_epochs": scale.kin_epochs, "seed": seed,
+                "n_train": len(train_pairs.image_t), "n_val": len(val_pairs.image_t)}
 
     def read_whole() -> dict:
         try:

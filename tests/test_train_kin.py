@@ -255,6 +255,13 @@ def test_ablation_extra_data_joins_training_only_and_must_be_other_chains(tmp_pa
     np.testing.assert_array_equal(seen["train"].image_t[:40], tr.image_t)
     np.testing.assert_array_equal(seen["train"].image_t[40:], more.image_t[:20])
     assert seen["val"] is va
+    # the points of one curve name the same validation pairs, whatever their training pairs
+    again = T.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
+                       n_train=30, section="scaling-30")
+    both = json.loads(again.read_text())
+    assert both["scaling-30"]["settings"]["val_key"] == table["settings"]["val_key"] == T.arrays_key(va)
+    assert both["scaling-30"]["settings"]["data_key"] != table["settings"]["data_key"]
+    assert T.arrays_key(tr) != T.arrays_key(va) and T.pairs_key(tr, va) == T.arrays_key(tr, va)
     with pytest.raises(ValueError, match="n_train must be in"):
         T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002, n_train=60)
     with pytest.raises(ValueError, match="own seed"):
