@@ -127,12 +127,18 @@ def combine(verdicts: Sequence) -> str:
     return UNDECIDED
 
 
+def shown(x: float) -> float:
+    """A statistic as tables and sentences show it: one that involves a miss (`MISS`) is
+    infinite."""
+    return float(np.sign(x) * np.inf) if abs(x) >= MISS / 4 else float(x)
+
+
 def _g(x: float) -> str:
-    """A signed number for a sentence; a difference that involves a miss (`MISS`) reads as
-    an infinity, as it does in the tables."""
-    if not np.isfinite(x):
+    """A signed number for a sentence (`shown`: a miss reads as an infinity)."""
+    x = shown(x)
+    if np.isnan(x):
         return "n/a"
-    if abs(x) >= MISS / 4:
+    if np.isinf(x):
         return "+∞" if x > 0 else "−∞"
     return f"{x:+.3g}"
 
@@ -819,9 +825,6 @@ def model_comparison(df, other: str, base: str = "main", pair: str = "target_rob
                           paired=True, n_boot=n_boot, seed=seed, level=level, a_label=other,
                           b_label=base, claim=f"{METHOD_LABELS[m]} lands closer with "
                           f"{other!r} than with {base!r}")
-
-        def shown(x):  # a difference that involves a miss is infinite
-            return float(np.sign(x) * np.inf) if abs(x) >= MISS / 4 else float(x)
 
         rows.append({"method": METHOD_LABELS[m], "key": m, "n_cells": int(len(common)),
                      "base": shown(ver.b), "other": shown(ver.a), "lo": shown(ver.lo),
