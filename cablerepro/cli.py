@@ -100,6 +100,10 @@ def _train_cli(args) -> int:
         print("error: --data needs --out (the default checkpoint is the one trained on the "
               "scale's own dataset)", file=sys.stderr)
         return 2
+    if args.commit and (args.out or scale.seed != get_scale(args.scale).seed):
+        print("error: --commit writes the pipeline's model of the default seed into "
+              "data/results/; it takes no --out and no --seed", file=sys.stderr)
+        return 2
     try:
         if args.out:
             data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
@@ -109,7 +113,8 @@ def _train_cli(args) -> int:
             if pipeline.existing_model(scale).exists():
                 print(f"already trained for this configuration: {pipeline.existing_model(scale)}",
                       file=sys.stderr)
-            path = pipeline.model(scale, device=args.device, progress=not args.quiet)
+            path = pipeline.model(scale, into=paths.RESULTS if args.commit else None,
+                                  device=args.device, progress=not args.quiet)
     except FileNotFoundError as e:
         print(e, file=sys.stderr)
         return 1
@@ -131,6 +136,9 @@ def add_train(sub) -> None:
     _add_seed(p)
     p.add_argument("--arch", default=None, choices=("kin", "paper", "unet", "frame"),
                    help="forward-model architecture (default: the scale's model_arch)")
+    p.add_argument("--commit", action="store_true",
+                   help="write the model into data/results/ and its manifest (copied from the "
+                   "cache when already trained there)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train_cli)
 
@@ -202,7 +210,9 @@ def add_ablation(sub) -> None:
         "decode times and block-artefact ratios into a JSON table, resumably.  Without --arch "
         "or --checkpoint: the screen of kin variants.  The book's tables: the screen "
         "(--n-train 2500 --kin-epochs 4); --section full --checkpoint paper=... kin=... "
-        "unet=...; --section scaling-zero-9999 --noise zero --arch kin; --section "
+        "unet=... frame=...; --section full-recipe-batch128 --checkpoint unet=... "
+        "frame=... (earlier checkpoints of an architecture, trained with another recipe); "
+        "--section scaling-zero-9999 --noise zero --arch kin; --section "
         "scaling-paper-30000 --arch paper --n-train 30000 --extra-chains 4 (and 100000 with "
         "--extra-chains 16: a chain depends only on the seed and its index, so the 4 chains "
         "are the 16's first).")

@@ -207,7 +207,8 @@ def artifact(kind: str, scale: Scale, key: str, compute: Callable[[Path], None],
 
     `compute(work_path)` must create `work_path` (file or folder); it may resume from what
     an earlier, interrupted call left there.  `into` names the folder to compute into (the
-    cache by default; `data/results/` for `cablerepro reproduce`)."""
+    cache by default; `data/results/` for `cablerepro reproduce`).  A file artifact already
+    in the cache is copied into `data/results/` rather than computed again."""
     name = artifact_name(kind, scale, key, suffix)
     committed = paths.RESULTS / name
     if committed.exists():
@@ -221,6 +222,12 @@ def artifact(kind: str, scale: Scale, key: str, compute: Callable[[Path], None],
     folder.mkdir(parents=True, exist_ok=True)
     final = folder / name
     if final.exists():
+        return final
+    cached = paths.cache_dir() / name
+    if folder.resolve() == paths.RESULTS.resolve() and cached.is_file():
+        # computed before into the cache under the same key: committed as it is, not again
+        atomic_write_bytes(final, cached.read_bytes())
+        record(final, kind=kind, scale=scale, key=key, config=config)
         return final
     work = folder / (name + ".partial")
     compute(work)

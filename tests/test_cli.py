@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import pytest
 
@@ -110,6 +111,19 @@ def test_collect_train_evaluate_find_each_others_outputs(tmp_path, monkeypatch, 
     assert json.loads((cache / data.split("/")[-1] / ds.MANIFEST).read_text())["seed"] == 3
     assert load_checkpoint(model)[1]["scale"]["seed"] == 3
     assert json.loads((tmp_path / results / "config.json").read_text())["scale"]["seed"] == 3
+
+    # --commit: the default seed's model into data/results/, copied from the cache, not retrained
+    assert cli.main(["train", "--scale", "quick", "--quiet", "--device", "cpu"]) == 0
+    cached = Path(capsys.readouterr().out.strip())
+    assert cli.main(["train", "--scale", "quick", "--quiet", "--commit"]) == 0
+    committed = Path(capsys.readouterr().out.strip())
+    assert committed == tmp_path / "results" / cached.name
+    assert committed.read_bytes() == cached.read_bytes()
+    from cablerepro import store
+
+    assert store.read_manifest()[committed.name]["sha256"] == store.sha256(committed)
+    assert cli.main(["train", "--scale", "quick", "--quiet", "--commit", "--seed", "3"]) == 2
+    assert "--commit" in capsys.readouterr().err
 
 
 def test_default_outputs_need_the_default_inputs(capsys):

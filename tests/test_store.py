@@ -64,6 +64,22 @@ def test_a_recorded_result_carries_what_it_needs_to_be_trusted(folders, monkeypa
     assert abs((dt.datetime.now(dt.UTC) - created).total_seconds()) < 120
 
 
+def test_a_cached_file_is_committed_as_it_is_not_computed_again(folders, monkeypatch):
+    cache, results = folders
+    calls = []
+    cached = store.artifact("thing", QUICK, "k5", _writer(calls), suffix=".txt")
+    assert cached.parent == cache and len(calls) == 1
+    monkeypatch.setattr(store, "git_commit", lambda: "c0ffee")
+    committed = store.artifact("thing", QUICK, "k5", _writer(calls), suffix=".txt", into=results)
+    assert len(calls) == 1 and committed.parent == results
+    assert committed.read_text() == cached.read_text() == "value 1"
+    assert store.read_manifest()[committed.name]["sha256"] == store.sha256(committed)
+    # another key is computed into the results folder as before
+    other = store.artifact("thing", QUICK, "k6", _writer(calls), suffix=".txt", into=results)
+    assert len(calls) == 2 and other.read_text() == "value 2"
+    assert calls[-1] == results / (other.name + ".partial")
+
+
 def test_remove_stale_drops_the_files_and_entries_not_kept(folders):
     _, results = folders
     keep = store.artifact("a", QUICK, "k", _writer([]), into=results)
