@@ -38,13 +38,19 @@ class Scale:
     kin_lr: float = 3e-3  # its peak learning rate
     kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
     kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
+    # each architecture's minibatch size; None trains at `batch_size` and leaves the cache
+    # key as it was before the field existed (`pipeline.key`)
+    kin_batch: int | None = None
     # "unet" (`model.UNetForwardModel`): the same recipe as "kin" (warm-up + cosine, mirrored
-    # pairs) at its own length and peak rate; at 3e-3 it stalls at the all-background image
-    unet_epochs: int = 10
+    # pairs) at its own length, peak rate and batch; at 3e-3 it stalls at the all-background
+    # image, and at batches of 128 it is short of steps (Fig. 2 page)
+    unet_epochs: int = 32
     unet_lr: float = 1e-3
+    unet_batch: int | None = 32
     # "frame" (`model.FrameForwardModel`): the same recipe (warm-up + cosine, mirrored pairs)
-    frame_epochs: int = 8
-    frame_lr: float = 3e-3
+    frame_epochs: int = 16
+    frame_lr: float = 2e-3
+    frame_batch: int | None = 32
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)

@@ -828,7 +828,8 @@ class FrameForwardModel(nn.Module):
             s = F.grid_sample(feat, (world * self.grid_scale - 1).unsqueeze(0), align_corners=False)
             h = torch.addmm(h, wt[:, k * c:(k + 1) * c], s.view(c, b * p))
         h = h.view(w, b, p).add_(self.pos.t().unsqueeze(1))
-        film = self.film(torch.cat([cond, g.expand(b, -1)], dim=1)).view(b, -1, 2, w).permute(1, 2, 3, 0).contiguous()
+        film = self.film(torch.cat([cond, g.expand(b, -1)], dim=1))
+        film = film.view(b, -1, 2, w).permute(1, 2, 3, 0).contiguous()
         h = torch.addcmul(film[0, 1].unsqueeze(-1), h, film[0, 0].unsqueeze(-1) + 1).relu_()
         for i, lin in enumerate(self.blocks):
             r = torch.addmm(lin.bias.view(-1, 1), lin.weight, h.view(w, -1)).relu_().view(w, b, p)

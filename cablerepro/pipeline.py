@@ -22,7 +22,8 @@ from .config import Scale
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
                               "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
-                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr")
+                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr",
+                              "kin_batch", "unet_batch", "frame_batch")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
@@ -47,16 +48,18 @@ def _sim_key() -> str:
 #: Training fields that only one forward-model architecture reads: a key leaves out the other
 #: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
 ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
-               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror"),
-               "unet": ("unet_epochs", "unet_lr"),
-               "frame": ("frame_epochs", "frame_lr")}
+               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "kin_batch"),
+               "unet": ("unet_epochs", "unet_lr", "unet_batch"),
+               "frame": ("frame_epochs", "frame_lr", "frame_batch")}
 
 
 def key(scale: Scale, fields: tuple[str, ...]) -> str:
     """The cache key of an artifact: the named Scale fields (less those of the architecture
-    the scale does not use) and the simulator's configuration."""
+    the scale does not use, and less an optional field left unset, None, so that adding one
+    keeps every existing key) and the simulator's configuration."""
     unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
-    return f"{scale.key(*(f for f in fields if f not in unused))}-{_sim_key()}"
+    kept = (f for f in fields if f not in unused and getattr(scale, f) is not None)
+    return f"{scale.key(*kept)}-{_sim_key()}"
 
 
 def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:

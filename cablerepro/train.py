@@ -176,6 +176,17 @@ def _lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
     return 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
 
 
+def batch_size(scale: Scale) -> int:
+    """The minibatch size `scale.model_arch` trains at: its own field (`kin_batch`,
+    `unet_batch`, `frame_batch`) where set, else `scale.batch_size`."""
+    own = getattr(scale, f"{scale.model_arch}_batch", None)
+    batch = scale.batch_size if own is None else own
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        name = "batch_size" if own is None else f"{scale.model_arch}_batch"
+        raise ValueError(f"scale.{name} must be a positive integer, got {batch!r}")
+    return batch
+
+
 def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         model_config=None, device: str | torch.device | None = None,
         progress: bool = True, seed: int = 0,
@@ -185,8 +196,9 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
     "paper": Adam at `scale.lr`, at most `scale.epochs`, stopped after `scale.patience`
     epochs without improvement.  "kin": Adam at `scale.kin_lr` under `scale.kin_schedule`
     for `scale.kin_epochs`, each batch with a random half mirrored when `scale.kin_mirror`;
-    "unet" likewise at `scale.unet_lr` for `scale.unet_epochs`, always mirrored.  All keep
-    the weights of the best validation epoch.
+    "unet" likewise at `scale.unet_lr` for `scale.unet_epochs`, always mirrored; "frame" at
+    `scale.frame_lr` for `scale.frame_epochs`, always mirrored.  Minibatches of
+    `batch_size(scale)`.  All keep the weights of the best validation epoch.
     record: history (per epoch: epoch, train_loss, val_loss, seconds), best_epoch,
     best_val_loss, stopped ('plateau' or 'max_epochs'), seconds, device, threads, seed, arch.
     Deterministic for a seed on CPU with a fixed thread count.
@@ -208,6 +220,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         epochs, lr, patience, mirror, schedule = scale.epochs, scale.lr, scale.patience, False, "constant"
     if not isinstance(epochs, int) or epochs < 1:
         raise ValueError(f"the number of epochs must be a positive integer, got {epochs!r}")
+    batch = batch_size(scale)
     n_train = check_pairs(train_pairs, cfg, "train")
     check_pairs(val_pairs, cfg, "val")
     dev = resolve_device(device)
@@ -224,7 +237,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         history: list[dict] = []
         best, best_epoch, best_state, bad = float("inf"), 0, None, 0
         stopped = "max_epochs"
-        per_epoch = -(-n_train // scale.batch_size)
+        per_epoch = -(-n_train // batch)
         steps, step = epochs * per_epoch, 0
         t_start = time.perf_counter()
         bar = tqdm(range(1, epochs + 1), desc=f"train {arch} ({scale.name}, {dev.type})",
@@ -234,8 +247,8 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             model.train()
             order = torch.randperm(n_train, generator=gen).to(dev)
             total = 0.0
-            for i in range(0, n_train, scale.batch_size):
-                idx = order[i:i + scale.batch_size]
+            for i in range(0, n_train, batch):
+                idx = order[i:i + batch]
                 img_t, jt, jn, img_n = (t[idx] for t in train_t)
                 if mirror:
                     flip = (torch.rand(len(idx), generator=gen) < 0.5).to(dev)
@@ -273,6 +286,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             "stopped": stopped, "seconds": time.perf_counter() - t_start,
             "device": str(dev), "threads": torch.get_num_threads(), "seed": seed,
             "n_train": n_train, "n_val": len(val_pairs.image_t), "arch": arch,
+            "batch": batch, "steps": step,
         }
         return model, record
     finally:
@@ -339,6 +353,14 @@ def ablation_variants() -> list[dict]:
     ]
 
 
+def checkpoint_batch(meta: dict) -> int | None:
+    """The minibatch size a checkpoint was trained at, from its stored scale (one written
+    before the per-architecture batch fields existed trained at `batch_size`)."""
+    sc = meta.get("scale") or {}
+    own = sc.get(f"{meta.get('arch')}_batch")
+    return own if own is not None else sc.get("batch_size")
+
+
 def mean_image_mse(train_pairs: PairsLike, val_pairs: PairsLike) -> float:
     """MSE of predicting the training set's mean next image for every validation pair."""
     mean = train_pairs.image_next.mean(axis=0, dtype=np.float64)
@@ -371,7 +393,8 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
 
     The table sits at the top of the file, or under `section` (the file's other parts are
     kept either way).  Rewritten after every variant; a rerun keeps the rows already
-    measured for the same settings (an interrupted run resumes).  `n_train` keeps only the
+    measured for the same settings from the same checkpoint or training recipe (an
+    interrupted run resumes; a changed recipe or checkpoint is measured again).  `n_train` keeps only the
     first that many training pairs (for a data-scaling curve); `extra_data`, a further
     collection from other seeds (`pipeline.extra_dataset`), appends all its pairs to the
     training pairs first, so a curve can pass the dataset's own size on the same
@@ -439,16 +462,26 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         store.atomic_write_json(out_path, merged, sort_keys=False)
 
     rows = []
+    from .pipeline import MODEL_FIELDS, key
+
     for v in variants or ablation_variants():
-        if v["variant"] in done:
-            rows.append(done[v["variant"]])
+        # what makes the row: the checkpoint's bytes, or the training recipe (the model key
+        # of the variant's scale); a row made otherwise is measured again, not reused
+        if v.get("checkpoint"):
+            made_by = {"checkpoint_sha256": store.sha256(Path(v["checkpoint"]))}
+        else:
+            made_by = {"recipe": key(scale.replace(**v.get("scale", {})), MODEL_FIELDS)}
+        old_row = done.get(v["variant"])
+        if old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items()):
+            rows.append(old_row)
             continue
         if v.get("checkpoint"):
             ck = Path(v["checkpoint"])
             model, meta = load_checkpoint(ck, expect_data_key=data_key, device="cpu")
             history, extra = meta["history"], meta["extra"]
             rec = {"seconds": extra.get("seconds"), "best_epoch": extra.get("best_epoch"),
-                   "threads": extra.get("threads")}
+                   "threads": extra.get("threads"),
+                   "batch": extra.get("batch") or checkpoint_batch(meta)}
             source = {"checkpoint": ck.name, "checkpoint_sha256": store.sha256(ck)}
         else:
             model, rec = fit(train_pairs, val_pairs, scale.replace(**v.get("scale", {})),
@@ -460,11 +493,11 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         mse = rec["best_val_loss"] if "best_val_loss" in rec else float(
             np.mean((pred[:, 0].astype(np.float64) - val_pairs.image_next) ** 2))
         rows.append({
-            "variant": v["variant"], "change": v["change"], "arch": model.arch, **source,
+            "variant": v["variant"], "change": v["change"], "arch": model.arch, **source, **made_by,
             "config": model.config.to_dict(), "val_mse": mse,
             "ratio_to_floor": mse / floor if floor > 0 else None,
             "ratio_to_mean_image": mse / mean_mse, "train_seconds": rec["seconds"],
-            "epochs": len(history), "best_epoch": rec["best_epoch"],
+            "epochs": len(history), "best_epoch": rec["best_epoch"], "batch": rec["batch"],
             "train_mse_last": history[-1]["train_loss"] if history else None,
             "threads": rec["threads"],
             "decode_ms_per_200": 1e3 * time_decoder(model, batch=200, repeats=(n := decode_repeats(model)),

@@ -20,9 +20,9 @@ import torch
 from cablerepro import imaging, kinematics
 from cablerepro.config import QUICK
 from cablerepro.model import (
+    CABLE_CELLS,
     N_KIN_MAPS,
     CheckpointError,
-    CABLE_CELLS,
     CheckpointNotFoundError,
     ForwardModel,
     FrameConfig,

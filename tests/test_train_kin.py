@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from cablerepro import kinematics
+from cablerepro import kinematics, paths
 from cablerepro import train as T
 from cablerepro.config import FULL, QUICK
 from cablerepro.model import KinConfig, KinematicForwardModel
@@ -123,6 +123,39 @@ def test_unet_fit_runs_its_own_epochs():
     assert len(rec["history"]) == 2 and rec["stopped"] == "max_epochs"
 
 
+def test_each_architecture_trains_at_its_own_batch(monkeypatch):
+    steps = []
+    real_step = torch.optim.Adam.step
+
+    def counted(self, *a, **k):
+        steps.append(1)
+        return real_step(self, *a, **k)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", counted)
+    tr, va = fake_pairs(64, 0), fake_pairs(16, 1)
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    T.fit(tr, va, scale, device="cpu", progress=False)
+    assert len(steps) == 2  # 64 pairs at batch_size 32
+    steps.clear()
+    T.fit(tr, va, scale.replace(kin_batch=16, unet_batch=64), device="cpu", progress=False)
+    assert len(steps) == 4  # its own field wins; another architecture's is not read
+    assert T.batch_size(scale.replace(kin_batch=16)) == 16
+    assert T.batch_size(scale.replace(model_arch="paper", kin_batch=16)) == 32
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="kin_batch must be a positive integer"):
+            T.batch_size(scale.replace(kin_batch=bad))
+    with pytest.raises(ValueError, match="batch_size must be a positive integer"):
+        T.batch_size(scale.replace(batch_size=0))
+
+
+def test_checkpoint_batch_reads_the_field_its_architecture_trained_at():
+    before = {"arch": "unet", "scale": {"batch_size": 128}}  # written before the field existed
+    assert T.checkpoint_batch(before) == 128
+    assert T.checkpoint_batch({"arch": "unet", "scale": {"batch_size": 128, "unet_batch": 32}}) == 32
+    assert T.checkpoint_batch({"arch": "paper", "scale": {"batch_size": 128, "unet_batch": 32}}) == 128
+    assert T.checkpoint_batch({"arch": "frame", "scale": {"batch_size": 64, "frame_batch": None}}) == 64
+
+
 def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
     tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
 
@@ -148,14 +181,32 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
         assert r["ratio_to_mean_image"] == pytest.approx(r["val_mse"] / mean)
         assert r["train_seconds"] > 0 and r["decode_ms_per_200"] > 0
     assert rows["paper"]["arch"] == "paper" and rows["kin"]["config"]["features"] == 8
+    assert rows["kin"]["batch"] == rows["paper"]["batch"] == 32
 
     def no_training(*a, **k):
         raise AssertionError("a finished variant was trained again")
+
+    real_fit = T.fit
 
     monkeypatch.setattr(T, "fit", no_training)
     again = json.loads(T.ablation(KIN_QUICK.replace(kin_epochs=1, batch_size=32), "unused",
                                   tmp_path / "a.json", variants=variants, floor=0.002).read_text())
     assert again["rows"] == table["rows"]
+    # a changed recipe (here the kin batch) trains that variant again, and only that one
+    trained = []
+
+    def counted_fit(tr_, va_, sc, **k):
+        trained.append(sc.model_arch)
+        return real_fit(tr_, va_, sc, **k)
+
+    monkeypatch.setattr(T, "fit", counted_fit)
+    third = json.loads(T.ablation(KIN_QUICK.replace(kin_epochs=1, batch_size=32, kin_batch=16),
+                                  "unused", tmp_path / "a.json", variants=variants,
+                                  floor=0.002).read_text())
+    assert trained == ["kin"]
+    new_rows = {r["variant"]: r for r in third["rows"]}
+    assert new_rows["kin"]["batch"] == 16 and new_rows["kin"]["recipe"] != rows["kin"]["recipe"]
+    assert new_rows["paper"] == rows["paper"] | {"decode_x_paper": new_rows["paper"]["decode_x_paper"]}
 
 
 def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
@@ -206,7 +257,18 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
     assert row["checkpoint"] == "kin.pt" and row["checkpoint_sha256"] == store.sha256(ck)
     assert row["val_mse"] == pytest.approx(T.evaluate(model, T._tensors(va, torch.device("cpu"))))
     assert row["ratio_to_floor"] is None  # a zero floor (the deterministic simulator)
-    assert row["epochs"] == 1 and row["block_artefact_ratio_7x8"] > 0
+    assert row["epochs"] == 1 and row["block_artefact_ratio_7x8"] > 0 and row["batch"] == 32
+    # a new checkpoint under a measured variant's name is measured, not skipped
+    for p_ in model.parameters():
+        p_.data.add_(0.01)
+    ck2 = T.save_checkpoint(model, tmp_path / "kin2.pt", data_key=T.pairs_key(tr, va),
+                            history=rec["history"],
+                            extra={k: v for k, v in rec.items() if k != "history"})
+    T.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
+        {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck2)}])
+    remeasured = json.loads(out.read_text())["full"]["rows"][0]
+    assert remeasured["checkpoint"] == "kin2.pt" and remeasured["checkpoint_sha256"] == store.sha256(ck2)
+    assert remeasured["val_mse"] != row["val_mse"]
     other = T.save_checkpoint(model, tmp_path / "other.pt", data_key="0" * 16)
     with pytest.raises(CheckpointError, match="trained on other data"):
         T.ablation(scale, "unused", out, section="other", floor=0.002, variants=[
@@ -290,6 +352,20 @@ def test_model_fields_key_every_new_setting():
     unet = FULL.replace(model_arch="unet")
     assert pipeline.key(unet.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) != pipeline.key(
         unet, pipeline.MODEL_FIELDS)
+    # a per-architecture batch re-keys its own architecture's model once set, and only then
+    for arch in ("kin", "unet", "frame"):
+        s = FULL.replace(model_arch=arch)
+        assert f"{arch}_batch" in pipeline.MODEL_FIELDS
+        assert pipeline.key(s.replace(**{f"{arch}_batch": 7}), pipeline.MODEL_FIELDS) != pipeline.key(
+            s, pipeline.MODEL_FIELDS)
+    assert FULL.kin_batch is None  # kin trains at batch_size
+    assert pipeline.key(FULL.replace(unet_batch=32), pipeline.MODEL_FIELDS) == pipeline.key(
+        FULL, pipeline.MODEL_FIELDS)
+    # unset, the field leaves the key it had before it existed: the committed checkpoints'
+    committed = {p.name.split("-")[2] for p in (paths.RESULTS).glob("model-full-*-*.pt")}
+    for arch in ("paper", "kin", "unet", "frame"):
+        k = pipeline.key(FULL.replace(model_arch=arch), pipeline.MODEL_FIELDS)
+        assert k.split("-")[0] in committed, (arch, k)
 
 
 def test_architecture_choice_comes_out_each_way():
