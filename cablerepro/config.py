@@ -130,6 +130,27 @@ FULL = Scale(
 
 SCALES = {"quick": QUICK, "full": FULL}
 
+# --- the fields each artifact's cache key holds (`pipeline.key`) --------------------------
+DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
+MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
+                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
+                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr",
+                              "kin_batch", "unet_batch", "frame_batch")
+#: Training fields that only one forward-model architecture reads: a key leaves out the other
+#: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
+ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
+               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "kin_batch"),
+               "unet": ("unet_epochs", "unet_lr", "unet_batch"),
+               "frame": ("frame_epochs", "frame_lr", "frame_batch")}
+
+
+def key_fields(scale: Scale, fields: tuple[str, ...]) -> tuple[str, ...]:
+    """The fields of `fields` that make a key for `scale`: less those of the architectures
+    the scale does not use, and less an optional field left unset (None), so that adding one
+    keeps every existing key."""
+    unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
+    return tuple(f for f in fields if f not in unused and getattr(scale, f) is not None)
+
 
 def get_scale(name: str, seed: int | None = None) -> Scale:
     """The configuration for `name` ('quick' or 'full'), with `seed` as its seed when given

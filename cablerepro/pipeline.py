@@ -17,13 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from . import paths, store
-from .config import Scale
+from .config import DATA_FIELDS, MODEL_FIELDS, Scale, key_fields
 
-DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
-MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
-                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
-                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr",
-                              "kin_batch", "unet_batch", "frame_batch")
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
@@ -45,21 +40,10 @@ def _sim_key() -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:8]
 
 
-#: Training fields that only one forward-model architecture reads: a key leaves out the other
-#: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
-ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
-               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "kin_batch"),
-               "unet": ("unet_epochs", "unet_lr", "unet_batch"),
-               "frame": ("frame_epochs", "frame_lr", "frame_batch")}
-
-
 def key(scale: Scale, fields: tuple[str, ...]) -> str:
-    """The cache key of an artifact: the named Scale fields (less those of the architecture
-    the scale does not use, and less an optional field left unset, None, so that adding one
-    keeps every existing key) and the simulator's configuration."""
-    unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
-    kept = (f for f in fields if f not in unused and getattr(scale, f) is not None)
-    return f"{scale.key(*kept)}-{_sim_key()}"
+    """The cache key of an artifact: the named Scale fields that matter (`config.key_fields`)
+    and the simulator's configuration."""
+    return f"{scale.key(*key_fields(scale, fields))}-{_sim_key()}"
 
 
 def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:

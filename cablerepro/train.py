@@ -32,7 +32,7 @@ import torch
 import torch.nn.functional as F
 
 from . import store
-from .config import Scale
+from .config import MODEL_FIELDS, Scale, key_fields
 from .model import (
     ModelConfig,
     block_artefact_ratio,
@@ -179,7 +179,8 @@ def _lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
 def batch_size(scale: Scale) -> int:
     """The minibatch size `scale.model_arch` trains at: its own field (`kin_batch`,
     `unet_batch`, `frame_batch`) where set, else `scale.batch_size`."""
-    own = getattr(scale, f"{scale.model_arch}_batch", None)
+    own = {"kin": scale.kin_batch, "unet": scale.unet_batch,
+           "frame": scale.frame_batch}.get(scale.model_arch)
     batch = scale.batch_size if own is None else own
     if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
         name = "batch_size" if own is None else f"{scale.model_arch}_batch"
@@ -462,15 +463,14 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         store.atomic_write_json(out_path, merged, sort_keys=False)
 
     rows = []
-    from .pipeline import MODEL_FIELDS, key
-
     for v in variants or ablation_variants():
         # what makes the row: the checkpoint's bytes, or the training recipe (the model key
         # of the variant's scale); a row made otherwise is measured again, not reused
         if v.get("checkpoint"):
             made_by = {"checkpoint_sha256": store.sha256(Path(v["checkpoint"]))}
         else:
-            made_by = {"recipe": key(scale.replace(**v.get("scale", {})), MODEL_FIELDS)}
+            vs = scale.replace(**v.get("scale", {}))
+            made_by = {"recipe": vs.key(*key_fields(vs, MODEL_FIELDS))}
         old_row = done.get(v["variant"])
         if old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items()):
             rows.append(old_row)

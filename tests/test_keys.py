@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import cablerepro
+from cablerepro import config
 from cablerepro import pipeline as P
 from cablerepro.config import FULL, QUICK, Scale
 
@@ -41,6 +42,8 @@ def _changed(scale: Scale, field: str) -> Scale:
         new = v + "-other"
     elif isinstance(v, dict):
         new = {**v, "other": 1}
+    elif v is None:  # an optional field left unset (an architecture's own batch)
+        new = 16
     else:
         raise AssertionError(f"no way to change {field} = {v!r}")
     return scale.replace(**{field: new})
@@ -51,8 +54,8 @@ def _changed(scale: Scale, field: str) -> Scale:
 def test_a_field_changes_the_key_exactly_when_it_is_one_of_the_artifacts(artifact, field):
     fields = ARTIFACTS[artifact]
     for base in (QUICK, FULL, QUICK.replace(model_arch="kin")):
-        # a training field of the other forward-model architecture is not read (P.ARCH_FIELDS)
-        other = {f for arch, fs in P.ARCH_FIELDS.items() if arch != base.model_arch for f in fs}
+        # a training field of the other forward-model architecture is not read (config.ARCH_FIELDS)
+        other = {f for arch, fs in config.ARCH_FIELDS.items() if arch != base.model_arch for f in fs}
         changed = _changed(base, field)
         if field == "model_arch":
             changed = base.replace(model_arch="kin" if base.model_arch == "paper" else "paper")
@@ -125,7 +128,7 @@ def _reads_and_calls(fn: ast.AST, mod: str, imports: dict[str, str], funcs) -> t
 
 
 # The key function itself reads the architecture only to leave out the other architecture's
-# training fields (P.ARCH_FIELDS); that read makes no content, so the walk does not enter it.
+# training fields (config.ARCH_FIELDS); that read makes no content, so the walk does not enter it.
 KEY_FUNCTIONS = {"cablerepro.pipeline:key"}
 # Fields read with getattr over a list (e.g. dataset.collection_config).
 DYNAMIC = {"cablerepro.dataset.files:collection_config": ("cablerepro.dataset", "COLLECTION_FIELDS")}
