@@ -39,7 +39,7 @@ class Scale:
     kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
     kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
     # each architecture's minibatch size; None trains at `batch_size` and leaves the cache
-    # key as it was before the field existed (`pipeline.key`)
+    # key as it was before the field existed (`key_fields`)
     kin_batch: int | None = None
     # "unet" (`model.UNetForwardModel`): the same recipe as "kin" (warm-up + cosine, mirrored
     # pairs) at its own length, peak rate and batch; at 3e-3 it stalls at the all-background

@@ -287,7 +287,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             "stopped": stopped, "seconds": time.perf_counter() - t_start,
             "device": str(dev), "threads": torch.get_num_threads(), "seed": seed,
             "n_train": n_train, "n_val": len(val_pairs.image_t), "arch": arch,
-            "batch": batch, "steps": step,
+            "batch": batch,
         }
         return model, record
     finally:
@@ -355,8 +355,12 @@ def ablation_variants() -> list[dict]:
 
 
 def checkpoint_batch(meta: dict) -> int | None:
-    """The minibatch size a checkpoint was trained at, from its stored scale (one written
-    before the per-architecture batch fields existed trained at `batch_size`)."""
+    """The minibatch size a checkpoint was trained at: as its training record says, else
+    from its stored scale (one written before the per-architecture batch fields existed
+    trained at `batch_size`); None when it holds neither."""
+    recorded = (meta.get("extra") or {}).get("batch")
+    if recorded is not None:
+        return recorded
     sc = meta.get("scale") or {}
     own = sc.get(f"{meta.get('arch')}_batch")
     return own if own is not None else sc.get("batch_size")
@@ -480,9 +484,8 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
             model, meta = load_checkpoint(ck, expect_data_key=data_key, device="cpu")
             history, extra = meta["history"], meta["extra"]
             rec = {"seconds": extra.get("seconds"), "best_epoch": extra.get("best_epoch"),
-                   "threads": extra.get("threads"),
-                   "batch": extra.get("batch") or checkpoint_batch(meta)}
-            source = {"checkpoint": ck.name, "checkpoint_sha256": store.sha256(ck)}
+                   "threads": extra.get("threads"), "batch": checkpoint_batch(meta)}
+            source = {"checkpoint": ck.name}
         else:
             model, rec = fit(train_pairs, val_pairs, scale.replace(**v.get("scale", {})),
                              model_config=v.get("config"), progress=progress, seed=seed,

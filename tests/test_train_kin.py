@@ -151,6 +151,7 @@ def test_each_architecture_trains_at_its_own_batch(monkeypatch):
 def test_checkpoint_batch_reads_the_field_its_architecture_trained_at():
     before = {"arch": "unet", "scale": {"batch_size": 128}}  # written before the field existed
     assert T.checkpoint_batch(before) == 128
+    assert T.checkpoint_batch({**before, "extra": {"batch": 16}}) == 16  # its record wins
     assert T.checkpoint_batch({"arch": "unet", "scale": {"batch_size": 128, "unet_batch": 32}}) == 32
     assert T.checkpoint_batch({"arch": "paper", "scale": {"batch_size": 128, "unet_batch": 32}}) == 128
     assert T.checkpoint_batch({"arch": "frame", "scale": {"batch_size": 64, "frame_batch": None}}) == 64
@@ -361,7 +362,8 @@ def test_model_fields_key_every_new_setting():
     assert FULL.kin_batch is None  # kin trains at batch_size
     assert pipeline.key(FULL.replace(unet_batch=32), pipeline.MODEL_FIELDS) == pipeline.key(
         FULL, pipeline.MODEL_FIELDS)
-    # unset, the field leaves the key it had before it existed: the committed checkpoints'
+    # every architecture's current key names a committed checkpoint (kin's, with kin_batch
+    # unset, the one it had before the field existed)
     committed = {p.name.split("-")[2] for p in (paths.RESULTS).glob("model-full-*-*.pt")}
     for arch in ("paper", "kin", "unet", "frame"):
         k = pipeline.key(FULL.replace(model_arch=arch), pipeline.MODEL_FIELDS)
