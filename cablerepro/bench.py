@@ -25,6 +25,7 @@ from .kinematics import joint_positions
 from .model import (
     ARCHS,
     ForwardModel,
+    MirrorAveraged,
     build_model,
     count_parameters,
     decode_repeats,
@@ -85,13 +86,14 @@ def bench_model(args=None) -> int:
     """`cablerepro bench model`: decode time of every architecture for one MOBBO batch of
     m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
     after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
-    initialised (the time does not depend on the weights); `--data CHECKPOINT` adds a
-    trained checkpoint's row.  Target for the model the book uses: <= 25 ms."""
+    initialised (the time does not depend on the weights), each also mirror-averaged
+    (`model.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target for the model the book uses: <= 25 ms."""
     batch = 200
     rows: list[tuple[str, torch.nn.Module]] = []
     for arch in ARCHS:
         torch.manual_seed(0)
         rows.append((arch, build_model(arch).eval()))
+        rows.append((f"{arch}, mirror-averaged", MirrorAveraged(rows[-1][1]).eval()))
     path = getattr(args, "data", None) if args is not None else None
     if path:
         net, meta = load_checkpoint(path, device="cpu")

@@ -167,6 +167,27 @@ def parse_checkpoints(items: list[str]) -> list[tuple[str, Path]]:
     return out
 
 
+def _mirror_rows(variants: list[dict] | None, archs: list[str]) -> list[dict] | None:
+    """`variants` and, after each one named in `archs`, the same made mirror-averaged
+    (`model.MirrorAveraged`); a clear error for an architecture that has no row."""
+    if not archs:
+        return variants
+    have = [v["variant"] for v in variants or []]
+    missing = [a for a in archs if a not in have]
+    if missing:
+        raise ValueError(f"--mirror-average {' '.join(missing)}: no such row; it averages rows "
+                         f"given by --checkpoint or --arch ({', '.join(have) or 'none given'})")
+    out = []
+    for v in variants:
+        out.append(v)
+        if v["variant"] in archs:
+            out.append({**v, "variant": f"{v['variant']}, mirror-averaged", "mirror_average": True,
+                        "change": f"{v['variant']}'s weights, each prediction averaged with the "
+                        "mirror of its prediction for the mirrored pair (the rig's symmetry, "
+                        "exact; twice the decode)"})
+    return out
+
+
 def _ablation_cli(args) -> int:
     from .model import ARCHS
 
@@ -186,6 +207,7 @@ def _ablation_cli(args) -> int:
         elif args.arch:
             variants = [{"variant": a, "change": ARCHS[a], "scale": {"model_arch": a}, "config": None}
                         for a in args.arch]
+        variants = _mirror_rows(variants, args.mirror_average or [])
         data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
         extra = (pipeline.extra_dataset(scale, args.extra_chains, progress=not args.quiet)
                  if args.extra_chains else None)
@@ -210,9 +232,9 @@ def add_ablation(sub) -> None:
         "decode times and block-artefact ratios into a JSON table, resumably.  Without --arch "
         "or --checkpoint: the screen of kin variants.  The book's tables: the screen "
         "(--n-train 2500 --kin-epochs 4); --section full --checkpoint paper=... kin=... "
-        "unet=... frame=...; --section full-recipe-batch128 --checkpoint unet=... "
-        "frame=... (earlier checkpoints of an architecture, trained with another recipe); "
-        "--section scaling-zero-9999 --noise zero --arch kin; --section "
+        "unet=... frame=... --mirror-average unet frame; --section full-recipe-batch128 "
+        "--checkpoint unet=... frame=... (earlier checkpoints of an architecture, trained "
+        "with another recipe); --section scaling-zero-9999 --noise zero --arch kin; --section "
         "scaling-paper-30000 --arch paper --n-train 30000 --extra-chains 4 (and 100000 with "
         "--extra-chains 16: a chain depends only on the seed and its index, so the 4 chains "
         "are the 16's first).")
@@ -230,6 +252,10 @@ def add_ablation(sub) -> None:
                    help="train these architectures at their default sizes")
     p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH",
                    help="measure these trained checkpoints (same split) instead of training")
+    p.add_argument("--mirror-average", nargs="+", default=None, metavar="ARCH",
+                   help="also measure these rows (of --checkpoint or --arch) mirror-averaged: "
+                   "the mean of the prediction and the mirror of the mirrored pair's "
+                   "(model.MirrorAveraged)")
     p.add_argument("--n-train", type=int, default=None, help="use only the first N training pairs")
     p.add_argument("--extra-chains", type=int, default=None, metavar="N",
                    help="append N further chains collected with the next seed to the training "

@@ -26,13 +26,17 @@ for a conventional 4 x 4 stride-2 transposed-CNN decoder (predicting the mean im
 at a tenth of the decoding time.  A planner that decodes in a loop should
 call `keep_freed_memory()` once (see there).
 
-Three architectures, named in checkpoints and chosen by `Scale.model_arch`: "paper"
+Four architectures, named in checkpoints and chosen by `Scale.model_arch`: "paper"
 (`ForwardModel`, above); "kin" (`KinematicForwardModel`): I_t's features computed once per
 plan, and per candidate a light head on the arm's forward kinematics at J_t and J_t+1 drawn as
-maps on the grid, modulated by FiLM from [J_t, J_t+1]; and "unet" (`UNetForwardModel`), the
-accuracy-first point: a FiLM U-Net over I_t and the drawn arm, all of it per candidate.  "kin"
-and "unet" have no cell structure, so no block artefacts (`block_artefact_ratio` measures
-them).  All share `encode` / `decode` / `forward` and `decode_broadcasts`.
+maps on the grid, modulated by FiLM from [J_t, J_t+1]; "unet" (`UNetForwardModel`), the
+accuracy-first point: a FiLM U-Net over I_t and the drawn arm, all of it per candidate; and
+"frame" (`FrameForwardModel`): I_t's features sampled per candidate in a window that turns
+with the end-effector at J_t+1.  Only "paper" has cell structure, so block artefacts
+(`block_artefact_ratio` measures them).  All share `encode` / `decode` / `forward` and
+`decode_broadcasts`.  `MirrorAveraged` wraps any of them so that it obeys the rig's
+left-right symmetry exactly (the mean of its prediction and its mirror's), at twice the
+decode cost.
 
 Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
 they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.
@@ -844,6 +848,69 @@ class FrameForwardModel(nn.Module):
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
 
 
+# =========================================================================================
+# Any of them averaged with its own mirror image: the rig's symmetry, made exact
+# =========================================================================================
+class MirrorAveraged(nn.Module):
+    """f_sym(I_t, J_t, J_t+1) = 1/2 [f(I_t, J_t, J_t+1) + M f(M I_t, 1 - J_t, 1 - J_t+1)] for
+    a trained forward model f, M the left-right flip of a 42 x 64 grid (joints normalised,
+    so 1 - J negates every angle: `train.mirror_batch`).
+
+    The rig is symmetric about the base's axis, so a mirrored pair is as likely as the pair
+    itself; the best predictor (the conditional mean of I_t+1) is then mirror-equivariant,
+    and f_sym is f made so: f_sym(M I, 1 - J_t, 1 - J) = M f_sym(I, J_t, J) exactly.  By the
+    convexity of the squared error, over a mirror-symmetric set of pairs f_sym's MSE is at
+    most the mean of f's and its mirror's, which is f's own: averaging never costs accuracy
+    in expectation, and gains where f has not learned the symmetry exactly.  The price is a
+    second decode per candidate (twice the decode time) and a second encode per plan; the
+    weights are f's, untouched.
+
+    It answers to the same `encode` / `decode` / `forward`, broadcasts a batch-1 code and
+    J_t as f does, and is differentiable in J_t+1 (the gradient planners work through it).
+    The code is the pair (f's code of I_t, f's code of M I_t).  `arch` and `config` are f's;
+    save f itself (`inner`), not the wrapper."""
+
+    decode_broadcasts = True
+    mirror_averaged = True
+
+    def __init__(self, inner: nn.Module) -> None:
+        super().__init__()
+        if not is_forward_model(inner) or isinstance(inner, MirrorAveraged):
+            raise TypeError("MirrorAveraged wraps one of cablerepro.model's forward models, got "
+                            f"{type(inner).__name__}")
+        self.inner = inner
+
+    @property
+    def arch(self) -> str:
+        return self.inner.arch
+
+    @property
+    def config(self):
+        return self.inner.config
+
+    def encode(self, image_t: torch.Tensor, *, check: bool = True) -> tuple:
+        """I_t (B, 1, H, W) -> (f's code of I_t, f's code of I_t flipped left-right)."""
+        return (self.inner.encode(image_t, check=check),
+                self.inner.encode(image_t.flip(-1), check=False))
+
+    def decode(self, code: tuple, joints_t: torch.Tensor, joints_next: torch.Tensor, *,
+               check: bool = True) -> torch.Tensor:
+        """(code pair, J_t, J_t+1) -> the mean of f's prediction and its mirror's (B, 1, H, W)."""
+        if check and not (isinstance(code, tuple) and len(code) == 2):
+            got = (f"a {len(code)}-tuple" if isinstance(code, tuple) else type(code).__name__)
+            raise ModelInputError("a mirror-averaged model's code is the pair (code, mirrored "
+                                  f"code) from its encode(), got {got}")
+        plain, mirrored = code
+        a = self.inner.decode(plain, joints_t, joints_next, check=check)
+        b = self.inner.decode(mirrored, 1 - joints_t, 1 - joints_next, check=check)
+        return 0.5 * (a + b.flip(-1))
+
+    def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
+                joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """f_sym(I_t, J_t, J_t+1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
+        return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
 def check_frame_code(code, cfg: FrameConfig) -> None:
     """A code from `FrameForwardModel.encode`: (feature maps (B, C, H, W), global (B, G))."""
     want = (f"(features (B, {cfg.features}, {cfg.grid_h}, {cfg.grid_w}), "
@@ -1108,7 +1175,7 @@ def build_model(arch: str = "kin", config=None) -> nn.Module:
 def is_forward_model(model) -> bool:
     """Whether `model` is one of this module's forward models (they take `check=False`)."""
     return isinstance(model, (ForwardModel, KinematicForwardModel, UNetForwardModel,
-                              FrameForwardModel))
+                              FrameForwardModel, MirrorAveraged))
 
 
 # --- checkpoints -----------------------------------------------------------------------
@@ -1117,6 +1184,9 @@ def save_checkpoint(model: nn.Module, path: str | Path, *, scale: dict | None = 
                     extra: dict | None = None) -> Path:
     """Write weights and the configuration that made them, atomically (temp + rename).
     Everything but the tensors is a JSON string, so `torch.load(weights_only=True)` reads it."""
+    if isinstance(model, MirrorAveraged):
+        raise ValueError("a MirrorAveraged model holds no weights of its own: save its inner "
+                         "model (model.inner) and wrap it again after loading")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {

@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from . import store
 from .config import MODEL_FIELDS, Scale, key_fields
 from .model import (
+    MirrorAveraged,
     ModelConfig,
     block_artefact_ratio,
     build_model,
@@ -394,7 +395,9 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     artefact ratios of its validation predictions across the paper's 7 x 8 cells and across
     2 x 2 sub-pixels (`model.block_artefact_ratio`).  A variant with a "checkpoint" (a file
     from `cablerepro train` on the same split, checked by its data key) is measured, not
-    trained; its row names the file and its SHA-256.
+    trained; its row names the file and its SHA-256.  A variant with "mirror_average" true
+    is measured as `model.MirrorAveraged` of the trained or loaded model (decode time
+    included).
 
     The table sits at the top of the file, or under `section` (the file's other parts are
     kept either way).  Rewritten after every variant; a rerun keeps the rows already
@@ -475,6 +478,8 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         else:
             vs = scale.replace(**v.get("scale", {}))
             made_by = {"recipe": vs.key(*key_fields(vs, MODEL_FIELDS))}
+        mirrored = bool(v.get("mirror_average"))
+        made_by["mirror_average"] = mirrored
         old_row = done.get(v["variant"])
         if old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items()):
             rows.append(old_row)
@@ -491,9 +496,12 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                              model_config=v.get("config"), progress=progress, seed=seed,
                              device="cpu", threads=threads)
             history, source = rec["history"], {}
+        if mirrored:  # the trained weights, averaged with their own mirror image at use
+            model = MirrorAveraged(model)
         pred = _validation_predictions(model, val_pairs)
-        # a checkpoint's MSE from the same predictions (one pass over the validation set)
-        mse = rec["best_val_loss"] if "best_val_loss" in rec else float(
+        # a checkpoint's (or a mirror-averaged model's) MSE from the same predictions (one
+        # pass over the validation set); a trained model's from its training record
+        mse = rec["best_val_loss"] if "best_val_loss" in rec and not mirrored else float(
             np.mean((pred[:, 0].astype(np.float64) - val_pairs.image_next) ** 2))
         rows.append({
             "variant": v["variant"], "change": v["change"], "arch": model.arch, **source, **made_by,

@@ -1,0 +1,148 @@
+"""`model.MirrorAveraged`: a forward model made to obey the rig's left-right symmetry
+exactly, and its rows in the Fig. 2 page's ablation (`train.ablation`, `cablerepro ablation
+--mirror-average`)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from test_model import batch, frame_model, kin_model, unet_model
+from test_train_kin import KIN_QUICK, fake_pairs
+
+from cablerepro import cli
+from cablerepro import train as T
+from cablerepro.model import (
+    ForwardModel,
+    KinConfig,
+    MirrorAveraged,
+    ModelConfig,
+    ModelInputError,
+    is_forward_model,
+    save_checkpoint,
+    time_decoder,
+)
+from cablerepro.optimisers.model_ops import Context
+
+MAKERS = {"paper": lambda: ForwardModel(ModelConfig()), "kin": kin_model, "unet": unet_model,
+          "frame": frame_model}
+
+
+@pytest.mark.parametrize("arch", sorted(MAKERS))
+def test_mirroring_the_pair_mirrors_the_prediction_exactly(arch):
+    inner = MAKERS[arch]()
+    m = MirrorAveraged(inner).eval()
+    img, jt, jn = batch(5)
+    with torch.inference_mode():
+        out = m(img, jt, jn)
+        mirrored = m(img.flip(-1), 1 - jt, 1 - jn)
+        plain = inner(img, jt, jn)
+        plain_mirrored = inner(img.flip(-1), 1 - jt, 1 - jn)
+    torch.testing.assert_close(mirrored, out.flip(-1), rtol=0, atol=1e-6)
+    assert not torch.allclose(plain_mirrored, plain.flip(-1), atol=1e-4)  # f alone is not so
+    torch.testing.assert_close(out, 0.5 * (plain + plain_mirrored.flip(-1)), rtol=0, atol=1e-6)
+    assert float(out.min()) >= 0 and float(out.max()) <= 1
+    assert m.arch == inner.arch and m.config is inner.config and is_forward_model(m)
+
+
+@pytest.mark.parametrize("arch", sorted(MAKERS))
+def test_one_code_broadcasts_over_the_candidates_and_the_joints_get_a_gradient(arch):
+    m = MirrorAveraged(MAKERS[arch]()).eval()
+    img, jt, jn = batch(6)
+    with torch.no_grad():
+        code = m.encode(img[:1])
+        one = m.decode(code, jt[:1], jn)
+        full = m(img[:1].expand(6, -1, -1, -1), jt[:1].expand(6, -1), jn)
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    j = jn.clone().requires_grad_(True)
+    m.decode(code, jt[:1], j).square().mean().backward()
+    assert j.grad is not None and bool(torch.isfinite(j.grad).all()) and float(j.grad.abs().sum()) > 0
+
+
+def test_over_a_mirror_symmetric_set_averaging_never_raises_the_error():
+    """Convexity of the squared error: over pairs closed under mirroring, the averaged
+    model's MSE is at most the mean of f's and its mirror's, which is f's own."""
+    inner = unet_model(seed=2)
+    m = MirrorAveraged(inner).eval()
+    img, jt, jn = batch(8, seed=3)
+    target = (torch.rand(8, 1, img.shape[2], img.shape[3], generator=torch.Generator().manual_seed(4))
+              > 0.8).float()
+    img2, jt2, jn2 = torch.cat([img, img.flip(-1)]), torch.cat([jt, 1 - jt]), torch.cat([jn, 1 - jn])
+    tgt2 = torch.cat([target, target.flip(-1)])
+    with torch.inference_mode():
+        e_plain = float(((inner(img2, jt2, jn2) - tgt2) ** 2).mean())
+        e_avg = float(((m(img2, jt2, jn2) - tgt2) ** 2).mean())
+    assert e_avg <= e_plain + 1e-9 and e_avg < e_plain  # f is not symmetric: a strict gain
+
+
+def test_planners_and_the_decode_timer_take_it():
+    m = MirrorAveraged(kin_model()).eval()
+    img, _, _ = batch(1)
+    ctx = Context(m, img[0, 0].numpy(), [10.0, -20.0, 30.0], img[0, 0].numpy())
+    assert ctx.broadcast and ctx.decode_kwargs == {"check": False}
+    assert ctx.predict_deg([[0.0, 0.0, 0.0], [5.0, 5.0, 5.0]]).shape == (2, *img.shape[2:])
+    assert time_decoder(m, batch=20, repeats=2, warmup=1) > 0
+
+
+def test_bad_inputs_are_named():
+    m = MirrorAveraged(unet_model())
+    img, jt, jn = batch(2)
+    code = m.encode(img)
+    with pytest.raises(ModelInputError, match="pair"):
+        m.decode(code[0], jt, jn)
+    with pytest.raises(ModelInputError, match="image_t"):
+        m.encode(img * 255)
+    with pytest.raises(ModelInputError, match="joints_next"):
+        m.decode(code, jt, jn[:, :2])
+    with pytest.raises(TypeError, match="wraps one of"):
+        MirrorAveraged(m)
+    with pytest.raises(TypeError, match="wraps one of"):
+        MirrorAveraged(torch.nn.Linear(2, 2))
+    with pytest.raises(ValueError, match="inner model"):
+        save_checkpoint(m, "unused.pt")
+
+
+def _fake_dataset(monkeypatch, tr, va):
+    class FakeDataset:
+        def split(self, n_val):
+            return tr, va
+
+    import cablerepro.dataset as D
+
+    monkeypatch.setattr(D, "load_dataset", lambda path, scale=None: FakeDataset())
+
+
+def test_an_ablation_row_measures_the_averaged_checkpoint(tmp_path, monkeypatch):
+    tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
+    _fake_dataset(monkeypatch, tr, va)
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
+                       progress=False, seed=3)
+    ck = T.save_checkpoint(model, tmp_path / "kin.pt", data_key=T.pairs_key(tr, va),
+                           history=rec["history"], extra={k: v for k, v in rec.items() if k != "history"})
+    variants = cli._mirror_rows([{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"])
+    assert [v["variant"] for v in variants] == ["kin", "kin, mirror-averaged"]
+    out = T.ablation(scale, "unused", tmp_path / "a.json", section="full", floor=0.002,
+                     variants=variants)
+    rows = {r["variant"]: r for r in json.loads(out.read_text())["full"]["rows"]}
+    plain, avg = rows["kin"], rows["kin, mirror-averaged"]
+    data = T._tensors(va, torch.device("cpu"))
+    assert plain["val_mse"] == pytest.approx(T.evaluate(model, data))
+    assert avg["val_mse"] == pytest.approx(T.evaluate(MirrorAveraged(model), data))
+    assert avg["val_mse"] != plain["val_mse"]
+    assert avg["mirror_average"] and not plain["mirror_average"] and avg["arch"] == "kin"
+    assert avg["checkpoint_sha256"] == plain["checkpoint_sha256"]
+    # a trained variant, averaged: its MSE is the averaged model's, not its training record's
+    trained = T.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=cli._mirror_rows(
+        [{"variant": "kin", "change": "x", "scale": {}, "config": KinConfig(features=8)}], ["kin"]))
+    rows = {r["variant"]: r for r in json.loads(trained.read_text())["rows"]}
+    assert rows["kin, mirror-averaged"]["val_mse"] != rows["kin"]["val_mse"]
+
+
+def test_the_cli_refuses_to_average_a_row_it_was_not_given():
+    with pytest.raises(ValueError, match="--mirror-average unet: no such row"):
+        cli._mirror_rows([{"variant": "kin", "change": "x", "checkpoint": "k.pt"}], ["unet"])
+    with pytest.raises(ValueError, match="none given"):
+        cli._mirror_rows(None, ["kin"])
+    assert cli._mirror_rows(None, []) is None
