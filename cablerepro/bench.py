@@ -87,7 +87,8 @@ def bench_model(args=None) -> int:
     m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
     after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
     initialised (the time does not depend on the weights), each also mirror-averaged
-    (`model.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target for the model the book uses: <= 25 ms."""
+    (`model.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target
+    for the model the book uses: <= 25 ms."""
     batch = 200
     rows: list[tuple[str, torch.nn.Module]] = []
     for arch in ARCHS:
