@@ -146,41 +146,61 @@ def add_train(sub) -> None:
 # --- ablation ----------------------------------------------------------------------------
 
 
-def parse_checkpoints(items: list[str]) -> list[tuple[str, Path]]:
-    """`ARCH=PATH` items -> (arch, path); a clear error for a bad item, an unknown
-    architecture, a repeated one or a missing file."""
+def parse_checkpoints(items: list[str]) -> list[tuple[str, list[Path]]]:
+    """`ARCH=PATH[,PATH...]` items -> (row name, files): one file makes the row ARCH, several
+    the row "ARCH, ensemble of N" (their `model.Ensemble`); a clear error for a bad item, an
+    unknown architecture, a row named twice or a missing file."""
     from .model import ARCHS
 
-    out: list[tuple[str, Path]] = []
+    out: list[tuple[str, list[Path]]] = []
     for item in items:
-        arch, sep, path = item.partition("=")
-        if not sep or not arch or not path:
-            raise ValueError(f"--checkpoint takes ARCH=PATH, got {item!r}")
+        arch, sep, given = item.partition("=")
+        given = given.split(",") if given else []
+        if not sep or not arch or not given or not all(given):
+            raise ValueError(f"--checkpoint takes ARCH=PATH[,PATH...], got {item!r}")
+        files = [Path(f) for f in given]
         if arch not in ARCHS:
             raise ValueError(f"--checkpoint {item!r}: unknown architecture {arch!r}; "
                              f"choose one of {sorted(ARCHS)}")
-        if arch in {a for a, _ in out}:
-            raise ValueError(f"--checkpoint names {arch!r} twice")
-        if not Path(path).is_file():
-            raise ValueError(f"--checkpoint {item!r}: no file at {path}")
-        out.append((arch, Path(path)))
+        name = arch if len(files) == 1 else f"{arch}, ensemble of {len(files)}"
+        if name in {n for n, _ in out}:
+            raise ValueError(f"--checkpoint names the row {name!r} twice")
+        for f in files:
+            if not f.is_file():
+                raise ValueError(f"--checkpoint {item!r}: no file at {f}")
+        out.append((name, files))
     return out
 
 
+def _checkpoint_rows(checkpoints: list[tuple[str, list[Path]]]) -> list[dict]:
+    from .model import ARCHS
+
+    rows = []
+    for name, files in checkpoints:
+        arch = name.split(",")[0]
+        change = (ARCHS[arch] if len(files) == 1 else
+                  f"the mean prediction of {len(files)} {arch} models trained alike (other "
+                  f"seeds): {', '.join(f.name for f in files)}")
+        rows.append({"variant": name, "change": change,
+                     "checkpoint": str(files[0]) if len(files) == 1 else [str(f) for f in files]})
+    return rows
+
+
 def _mirror_rows(variants: list[dict] | None, archs: list[str]) -> list[dict] | None:
-    """`variants` and, after each one named in `archs`, the same made mirror-averaged
-    (`model.MirrorAveraged`); a clear error for an architecture that has no row."""
+    """`variants` and, after each row of an architecture in `archs`, the same made
+    mirror-averaged (`model.MirrorAveraged`); a clear error for an architecture that has no
+    row."""
     if not archs:
         return variants
     have = [v["variant"] for v in variants or []]
-    missing = [a for a in archs if a not in have]
+    missing = [a for a in archs if a not in {h.split(",")[0] for h in have}]
     if missing:
         raise ValueError(f"--mirror-average {' '.join(missing)}: no such row; it averages rows "
                          f"given by --checkpoint or --arch ({', '.join(have) or 'none given'})")
     out = []
     for v in variants:
         out.append(v)
-        if v["variant"] in archs:
+        if v["variant"].split(",")[0] in archs:
             out.append({**v, "variant": f"{v['variant']}, mirror-averaged", "mirror_average": True,
                         "change": f"{v['variant']}'s weights, each prediction averaged with the "
                         "mirror of its prediction for the mirrored pair (the rig's symmetry, "
@@ -202,8 +222,7 @@ def _ablation_cli(args) -> int:
             raise ValueError("give --checkpoint or --arch, not both")
         variants = None  # the screen: `train.ablation_variants()`
         if checkpoints:
-            variants = [{"variant": a, "change": ARCHS[a], "checkpoint": str(p)}
-                        for a, p in checkpoints]
+            variants = _checkpoint_rows(checkpoints)
         elif args.arch:
             variants = [{"variant": a, "change": ARCHS[a], "scale": {"model_arch": a}, "config": None}
                         for a in args.arch]
@@ -250,8 +269,10 @@ def add_ablation(sub) -> None:
                    help="write the table under this name (default: the file's top level)")
     p.add_argument("--arch", nargs="+", default=None, choices=("kin", "paper", "unet", "frame"),
                    help="train these architectures at their default sizes")
-    p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH",
-                   help="measure these trained checkpoints (same split) instead of training")
+    p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH[,PATH...]",
+                   help="measure these trained checkpoints (same split) instead of training; "
+                   "several files joined by commas make one row, their ensemble (the mean "
+                   "prediction)")
     p.add_argument("--mirror-average", nargs="+", default=None, metavar="ARCH",
                    help="also measure these rows (of --checkpoint or --arch) mirror-averaged: "
                    "the mean of the prediction and the mirror of the mirrored pair's "

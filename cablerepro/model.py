@@ -36,7 +36,7 @@ with the end-effector at J_t+1.  Only "paper" has cell structure, so block artef
 (`block_artefact_ratio` measures them).  All share `encode` / `decode` / `forward` and
 `decode_broadcasts`.  `MirrorAveraged` wraps any of them so that it obeys the rig's
 left-right symmetry exactly (the mean of its prediction and its mirror's), at twice the
-decode cost.
+decode cost; `Ensemble` averages several trained models of one architecture.
 
 Checkpoints hold the weights and, as plain JSON strings, the configuration that made them;
 they are read with `torch.load(weights_only=True)`, so loading never unpickles objects.
@@ -876,8 +876,8 @@ class MirrorAveraged(nn.Module):
     def __init__(self, inner: nn.Module) -> None:
         super().__init__()
         if not is_forward_model(inner) or isinstance(inner, MirrorAveraged):
-            raise TypeError("MirrorAveraged wraps one of cablerepro.model's forward models, got "
-                            f"{type(inner).__name__}")
+            raise TypeError("MirrorAveraged wraps one of cablerepro.model's forward models or "
+                            f"an Ensemble of them, got {type(inner).__name__}")
         self.inner = inner
 
     @property
@@ -908,6 +908,65 @@ class MirrorAveraged(nn.Module):
     def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
                 joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """f_sym(I_t, J_t, J_t+1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
+        return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
+
+
+class Ensemble(nn.Module):
+    """The mean prediction of several trained models of one architecture (say, the same
+    recipe trained with other seeds): f_ens = (f_1 + ... + f_n) / n.  By the convexity of the
+    squared error its MSE is at most the members' mean MSE, and below it wherever they
+    disagree.  Its decode costs the members' together.  The code is the tuple of the
+    members' codes; `arch` and `config` are the first member's (all must share the
+    architecture and the grid).  Wrap it in `MirrorAveraged` to average over the mirror too;
+    save its members, not the ensemble."""
+
+    decode_broadcasts = True
+
+    def __init__(self, members) -> None:
+        super().__init__()
+        members = list(members)
+        if len(members) < 2:
+            raise ValueError(f"an Ensemble needs at least two models, got {len(members)}")
+        for m in members:
+            if not is_forward_model(m) or isinstance(m, (MirrorAveraged, Ensemble)):
+                raise TypeError("an Ensemble's members are cablerepro.model's forward models, "
+                                f"got {type(m).__name__}")
+        archs = sorted({m.arch for m in members})
+        grids = {(m.config.grid_h, m.config.grid_w) for m in members}
+        if len(archs) > 1 or len(grids) > 1:
+            raise ValueError(f"an Ensemble's members must share one architecture and grid, got "
+                             f"architectures {archs} and grids {sorted(grids)}")
+        self.members = nn.ModuleList(members)
+
+    @property
+    def arch(self) -> str:
+        return self.members[0].arch
+
+    @property
+    def config(self):
+        return self.members[0].config
+
+    def encode(self, image_t: torch.Tensor, *, check: bool = True) -> tuple:
+        """I_t (B, 1, H, W) -> the tuple of the members' codes."""
+        return tuple(m.encode(image_t, check=check and i == 0)
+                     for i, m in enumerate(self.members))
+
+    def decode(self, code: tuple, joints_t: torch.Tensor, joints_next: torch.Tensor, *,
+               check: bool = True) -> torch.Tensor:
+        """(the members' codes, J_t, J_t+1) -> their mean prediction (B, 1, H, W)."""
+        n = len(self.members)
+        if check and not (isinstance(code, tuple) and len(code) == n):
+            got = (f"a {len(code)}-tuple" if isinstance(code, tuple) else type(code).__name__)
+            raise ModelInputError(f"an Ensemble of {n}'s code is the tuple of its members' "
+                                  f"{n} codes from its encode(), got {got}")
+        out = self.members[0].decode(code[0], joints_t, joints_next, check=check)
+        for m, c in zip(self.members[1:], code[1:], strict=True):
+            out = out + m.decode(c, joints_t, joints_next, check=check)
+        return out / n
+
+    def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
+                joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """f_ens(I_t, J_t, J_t+1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
 
 
@@ -1175,7 +1234,7 @@ def build_model(arch: str = "kin", config=None) -> nn.Module:
 def is_forward_model(model) -> bool:
     """Whether `model` is one of this module's forward models (they take `check=False`)."""
     return isinstance(model, (ForwardModel, KinematicForwardModel, UNetForwardModel,
-                              FrameForwardModel, MirrorAveraged))
+                              FrameForwardModel, MirrorAveraged, Ensemble))
 
 
 # --- checkpoints -----------------------------------------------------------------------
@@ -1184,9 +1243,9 @@ def save_checkpoint(model: nn.Module, path: str | Path, *, scale: dict | None = 
                     extra: dict | None = None) -> Path:
     """Write weights and the configuration that made them, atomically (temp + rename).
     Everything but the tensors is a JSON string, so `torch.load(weights_only=True)` reads it."""
-    if isinstance(model, MirrorAveraged):
-        raise ValueError("a MirrorAveraged model holds no weights of its own: save its inner "
-                         "model (model.inner) and wrap it again after loading")
+    if isinstance(model, (MirrorAveraged, Ensemble)):
+        raise ValueError(f"a {type(model).__name__} holds no weights of its own: save its inner "
+                         "model or members and wrap them again after loading")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {

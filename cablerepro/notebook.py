@@ -134,6 +134,18 @@ def plain_log_axis(ax, axis: str = "y") -> None:
     target.set_minor_formatter(ticker.NullFormatter())
 
 
+def glue_name(variant: str) -> str:
+    """A glue name for an ablation row's variant: "unet" -> "unet", "unet, mirror-averaged"
+    -> "unet_mirror", "unet, ensemble of 2" -> "unet_ensemble_of_2" (letters, digits and
+    underscores only, so a page's {glue:text} role can name it)."""
+    import re
+
+    name = re.sub(r"\W+", "_", variant.replace(", mirror-averaged", "_mirror")).strip("_")
+    if not name:
+        raise ValueError(f"variant {variant!r} gives no glue name")
+    return name
+
+
 #: An image "has almost no cable in view" below this share of a reference image's cable
 #: cells [choice: a quarter; the cable has slid mostly off the open edge of the table].
 LITTLE_CABLE_SHARE = 0.25

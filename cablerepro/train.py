@@ -34,6 +34,7 @@ import torch.nn.functional as F
 from . import store
 from .config import MODEL_FIELDS, Scale, key_fields
 from .model import (
+    Ensemble,
     MirrorAveraged,
     ModelConfig,
     block_artefact_ratio,
@@ -395,9 +396,10 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     artefact ratios of its validation predictions across the paper's 7 x 8 cells and across
     2 x 2 sub-pixels (`model.block_artefact_ratio`).  A variant with a "checkpoint" (a file
     from `cablerepro train` on the same split, checked by its data key) is measured, not
-    trained; its row names the file and its SHA-256.  A variant with "mirror_average" true
-    is measured as `model.MirrorAveraged` of the trained or loaded model (decode time
-    included).
+    trained; its row names the file and its SHA-256.  A "checkpoint" that is a list of files
+    is measured as their `model.Ensemble` (its training seconds the members' sum).  A
+    variant with "mirror_average" true is measured as `model.MirrorAveraged` of the trained
+    or loaded model (decode time included).
 
     The table sits at the top of the file, or under `section` (the file's other parts are
     kept either way).  Rewritten after every variant; a rerun keeps the rows already
@@ -473,8 +475,11 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     for v in variants or ablation_variants():
         # what makes the row: the checkpoint's bytes, or the training recipe (the model key
         # of the variant's scale); a row made otherwise is measured again, not reused
-        if v.get("checkpoint"):
-            made_by = {"checkpoint_sha256": store.sha256(Path(v["checkpoint"]))}
+        files = ([Path(v["checkpoint"])] if isinstance(v.get("checkpoint"), (str, Path))
+                 else [Path(f) for f in v.get("checkpoint") or []])
+        if files:
+            shas = [store.sha256(f) for f in files]
+            made_by = {"checkpoint_sha256": shas[0] if len(shas) == 1 else shas}
         else:
             vs = scale.replace(**v.get("scale", {}))
             made_by = {"recipe": vs.key(*key_fields(vs, MODEL_FIELDS))}
@@ -484,13 +489,16 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         if old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items()):
             rows.append(old_row)
             continue
-        if v.get("checkpoint"):
-            ck = Path(v["checkpoint"])
-            model, meta = load_checkpoint(ck, expect_data_key=data_key, device="cpu")
+        if files:
+            loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu") for f in files]
+            model = loaded[0][0] if len(loaded) == 1 else Ensemble([m for m, _ in loaded])
+            meta = loaded[0][1]
             history, extra = meta["history"], meta["extra"]
-            rec = {"seconds": extra.get("seconds"), "best_epoch": extra.get("best_epoch"),
+            seconds = [m_["extra"].get("seconds") for _, m_ in loaded]
+            rec = {"seconds": None if None in seconds else sum(seconds),  # all members' training
+                   "best_epoch": extra.get("best_epoch") if len(loaded) == 1 else None,
                    "threads": extra.get("threads"), "batch": checkpoint_batch(meta)}
-            source = {"checkpoint": ck.name}
+            source = {"checkpoint": " + ".join(f.name for f in files)}
         else:
             model, rec = fit(train_pairs, val_pairs, scale.replace(**v.get("scale", {})),
                              model_config=v.get("config"), progress=progress, seed=seed,

@@ -173,9 +173,14 @@ def test_ablation_checkpoint_arguments_are_checked_before_any_work(tmp_path, cap
 
     ck = tmp_path / "kin.pt"
     ck.write_bytes(b"x")
-    assert parse_checkpoints([f"kin={ck}"]) == [("kin", ck)]
+    ck2 = tmp_path / "kin-s1.pt"
+    ck2.write_bytes(b"y")
+    assert parse_checkpoints([f"kin={ck}"]) == [("kin", [ck])]
+    assert parse_checkpoints([f"kin={ck}", f"kin={ck},{ck2}"]) == [
+        ("kin", [ck]), ("kin, ensemble of 2", [ck, ck2])]
     for bad, why in (("kin", "ARCH=PATH"), ("=x", "ARCH=PATH"), (f"cnn={ck}", "unknown architecture"),
-                     ("kin=/no/such/file.pt", "no file")):
+                     ("kin=/no/such/file.pt", "no file"), (f"kin={ck},", "ARCH=PATH"),
+                     (f"kin={ck},/no/such.pt", "no file")):
         with pytest.raises(ValueError, match=why):
             parse_checkpoints([bad])
     with pytest.raises(ValueError, match="twice"):

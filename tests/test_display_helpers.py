@@ -42,3 +42,13 @@ def test_share_power_note_only_where_successes_are_few():
     note = nb.share_power_note(1, 2, 150, verdicts.DOES_NOT, ("Ours", "BBO"), '"175"')
     assert "no power" in note and "1 (Ours) and 2 (BBO) of 150" in note
     assert nb.share_power_note(30, 40, 150, verdicts.HOLDS) == ""
+
+
+def test_glue_names_of_ablation_rows_are_plain_and_distinct():
+    names = ["unet", "unet, mirror-averaged", "unet, ensemble of 2",
+             "unet, ensemble of 2, mirror-averaged", "kin, no arm maps"]
+    got = [nb.glue_name(v) for v in names]
+    assert got == ["unet", "unet_mirror", "unet_ensemble_of_2", "unet_ensemble_of_2_mirror",
+                   "kin_no_arm_maps"]
+    with pytest.raises(ValueError, match="no glue name"):
+        nb.glue_name(", ")

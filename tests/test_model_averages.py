@@ -1,6 +1,7 @@
-"""`model.MirrorAveraged`: a forward model made to obey the rig's left-right symmetry
-exactly, and its rows in the Fig. 2 page's ablation (`train.ablation`, `cablerepro ablation
---mirror-average`)."""
+"""Averaged forward models: `model.MirrorAveraged` (a model made to obey the rig's
+left-right symmetry exactly) and `model.Ensemble` (the mean of several trained models), and
+their rows in the Fig. 2 page's ablation (`train.ablation`, `cablerepro ablation
+--mirror-average`, `--checkpoint ARCH=A,B`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from test_train_kin import KIN_QUICK, fake_pairs
 from cablerepro import cli
 from cablerepro import train as T
 from cablerepro.model import (
+    Ensemble,
     ForwardModel,
     KinConfig,
     MirrorAveraged,
@@ -97,6 +99,7 @@ def test_bad_inputs_are_named():
         m.decode(code, jt, jn[:, :2])
     with pytest.raises(TypeError, match="wraps one of"):
         MirrorAveraged(m)
+    MirrorAveraged(Ensemble([unet_model(0), unet_model(1)]))  # an ensemble may be mirrored
     with pytest.raises(TypeError, match="wraps one of"):
         MirrorAveraged(torch.nn.Linear(2, 2))
     with pytest.raises(ValueError, match="inner model"):
@@ -146,3 +149,70 @@ def test_the_cli_refuses_to_average_a_row_it_was_not_given():
     with pytest.raises(ValueError, match="none given"):
         cli._mirror_rows(None, ["kin"])
     assert cli._mirror_rows(None, []) is None
+
+
+def test_an_ensemble_is_its_members_mean_and_never_worse_than_their_mean_error():
+    a, b, c = unet_model(0), unet_model(1), unet_model(2)
+    ens = Ensemble([a, b, c]).eval()
+    img, jt, jn = batch(6, seed=5)
+    target = (torch.rand(6, 1, *img.shape[2:], generator=torch.Generator().manual_seed(6)) > 0.8).float()
+    with torch.inference_mode():
+        outs = [m(img, jt, jn) for m in (a, b, c)]
+        out = ens(img, jt, jn)
+        code = ens.encode(img[:1])
+        one = ens.decode(code, jt[:1], jn)
+        full = ens(img[:1].expand(6, -1, -1, -1), jt[:1].expand(6, -1), jn)
+    torch.testing.assert_close(out, sum(outs) / 3, rtol=0, atol=1e-6)
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    errors = [float(((o - target) ** 2).mean()) for o in outs]
+    assert float(((out - target) ** 2).mean()) < sum(errors) / 3  # they disagree: a strict gain
+    assert ens.arch == "unet" and ens.config is a.config and is_forward_model(ens)
+    j = jn.clone().requires_grad_(True)
+    ens.decode(ens.encode(img[:1]), jt[:1], j).square().mean().backward()
+    assert float(j.grad.abs().sum()) > 0
+
+
+def test_an_ensemble_refuses_what_it_cannot_average():
+    with pytest.raises(ValueError, match="at least two"):
+        Ensemble([unet_model()])
+    with pytest.raises(ValueError, match="one architecture"):
+        Ensemble([unet_model(), kin_model()])
+    with pytest.raises(TypeError, match="members"):
+        Ensemble([unet_model(), MirrorAveraged(unet_model(1))])
+    ens = Ensemble([unet_model(0), unet_model(1)])
+    img, jt, jn = batch(2)
+    with pytest.raises(ModelInputError, match="2 codes"):
+        ens.decode(ens.encode(img)[:1], jt, jn)
+    with pytest.raises(ValueError, match="members"):
+        save_checkpoint(ens, "unused.pt")
+
+
+def test_an_ablation_row_of_several_checkpoints_measures_their_ensemble(tmp_path, monkeypatch):
+    from cablerepro import store
+
+    tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
+    _fake_dataset(monkeypatch, tr, va)
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    files, models = [], []
+    for seed in (3, 4):
+        model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
+                           progress=False, seed=seed)
+        models.append(model)
+        files.append(T.save_checkpoint(model, tmp_path / f"kin-{seed}.pt", data_key=T.pairs_key(tr, va),
+                                       history=rec["history"],
+                                       extra={k: v for k, v in rec.items() if k != "history"}))
+    rows = cli._mirror_rows(cli._checkpoint_rows(cli.parse_checkpoints(
+        [f"kin={files[0]}", f"kin={files[0]},{files[1]}"])), ["kin"])
+    assert [r["variant"] for r in rows] == ["kin", "kin, mirror-averaged", "kin, ensemble of 2",
+                                            "kin, ensemble of 2, mirror-averaged"]
+    out = T.ablation(scale, "unused", tmp_path / "a.json", floor=0.002, variants=rows)
+    got = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
+    data = T._tensors(va, torch.device("cpu"))
+    ens = got["kin, ensemble of 2"]
+    assert ens["val_mse"] == pytest.approx(T.evaluate(Ensemble(models), data))
+    assert got["kin, ensemble of 2, mirror-averaged"]["val_mse"] == pytest.approx(
+        T.evaluate(MirrorAveraged(Ensemble(models)), data))
+    assert ens["checkpoint"] == "kin-3.pt + kin-4.pt"
+    assert ens["checkpoint_sha256"] == [store.sha256(f) for f in files]
+    each = [json.loads(json.dumps(T.load_checkpoint(f)[1]["extra"]))["seconds"] for f in files]
+    assert ens["train_seconds"] == pytest.approx(sum(each))
