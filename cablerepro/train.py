@@ -572,15 +572,21 @@ def architecture_choice(rows: list[dict], bars: dict | None = None) -> dict:
     accurate = [v for v, r in by.items() if r["val_mse"] <= bars["val_mse"]]
     met_both = [v for v in in_budget if v in accurate]
     best_in_budget = min(in_budget, key=lambda v: by[v]["val_mse"]) if in_budget else None
+    def named(variants: list[str]) -> str:  # row names hold commas: quote each
+        q = [f'"{v}"' for v in variants]
+        return q[0] if len(q) == 1 else f"{', '.join(q[:-1])} and {q[-1]}"
+
+    one = {True: ("meets", "reaches", "decodes"), False: ("meet", "reach", "decode")}
     if met_both:
-        sentence = f"**{', '.join(met_both)} meets both bars**"
+        sentence = f"**{named(met_both)} {one[len(met_both) == 1][0]} both bars**"
     elif accurate:
-        sentence = (f"**no architecture meets both bars**: {', '.join(accurate)} reaches the "
-                    "accuracy bar but decodes too slowly to plan with")
+        _, reach, decode = one[len(accurate) == 1]
+        sentence = (f"**no architecture meets both bars**: {named(accurate)} {reach} the "
+                    f"accuracy bar but {decode} too slowly to plan with")
     else:
         best = by[most_accurate]
         sentence = (f"**no architecture reaches the accuracy bar**, let alone both: the most "
-                    f"accurate, {most_accurate}, is {best['val_mse'] / bars['val_mse']:.2f} times "
+                    f"accurate, \"{most_accurate}\", is {best['val_mse'] / bars['val_mse']:.2f} times "
                     f"the bar and {best['decode_ms_per_200'] / bars['decode_ms']:.0f} times the "
                     "decode budget")
     return {"most_accurate": most_accurate, "in_budget": in_budget, "accurate": accurate,

@@ -376,10 +376,18 @@ def test_architecture_choice_comes_out_each_way():
 
     both = T.architecture_choice(rows(("paper", 0.009, 5), ("fast", 0.005, 20), ("slow", 0.004, 900)))
     assert both["met_both"] == ["fast"] and both["best_in_budget"] == "fast"
-    assert both["most_accurate"] == "slow" and "fast meets both bars" in both["sentence"]
+    assert both["most_accurate"] == "slow" and '"fast" meets both bars' in both["sentence"]
     slow = T.architecture_choice(rows(("paper", 0.009, 5), ("slow", 0.005, 900)))
     assert slow["met_both"] == [] and slow["accurate"] == ["slow"]
-    assert slow["best_in_budget"] == "paper" and "decodes too slowly" in slow["sentence"]
+    assert slow["best_in_budget"] == "paper" and '"slow" reaches' in slow["sentence"]
+    assert "decodes too slowly" in slow["sentence"]
+    many = T.architecture_choice(rows(("paper", 0.009, 5), ("unet", 0.0062, 600),
+                                      ("unet, mirror-averaged", 0.0059, 1200),
+                                      ("unet, ensemble of 2", 0.0058, 1300)))
+    assert ('"unet, mirror-averaged" and "unet, ensemble of 2" reach the accuracy bar but decode '
+            "too slowly") in many["sentence"]
+    two_fast = T.architecture_choice(rows(("a", 0.005, 5), ("b", 0.004, 20)))
+    assert '"a" and "b" meet both bars' in two_fast["sentence"]
     none = T.architecture_choice(rows(("paper", 0.0092, 5.8), ("unet", 0.0079, 979)))
     assert none["accurate"] == [] and none["best_in_budget"] == "paper"
     assert "1.32 times the bar and 39 times the decode budget" in none["sentence"]
