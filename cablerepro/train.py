@@ -472,24 +472,31 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         store.atomic_write_json(out_path, merged, sort_keys=False)
 
     rows = []
+    last = None  # (what made it, model, record, history, source): a mirror-averaged row reuses it
     for v in variants or ablation_variants():
         # what makes the row: the checkpoint's bytes, or the training recipe (the model key
-        # of the variant's scale); a row made otherwise is measured again, not reused
+        # of the variant's scale, and its model configuration where it names one); a row
+        # made otherwise is measured again, not reused
         files = ([Path(v["checkpoint"])] if isinstance(v.get("checkpoint"), (str, Path))
                  else [Path(f) for f in v.get("checkpoint") or []])
+        vs = scale.replace(**v.get("scale", {}))
         if files:
             shas = [store.sha256(f) for f in files]
             made_by = {"checkpoint_sha256": shas[0] if len(shas) == 1 else shas}
         else:
-            vs = scale.replace(**v.get("scale", {}))
             made_by = {"recipe": vs.key(*key_fields(vs, MODEL_FIELDS))}
+        config = v["config"].to_dict() if v.get("config") is not None else None
+        weights = (made_by, config)  # the same weights, mirror-averaged or not
         mirrored = bool(v.get("mirror_average"))
-        made_by["mirror_average"] = mirrored
+        made_by = {**made_by, "mirror_average": mirrored}
         old_row = done.get(v["variant"])
-        if old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items()):
+        if (old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items())
+                and (config is None or old_row.get("config") == config)):
             rows.append(old_row)
             continue
-        if files:
+        if last is not None and last[0] == weights:  # loaded or trained for the row before
+            model, rec, history, source = last[1:]
+        elif files:
             loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu") for f in files]
             model = loaded[0][0] if len(loaded) == 1 else Ensemble([m for m, _ in loaded])
             meta = loaded[0][1]
@@ -500,10 +507,10 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                    "threads": extra.get("threads"), "batch": checkpoint_batch(meta)}
             source = {"checkpoint": " + ".join(f.name for f in files)}
         else:
-            model, rec = fit(train_pairs, val_pairs, scale.replace(**v.get("scale", {})),
-                             model_config=v.get("config"), progress=progress, seed=seed,
-                             device="cpu", threads=threads)
+            model, rec = fit(train_pairs, val_pairs, vs, model_config=v.get("config"),
+                             progress=progress, seed=seed, device="cpu", threads=threads)
             history, source = rec["history"], {}
+        last = (weights, model, rec, history, source)
         if mirrored:  # the trained weights, averaged with their own mirror image at use
             model = MirrorAveraged(model)
         pred = _validation_predictions(model, val_pairs)

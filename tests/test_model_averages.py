@@ -216,3 +216,44 @@ def test_an_ablation_row_of_several_checkpoints_measures_their_ensemble(tmp_path
     assert ens["checkpoint_sha256"] == [store.sha256(f) for f in files]
     each = [json.loads(json.dumps(T.load_checkpoint(f)[1]["extra"]))["seconds"] for f in files]
     assert ens["train_seconds"] == pytest.approx(sum(each))
+
+
+def test_a_mirror_row_reuses_the_model_of_the_row_before_and_a_changed_config_retrains(
+        tmp_path, monkeypatch):
+    tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
+    _fake_dataset(monkeypatch, tr, va)
+    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    trained, loads = [], []
+    real_fit, real_load = T.fit, T.load_checkpoint
+
+    def counted_fit(*a, **k):
+        trained.append(k.get("model_config"))
+        return real_fit(*a, **k)
+
+    def counted_load(*a, **k):
+        loads.append(a[0])
+        return real_load(*a, **k)
+
+    monkeypatch.setattr(T, "fit", counted_fit)
+    monkeypatch.setattr(T, "load_checkpoint", counted_load)
+    rows = cli._mirror_rows([{"variant": "kin", "change": "x", "scale": {},
+                              "config": KinConfig(features=8)}], ["kin"])
+    out = tmp_path / "a.json"
+    T.ablation(scale, "unused", out, floor=0.002, variants=rows)
+    assert len(trained) == 1  # the mirror-averaged row measured the same trained weights
+    # the same variant name with another model configuration is trained again, both rows
+    rows = cli._mirror_rows([{"variant": "kin", "change": "x", "scale": {},
+                              "config": KinConfig(features=4)}], ["kin"])
+    T.ablation(scale, "unused", out, floor=0.002, variants=rows)
+    assert len(trained) == 2 and trained[-1] == KinConfig(features=4)
+    got = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
+    assert got["kin"]["config"]["features"] == got["kin, mirror-averaged"]["config"]["features"] == 4
+    T.ablation(scale, "unused", out, floor=0.002, variants=rows)  # unchanged: nothing again
+    assert len(trained) == 2
+    model, rec = real_fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
+                          progress=False, seed=3)
+    ck = T.save_checkpoint(model, tmp_path / "kin.pt", data_key=T.pairs_key(tr, va),
+                           history=rec["history"], extra={k: v for k, v in rec.items() if k != "history"})
+    T.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=cli._mirror_rows(
+        [{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"]))
+    assert loads == [ck]  # loaded once for both rows
