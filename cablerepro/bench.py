@@ -29,6 +29,7 @@ from .model import (
     build_model,
     count_parameters,
     decode_repeats,
+    for_planning,
     load_checkpoint,
     save_checkpoint,
     time_decoder,
@@ -167,15 +168,19 @@ def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndar
 
 def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
     """The trained model at `path` or the one the book uses for `scale` when it has been
-    made, else a freshly initialised ForwardModel (the timing does not depend on the weights)."""
+    made, else a freshly initialised ForwardModel (the timing does not depend on the weights);
+    mirror-averaged where the scale's planners use it so (`model.for_planning`)."""
     if path is None:
         path = str(pipeline.existing_model(scale))
+    how = ", mirror-averaged" if scale.mirror_average else ""
     if path is not None and Path(path).is_file():
         model, _ = load_checkpoint(path, device="cpu")
-        return model, f"trained checkpoint {path}"
-    torch.manual_seed(0)
-    return ForwardModel(), ("freshly initialised ForwardModel (no trained checkpoint at "
-                            f"{path})")
+        which = f"trained checkpoint {path}{how}"
+    else:
+        torch.manual_seed(0)
+        model = ForwardModel()
+        which = f"freshly initialised ForwardModel{how} (no trained checkpoint at {path})"
+    return for_planning(model, mirror_average=scale.mirror_average), which
 
 
 def bench_mobbo(args) -> int:

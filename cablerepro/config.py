@@ -29,10 +29,11 @@ class Scale:
     # forward-model architecture: "paper" (`model.ForwardModel`, trained with epochs/lr/patience
     # above), "kin" (`model.KinematicForwardModel`, trained with the kin_* fields below),
     # "unet" (`model.UNetForwardModel`, the unet_* fields) or "frame"
-    # (`model.FrameForwardModel`, the frame_* fields).  The book's results use "paper", the
-    # one that decodes a planning batch within budget: the others predict better (Fig. 2
-    # page) but decode it many times more slowly, which puts the full robot experiment over
-    # its time budget (book/specification.md, section The forward model).
+    # (`model.FrameForwardModel`, the frame_* fields).  The book's results use "paper"
+    # (mirror-averaged, `mirror_average` below), the most accurate that decodes a planning
+    # batch within budget: the others predict better (Fig. 2 page) but decode it many times
+    # more slowly, which puts the full robot experiment over its time budget
+    # (book/specification.md, section The forward model).
     model_arch: str = "paper"
     kin_epochs: int = 8  # "kin" trains this many epochs (no early stop; best kept)
     kin_lr: float = 3e-3  # its peak learning rate
@@ -59,6 +60,12 @@ class Scale:
     bbo_range: tuple[int, int] = (-80, 80)  # integer joint range searched by TPE (deg)
     grad_steps: int = 300  # Adam steps for the gradient methods
     grad_lr: float = 0.02  # Adam step size on normalised joints
+    # the planners (and the figures that plan) use the forward model mirror-averaged
+    # (`model.MirrorAveraged`: the mean of its prediction and its left-right mirror's): the
+    # same weights, a lower validation MSE, twice the decode time (Fig. 2 page).  None or
+    # False plans with the model as trained and leaves the keys as they were before the field
+    # existed (`key_fields`).
+    mirror_average: bool | None = None
     # --- robot experiment (section 5) ---
     n_episodes: int = 150
     episode_steps: int = 6  # random steps before planning
@@ -111,6 +118,7 @@ QUICK = Scale(
     oracle_trials=8,
     model_seeds=(0, 1),
     seed_episodes=2,
+    mirror_average=True,
     fig4_runs=6,
     fig4_starts=2,
     fig4_trials=40,
@@ -126,6 +134,7 @@ FULL = Scale(
     n_val_pairs=2000,
     fig4_starts=4,
     fig4_trials=300,
+    mirror_average=True,
 )
 
 SCALES = {"quick": QUICK, "full": FULL}
@@ -142,14 +151,17 @@ ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
                "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "kin_batch"),
                "unet": ("unet_epochs", "unet_lr", "unet_batch"),
                "frame": ("frame_epochs", "frame_lr", "frame_batch")}
+#: Switches whose off state (False, like None) is the behaviour from before they existed.
+OFF_BY_DEFAULT = frozenset({"mirror_average"})
 
 
 def key_fields(scale: Scale, fields: tuple[str, ...]) -> tuple[str, ...]:
     """The fields of `fields` that make a key for `scale`: less those of the architectures
-    the scale does not use, and less an optional field left unset (None), so that adding one
-    keeps every existing key."""
+    the scale does not use, and less an optional field left unset (None; for a switch of
+    `OFF_BY_DEFAULT`, also False), so that adding one keeps every existing key."""
     unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
-    return tuple(f for f in fields if f not in unused and getattr(scale, f) is not None)
+    return tuple(f for f in fields if f not in unused and getattr(scale, f) is not None
+                 and not (f in OFF_BY_DEFAULT and getattr(scale, f) is False))
 
 
 def get_scale(name: str, seed: int | None = None) -> Scale:

@@ -257,16 +257,16 @@ def _write_episode(folder: Path, index: int, result: dict) -> None:
 _MODEL = None
 
 
-def _init_worker(model_path: str, threads: int) -> None:
+def _init_worker(model_path: str, threads: int, mirror_average: bool | None = None) -> None:
     import torch
 
-    from .model import keep_freed_memory, load_checkpoint
+    from .model import for_planning, keep_freed_memory, load_checkpoint
 
     global _MODEL
     torch.set_num_threads(threads)
     keep_freed_memory()  # the decoder's batches otherwise pay page faults on every call
-    _MODEL, _ = load_checkpoint(model_path)
-    _MODEL.eval()
+    net, _ = load_checkpoint(model_path)
+    _MODEL = for_planning(net, mirror_average=mirror_average)
 
 
 def _worker(job) -> tuple[int, dict]:
@@ -319,19 +319,20 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
                disable=not progress)
     jobs = [(scale, i, tuple(methods), options) for i in todo]
     if rig is not None:
-        _init_worker(str(model_path), max(1, os.cpu_count() or 1))
+        _init_worker(str(model_path), max(1, os.cpu_count() or 1), scale.mirror_average)
         for _, i, _m, _o in jobs:
             _write_episode(out, i, run_episode(_MODEL, scale, i, methods, rig=rig, **options))
             bar.update()
     elif workers == 1:
-        _init_worker(str(model_path), max(1, os.cpu_count() or 1))
+        _init_worker(str(model_path), max(1, os.cpu_count() or 1), scale.mirror_average)
         for job in jobs:
             i, res = _worker(job)
             _write_episode(out, i, res)
             bar.update()
     else:
         ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker, initargs=(str(model_path), 1)) as pool:
+        with ctx.Pool(workers, initializer=_init_worker,
+                      initargs=(str(model_path), 1, scale.mirror_average)) as pool:
             for i, res in pool.imap_unordered(_worker, jobs):
                 _write_episode(out, i, res)
                 bar.update()

@@ -911,6 +911,19 @@ class MirrorAveraged(nn.Module):
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
 
 
+def for_planning(model: nn.Module, *, mirror_average: bool | None) -> nn.Module:
+    """The forward model as a planner uses it, in eval mode: `model` itself, or
+    `MirrorAveraged(model)` when `mirror_average` (a scale's `mirror_average` field)."""
+    if mirror_average not in (None, False, True):
+        raise ValueError(f"mirror_average must be True, False or None, got {mirror_average!r}")
+    if not is_forward_model(model):
+        raise TypeError(f"expected one of cablerepro.model's forward models, got "
+                        f"{type(model).__name__}")
+    if mirror_average and not isinstance(model, MirrorAveraged):
+        model = MirrorAveraged(model)
+    return model.eval()
+
+
 class Ensemble(nn.Module):
     """The mean prediction of several trained models of one architecture (say, the same
     recipe trained with other seeds): f_ens = (f_1 + ... + f_n) / n.  By the convexity of the

@@ -20,7 +20,7 @@ from . import paths, store
 from .config import DATA_FIELDS, MODEL_FIELDS, Scale, key_fields
 
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
-                              "grad_lr")
+                              "grad_lr", "mirror_average")
 EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "oracle_trials")
 #: A further training seed is evaluated without the floors, the oracle and the ablation, on
 #: the first `seed_episodes` episodes.
@@ -173,10 +173,30 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
 
 
 def existing_arch_evaluation(scale: Scale, arch: str) -> Path | None:
-    """Where `arch_evaluation(scale, arch)` already is (committed, else cached), or None:
-    the book shows the comparison only where it was run."""
-    other = scale.replace(model_arch=arch)
-    return store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
+    """Where `arch_evaluation(scale, arch)` already is (committed, else cached), else the
+    same run planned with the model as trained where the scale mirror-averages it (its
+    config.json tells which), or None: the book shows the comparison only where it was run."""
+    for other in (scale.replace(model_arch=arch), scale.replace(model_arch=arch, mirror_average=None)):
+        found = store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
+        if found is not None:
+            return found
+    return None
+
+
+def as_trained_evaluations(scale: Scale) -> list[Path]:
+    """Where a scale that plans with its model mirror-averaged has the evaluations planned
+    with the same model as trained (main run, then each further seed's; committed, else
+    cached): Table I's comparison of the two.  Only those already made, never computed; []
+    for a scale that does not mirror-average, or where the main run is missing."""
+    if not scale.mirror_average:
+        return []
+    plain = scale.replace(mirror_average=None)
+    found = [store.find("evaluation", plain, key(plain, EVAL_FIELDS))]
+    found += [store.find("evaluation", plain, key(plain, SEED_EVAL_FIELDS) +
+                         _seed_suffix(plain, s)) for s in further_seeds(plain)]
+    if found[0] is None:
+        return []
+    return [f for f in found if f is not None]
 
 
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
@@ -211,11 +231,12 @@ def evaluation_frame(scale: Scale, into: Path | None = None):
 
 
 def load_model(scale: Scale):
-    from .model import load_checkpoint
+    """(the forward model the planners of `scale` use, checkpoint meta): the scale's trained
+    model, mirror-averaged when `scale.mirror_average` (`model.for_planning`)."""
+    from .model import for_planning, load_checkpoint
 
     net, meta = load_checkpoint(model(scale))
-    net.eval()
-    return net, meta
+    return for_planning(net, mirror_average=scale.mirror_average), meta
 
 
 FIG3_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step")
@@ -372,10 +393,15 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     """The committed results a `reproduce` of `scale` keeps: what it produced, everything of
     another scale, and the models and evaluations of another architecture (the comparison
     models of the Fig. 2 page, trained with `cablerepro train --arch`, and their Table I runs,
-    `cablerepro evaluate --compare-arch`, which `reproduce` does not make)."""
-    def other_arch(entry: dict) -> bool:
-        arch = (entry.get("config") or {}).get("model_arch", "paper")
-        return entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
+    `cablerepro evaluate --compare-arch`, which `reproduce` does not make), and the
+    evaluations that planned with the model as trained where the scale mirror-averages it
+    (or the other way round): Table I's comparison of the two."""
+    def comparison(entry: dict) -> bool:
+        config = entry.get("config") or {}
+        arch = config.get("model_arch", "paper")
+        mirrored = bool(config.get("mirror_average"))
+        return (entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
+                or entry.get("kind") == "evaluation" and mirrored != bool(scale.mirror_average))
 
     return set(produced) | {n for n, e in manifest.items()
-                            if e.get("scale") != scale.name or other_arch(e)}
+                            if e.get("scale") != scale.name or comparison(e)}

@@ -382,7 +382,9 @@ def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_
 
 
 def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_rest():
-    """Kept: other scales, and the models and Table I runs of another architecture."""
+    """Kept: other scales, the models and Table I runs of another architecture, and the
+    Table I runs planned without the scale's mirror averaging (or with it, where it has none);
+    not the figures of either."""
     from cablerepro import pipeline
     from cablerepro.config import FULL
 
@@ -394,12 +396,18 @@ def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_re
         "fig4-full-old.npz": {"kind": "fig4", "scale": "full", "config": {"model_arch": "kin"}},
         "evaluation-full-k": {"kind": "evaluation", "scale": "full", "config": {"model_arch": "kin"}},
         "evaluation-full-old": {"kind": "evaluation", "scale": "full",
-                                "config": {"model_arch": "paper"}},
+                                "config": {"model_arch": "paper", "mirror_average": True}},
+        "evaluation-full-plain": {"kind": "evaluation", "scale": "full",
+                                  "config": {"model_arch": "paper"}},
+        "fig3-full-plain.npz": {"kind": "fig3", "scale": "full", "config": {"model_arch": "paper"}},
         "model-quick-q.pt": {"kind": "model", "scale": "quick", "config": {"model_arch": "paper"}},
     }
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL)
     assert kept == {"model-full-a.pt", "model-full-k.pt", "model-full-u.pt", "model-quick-q.pt",
-                    "evaluation-full-k"}
+                    "evaluation-full-k", "evaluation-full-plain"}
+    # planning with the model as trained, the mirror-averaged run is the comparison kept
+    kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(mirror_average=None))
+    assert "evaluation-full-old" in kept and "evaluation-full-plain" not in kept
     # a reproduce with the kinematic model keeps the paper's models and drops an old kin one
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(model_arch="kin"))
     assert "model-full-b.pt" in kept and "model-full-k.pt" not in kept

@@ -257,3 +257,90 @@ def test_a_mirror_row_reuses_the_model_of_the_row_before_and_a_changed_config_re
     T.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=cli._mirror_rows(
         [{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"]))
     assert loads == [ck]  # loaded once for both rows
+
+
+# --- the planners' model: a scale's `mirror_average` ---------------------------------------
+
+
+def test_for_planning_wraps_exactly_when_the_scale_says_so():
+    from cablerepro.model import for_planning
+
+    net = ForwardModel(ModelConfig()).train()
+    assert for_planning(net, mirror_average=None) is net and not net.training
+    assert for_planning(net, mirror_average=False) is net
+    wrapped = for_planning(net, mirror_average=True)
+    assert isinstance(wrapped, MirrorAveraged) and wrapped.inner is net and not wrapped.training
+    assert for_planning(wrapped, mirror_average=True) is wrapped  # never mirrored twice
+    img, jt, jn = batch(3)
+    with torch.no_grad():
+        assert torch.equal(wrapped(img, jt, jn), MirrorAveraged(net)(img, jt, jn))
+    with pytest.raises(ValueError, match="mirror_average"):
+        for_planning(net, mirror_average="yes")
+    with pytest.raises(TypeError, match="forward models"):
+        for_planning(torch.nn.Linear(2, 2), mirror_average=True)
+
+
+@pytest.mark.parametrize("mirror", [None, True])
+def test_the_evaluation_workers_plan_with_the_scales_model(tmp_path, monkeypatch, mirror):
+    """`experiment.evaluate` loads the checkpoint in each worker as `scale.mirror_average`
+    asks, and `pipeline.load_model` (the figures') does the same."""
+    from cablerepro import experiment, pipeline
+    from cablerepro.config import QUICK
+
+    path = save_checkpoint(ForwardModel(ModelConfig()), tmp_path / "m.pt")
+    experiment._init_worker(str(path), 1, mirror)
+    assert isinstance(experiment._MODEL, MirrorAveraged) is bool(mirror)
+    scale = QUICK.replace(mirror_average=mirror)
+    monkeypatch.setattr(pipeline, "model", lambda s, *a, **k: path)
+    net, _ = pipeline.load_model(scale)
+    assert isinstance(net, MirrorAveraged) is bool(mirror)
+
+
+def test_the_switch_re_keys_the_plans_not_the_model_and_off_keeps_the_old_keys():
+    from cablerepro import pipeline
+    from cablerepro.config import FULL
+
+    plain, off = FULL.replace(mirror_average=None), FULL.replace(mirror_average=False)
+    assert FULL.mirror_average is True
+    for fields in (pipeline.EVAL_FIELDS, pipeline.SEED_EVAL_FIELDS, pipeline.FIG3_FIELDS,
+                   pipeline.FIG4_FIELDS, pipeline.FIG5_FIELDS):
+        assert pipeline.key(off, fields) == pipeline.key(plain, fields)
+        assert pipeline.key(FULL, fields) != pipeline.key(plain, fields)
+    assert pipeline.key(FULL, pipeline.MODEL_FIELDS) == pipeline.key(plain, pipeline.MODEL_FIELDS)
+
+
+def test_the_runs_planned_as_trained_are_found_for_the_comparison_and_never_made(tmp_path,
+                                                                                  monkeypatch):
+    """`pipeline.as_trained_evaluations`: the main run planned with the model as trained and
+    each further seed's, where they exist (committed first, else cached); nothing without the
+    main run or for a scale that does not mirror-average.  `existing_arch_evaluation` falls
+    back to another architecture's run planned as trained."""
+    from cablerepro import paths, pipeline, store
+    from cablerepro.config import FULL
+
+    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")
+    plain = FULL.replace(mirror_average=None)
+
+    def make(folder, scale, key):
+        path = folder / store.artifact_name("evaluation", scale, key)
+        path.mkdir(parents=True)
+        return path
+
+    assert pipeline.as_trained_evaluations(FULL) == []
+    s1 = make(paths.cache_dir(), plain, pipeline.key(plain, pipeline.SEED_EVAL_FIELDS) + "-s1")
+    assert pipeline.as_trained_evaluations(FULL) == []  # a further seed alone is no comparison
+    main = make(tmp_path / "results", plain, pipeline.key(plain, pipeline.EVAL_FIELDS))
+    assert pipeline.as_trained_evaluations(FULL) == [main, s1]
+    assert pipeline.as_trained_evaluations(plain) == []
+    assert pipeline.as_trained_evaluations(FULL.replace(mirror_average=False)) == []
+    assert not any(p.name.startswith("evaluation") and p.name.endswith(".partial")
+                   for p in paths.cache_dir().iterdir())  # nothing was started
+
+    kin, kin_plain = FULL.replace(model_arch="kin"), plain.replace(model_arch="kin")
+    assert pipeline.existing_arch_evaluation(FULL, "kin") is None
+    old = make(paths.cache_dir(), kin_plain, pipeline.key(kin_plain, pipeline.SEED_EVAL_FIELDS))
+    assert pipeline.existing_arch_evaluation(FULL, "kin") == old
+    new = make(paths.cache_dir(), kin, pipeline.key(kin, pipeline.SEED_EVAL_FIELDS))
+    assert pipeline.existing_arch_evaluation(FULL, "kin") == new  # the scale's own first
+    assert pipeline.existing_arch_evaluation(plain, "kin") == old

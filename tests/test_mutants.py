@@ -115,7 +115,7 @@ def _committed_episodes(n: int):
 @pytest.fixture(scope="module")
 def trained():
     from cablerepro import pipeline
-    from cablerepro.model import load_checkpoint
+    from cablerepro.model import for_planning, load_checkpoint
 
     path = pipeline.existing_model(FULL)
     if not path.exists():
@@ -124,7 +124,7 @@ def trained():
     eps = _committed_episodes(6)
     if not eps:
         pytest.skip("no committed full-scale episode files")
-    return net.eval(), eps
+    return for_planning(net, mirror_average=FULL.mirror_average), eps  # as BBO planned with it
 
 
 def test_g1_on_the_trained_model_depends_on_sigma2(trained):
