@@ -254,6 +254,53 @@ def bench_evaluate(args) -> int:
     return 0
 
 
+# --- arm: the real rig's driver on the emulated bus (cablerepro.real) -----------------------
+
+
+def bench_arm(args) -> int:
+    """`cablerepro bench arm`: on the emulated Dynamixel bus (instant servos, 57600 baud, so
+    a move is its bus traffic alone), the time of one move (`ArmDriver.move_to`: the
+    hardware-error check, the goal's sync write, the polls) and of the hardware-error check
+    alone (one sync read of Hardware Error Status), alternately in one run, and the check's
+    share of a move; on the real rig a move also waits for the servos and the cable (1 s at
+    the paper's 1 Hz)."""
+    from .real.dynamixel import ArmDriver
+    from .real.emulator import BusEmulator
+    from .real.synthetic import EMULATED_DIRECTION, EMULATED_IDS, EMULATED_ZERO_TICKS, allowed_ticks
+
+    n = getattr(args, "frames", None) or 100
+    with BusEmulator(EMULATED_IDS, allowed=allowed_ticks(), instant=True,
+                     start_ticks=dict(zip(EMULATED_IDS, EMULATED_ZERO_TICKS, strict=True))) as emu:
+        arm = ArmDriver(emu.port, 57600, EMULATED_IDS, zero_ticks=EMULATED_ZERO_TICKS,
+                        direction=EMULATED_DIRECTION, poll_s=0.0)
+        arm.open()
+        try:
+            moves, checks = [], []
+            for k in range(n):
+                t0 = time.perf_counter()
+                arm.move_to([10.0 * (k % 2), -5.0, 5.0], unit="deg")
+                t1 = time.perf_counter()
+                arm.latched_errors()
+                moves.append(t1 - t0)
+                checks.append(time.perf_counter() - t1)
+        finally:
+            arm.close()
+    move, check = 1e3 * float(np.median(moves)), 1e3 * float(np.median(checks))
+    print(f"emulated bus, 3 servos at 57600 baud, instant motion; median of {n} each, "
+          "alternating")
+    print(f"  a move (check, sync write, polls)   {move:7.2f} ms")
+    print(f"  the hardware-error check alone      {check:7.2f} ms  ({check / move:.0%} of the "
+          f"move)")
+    # on the wire: the sync read (header 4, ID, length 2, instruction, address 2, length 2,
+    # one byte per ID, CRC 2) and a 12-byte status packet per servo, 10 bits a byte
+    ids = len(EMULATED_IDS)
+    wire = (12 + ids + 12 * ids) * 10 / 57600 * 1e3
+    print(f"  on a real bus: {12 + ids + 12 * ids} bytes, {wire:.1f} ms of wire time at 57600 "
+          f"baud plus the USB adapter's latency (up to 16 ms at its default timer): at most "
+          f"{(wire + 16) / 1e3:.1%} of the rig's 1 s cadence")
+    return 0
+
+
 # --- sweep: the Dask grid (cablerepro.sweep) -------------------------------------------------
 
 #: The grid the sweep's tests run (tests/test_sweep.py): deliberately tiny quick-scale cells.
@@ -366,5 +413,6 @@ BENCHMARKS = {
     "train": (bench_train, "full-scale training time to a validation-loss plateau"),
     "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
     "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),
+    "arm": (bench_arm, "the real rig's move on the emulated bus, and its hardware-error check"),
     "sweep": (bench_sweep, "a 2 x 2 Dask sweep on 1 and 2 workers; cost of a full-scale cell"),
 }

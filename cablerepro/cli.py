@@ -25,11 +25,13 @@ from typing import Any
 
 from . import bench, dataset, experiment, paths, pipeline, servers, sweep, train
 from .config import Scale, get_scale
+from .kinematics import JointTargetError
 from .real import armcli
 from .real import calibrate as real_calibrate
 from .real.calibration import CalibrationError
 from .real.camera import CameraError
 from .real.dynamixel import DEFAULT_BAUD, DEFAULT_PORT, DynamixelError
+from .real.rig import RigFaultError
 
 
 def scale_of(args: Any) -> Scale:
@@ -684,6 +686,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: The real rig's named faults: a command that meets one prints it (it says what happened
+#: and what to do) instead of a traceback.
+RIG_ERRORS = (DynamixelError, CameraError, RigFaultError, JointTargetError)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -691,6 +698,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; run the same command again to continue", file=sys.stderr)
         return 130
+    except RIG_ERRORS as e:
+        notes = "".join(f"\n  {n}" for n in getattr(e, "__notes__", []))
+        print(f"error: {e}{notes}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -15,8 +15,10 @@ from cablerepro.real import (
     CameraError,
     DynamixelError,
     EepromLockedError,
+    LatchedHardwareError,
     PortError,
     RigFaultError,
+    TorqueOffError,
     make_rig,
 )
 from cablerepro.real import tables as T
@@ -51,8 +53,12 @@ def test_unplugged_adapter_is_a_port_error_naming_the_port(emu, arm, caplog):
     assert any("may still hold torque" in r.getMessage() for r in caplog.records)
     with pytest.raises(PortError):
         arm.read(1, "present_position")
-    arm.close()  # does not raise on a dead port
+    with pytest.raises(TorqueOffError, match="servo ID 1, servo ID 2, servo ID 3, which may "
+                       "still hold torque.*remove power") as off:
+        arm.close()  # the port is dead: no servo could be switched off, and the caller hears it
+    assert off.value.holding == (1, 2, 3)
     assert arm.port is None
+    arm.close()  # closing again does nothing
 
 
 def test_unplugged_adapter_on_the_rig(setup, rig):
@@ -61,6 +67,8 @@ def test_unplugged_adapter_on_the_rig(setup, rig):
         rig.move([10.0, 0.0, 0.0], unit="deg")
     with pytest.raises(RigFaultError, match="reset"):
         rig.move([10.0, 0.0, 0.0], unit="deg")
+    with pytest.raises(TorqueOffError, match="may still hold torque"):
+        rig.close()
 
 
 # --- targets at the driver ----------------------------------------------------------------
@@ -108,6 +116,8 @@ def test_failed_torque_off_after_another_fault_is_in_the_error(setup, rig):
     assert e.value.holding == (3,)
     assert any("servo ID 3, which may still hold torque" in n for n in e.value.__notes__)
     assert setup.emulator.torque()[1] == 0 and setup.emulator.torque()[2] == 0
+    with pytest.raises(TorqueOffError, match="servo ID 3, which may still hold torque"):
+        rig.close()  # servo 3 is still silent: closing says so too
 
 
 def test_persistent_packet_loss_names_the_servo(setup, rig):
@@ -239,3 +249,87 @@ def test_direction_check_command(setup, capsys):
     assert main(["arm", "check-direction", "--calibration", str(setup.calibration_path),
                  "--joint", "5"]) == 1
     assert "--joint must be 1..3" in capsys.readouterr().err
+
+
+# --- a latched hardware error before a move, and a failed torque-off at close --------------
+
+@pytest.mark.parametrize("bits, name", [(0x20, "overload error"), (0x04, "overheating error"),
+                                        (0x24, "overheating error, overload error")])
+def test_a_latched_error_before_a_move_sends_no_goal(emu, arm, bits, name):
+    """A servo latched a hardware error between moves (its torque went off, the others hold
+    theirs): the next move reads every Hardware Error Status first and refuses by name,
+    before any goal packet, so no healthy servo starts to move."""
+    arm.move_to([10.0, 5.0, 0.0], unit="deg", timeout_s=3.0)
+    goals, before, n0 = len(emu.goal_log), emu.positions(), len(emu.packets)
+    emu.set_hardware_error(2, bits)
+    with pytest.raises(LatchedHardwareError, match=rf"servo ID 2: hardware error latched before "
+                       rf"the move \(servo ID 2: {name} \(0x{bits:02x}\)\); no goal position was "
+                       rf"sent; .*cablerepro arm reboot") as e:
+        arm.move_to([-20.0, 30.0, 15.0], unit="deg", timeout_s=3.0)
+    assert e.value.errors == {2: bits} and e.value.dxl_id == 2
+    assert len(emu.goal_log) == goals  # not one goal packet
+    assert 0x83 not in {inst for _, inst in emu.packets[n0:]}  # no sync write either
+    time.sleep(0.05)
+    assert emu.positions() == before  # nothing moved
+    assert emu.torque() == {1: 0, 2: 0, 3: 0}  # and the arm is stopped
+    arm.reboot([2])
+    arm.configure()
+    arm.move_to([-20.0, 30.0, 15.0], unit="deg", timeout_s=3.0)  # rebooted, it moves again
+
+
+def test_every_servo_holding_an_error_is_named(emu, arm):
+    emu.set_hardware_error(1, 0x20)
+    emu.set_hardware_error(3, 0x10)
+    with pytest.raises(LatchedHardwareError, match="servo ID 1: overload error.*servo ID 3: "
+                       "electrical shock error") as e:
+        arm.move_to([0.0, 0.0, 5.0], unit="deg")
+    assert e.value.errors == {1: 0x20, 3: 0x10}
+
+
+def test_a_latched_error_on_the_rig_says_how_to_recover(setup, rig):
+    emu = setup.emulator
+    emu.set_hardware_error(3, 0x20)
+    goals = len(emu.goal_log)
+    with pytest.raises(LatchedHardwareError, match="cablerepro arm reboot"):
+        rig.move([0.0, 10.0, 0.0], unit="deg")
+    assert len(emu.goal_log) == goals
+    with pytest.raises(RigFaultError, match="reset"):
+        rig.move([0.0, 10.0, 0.0], unit="deg")
+
+
+@pytest.mark.parametrize("how", ["silent", "result fail"])
+def test_a_failed_torque_off_at_close_is_raised_naming_the_servo(emu, arm, caplog, how):
+    if how == "silent":
+        emu.kill(3)
+    else:
+        emu.inject("status_error", count=1000, ids=[3], error=1)
+    with caplog.at_level(logging.ERROR, logger="cablerepro.real"):
+        with pytest.raises(TorqueOffError, match=f"closing {emu.port}: torque off FAILED for "
+                           "servo ID 3, which may still hold torque.*remove power") as e:
+            arm.close()
+    assert e.value.holding == (3,) and arm.holding == (3,)
+    assert (emu.torque()[1], emu.torque()[2]) == (0, 0)
+    assert arm.port is None
+    arm.close()  # closing twice stays harmless
+    assert any("closing" in r.getMessage() for r in caplog.records)
+
+
+def test_close_after_another_error_keeps_that_error_first(emu):
+    """A fault while opening closes the driver; a failed torque-off then is a note on the
+    error that stopped the opening, not a new error in its place."""
+    arm = ArmDriver(emu.port, 57600, (1, 2, 3), zero_ticks=ZERO, direction=DIRECTION, retries=1)
+    emu.kill(3)
+    with pytest.raises(DynamixelError, match="servo ID 3: ping failed") as e:
+        arm.open()
+    assert not isinstance(e.value, TorqueOffError)
+    assert any(n.startswith(f"Dynamixel bus: closing {emu.port}: torque off FAILED for servo "
+                            "ID 3") for n in e.value.__notes__)
+    assert arm.port is None
+
+
+def test_the_cli_prints_a_failed_torque_off(setup, capsys):
+    setup.emulator.kill(2)
+    code = main(["arm", "reboot", "--calibration", str(setup.calibration_path), "--only", "1"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "servo ID 2" in err

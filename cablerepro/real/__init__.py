@@ -13,13 +13,21 @@ from collections.abc import Sequence
 
 from .calibration import Calibration, CalibrationError
 from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
-from .dynamixel import ArmDriver, DynamixelError, EepromLockedError, PortError
+from .dynamixel import (
+    ArmDriver,
+    DynamixelError,
+    EepromLockedError,
+    LatchedHardwareError,
+    PortError,
+    TorqueOffError,
+)
 from .rig import RealRig, RigFaultError
 
 __all__ = [
     "ArmDriver", "Calibration", "CalibrationError", "Camera", "CameraError", "DynamixelError",
-    "EepromLockedError", "FrameSource", "PortError", "RealRig", "RealSenseSource",
-    "RigFaultError", "SensorSource", "make_arm", "make_rig", "parse_ids",
+    "EepromLockedError", "FrameSource", "LatchedHardwareError", "PortError", "RealRig",
+    "RealSenseSource", "RigFaultError", "SensorSource", "TorqueOffError", "make_arm", "make_rig",
+    "parse_ids",
 ]
 
 

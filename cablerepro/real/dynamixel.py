@@ -9,7 +9,11 @@ Timeouts, corrupt status packets and transient alerts are retried `retries` time
 `DynamixelError` names the servo ID and the fault.  Faults that a retry cannot cure are
 raised at once: a refusal by the servo (access, data range or data limit error), a hardware
 error latched in Hardware Error Status (the message says to reboot the servo, `reboot()`),
-and an I/O error of the port itself (`PortError`, an unplugged adapter).  The driver is safe
+and an I/O error of the port itself (`PortError`, an unplugged adapter).  Before a move sends
+its goals, one sync read of every servo's Hardware Error Status refuses the move
+(`LatchedHardwareError`) while any servo holds an error, so no healthy servo starts moving;
+a torque-off that fails at `close()` raises `TorqueOffError` naming the servos that may
+still hold torque.  The driver is safe
 on its own: after any fault in one of its public operations it switches torque off on every
 servo it can reach and reports, in the error and in the log, the servos it could not reach
 (which may still hold torque).  Goals are validated (`kinematics.check_joints`) before any
@@ -91,6 +95,28 @@ class PortError(DynamixelError):
 
 class EepromLockedError(DynamixelError):
     """An EEPROM write refused before sending: the servo locks EEPROM while torque is on."""
+
+
+class LatchedHardwareError(DynamixelError):
+    """A move refused before any goal was sent: a servo holds a latched hardware error
+    (Hardware Error Status not 0: overload, overheating, ...).  `errors`: servo ID -> its
+    error bits, for every servo that holds one."""
+
+    def __init__(self, errors: dict[int, int]) -> None:
+        self.errors = dict(sorted(errors.items()))
+        held = "; ".join(f"servo ID {i}: {T.describe_hardware_error(b)} (0x{b:02x})"
+                         for i, b in self.errors.items())
+        super().__init__(next(iter(self.errors)), f"hardware error latched before the move "
+                         f"({held}); no goal position was sent; {REBOOT_ADVICE}")
+
+
+class TorqueOffError(DynamixelError):
+    """`close()` could not switch torque off on every servo: `holding` names the servos that
+    may still hold torque, `torque_faults` why.  The port is closed all the same."""
+
+    def __init__(self, port: str, faults: list[str], holding: tuple[int, ...]) -> None:
+        super().__init__(None, f"closing {port}: {torque_report(faults, holding)}")
+        self.torque_faults, self.holding = list(faults), tuple(holding)
 
 
 def torque_report(faults: list[str], holding: tuple[int, ...]) -> str:
@@ -261,8 +287,8 @@ class ArmDriver:
         self.connect()
         try:
             self.configure()
-        except BaseException:
-            self.close()
+        except BaseException as e:
+            self.close_after(e)
             raise
 
     def connect(self) -> None:
@@ -285,8 +311,8 @@ class ArmDriver:
                 if model != T.MODEL_NUMBER_XM430_W350:
                     raise DynamixelError(i, f"model number {model}, expected XM430-W350 "
                                             f"({T.MODEL_NUMBER_XM430_W350})")
-        except BaseException:
-            self.close()
+        except BaseException as e:
+            self.close_after(e)
             raise
 
     def configure(self) -> None:
@@ -308,11 +334,14 @@ class ArmDriver:
             self.set_torque(True)
 
     def close(self) -> None:
-        """Torque off (every servo, best effort) and close the port.  Idempotent.  A servo
-        whose torque-off failed is logged (`holding` keeps its ID)."""
+        """Torque off (every servo, best effort) and close the port.  A servo whose
+        torque-off failed is logged, kept in `holding`, and reported by `TorqueOffError`,
+        raised once the port is closed: the caller must hear that a servo may still hold
+        torque.  Closing a closed driver does nothing."""
         if self.port is None:
             return
         self.port.is_using = False  # an interrupted transfer may have left it set
+        faults: list[str] = []
         try:
             faults = self.torque_off_best_effort()
             if faults:
@@ -323,6 +352,16 @@ class ArmDriver:
             except Exception:  # noqa: BLE001 - the port may be gone already
                 pass
             self.port = None
+        if faults:
+            raise TorqueOffError(self.port_name, faults, self.holding)
+
+    def close_after(self, error: BaseException) -> None:
+        """`close()` on the way out of another error: a failed torque-off is added to
+        `error` as a note instead of replacing it."""
+        try:
+            self.close()
+        except TorqueOffError as t:
+            error.add_note(str(t))
 
     def torque_off_best_effort(self) -> list[str]:
         """Switch torque off on every servo, trying each a few times (not at all once the
@@ -515,42 +554,61 @@ class ArmDriver:
         with self._failsafe():
             return self._poll()
 
-    def _poll(self) -> dict[int, ServoState]:
+    def _sync_read(self, address: int, length: int, what: str = "sync read",
+                   ignore_alert: bool = False) -> dict[int, bytes]:
+        """One sync read of `length` bytes at `address` from every servo: {id: data}.
+        Timeouts and corrupt packets are retried; a refusal, or (unless `ignore_alert`) a
+        latched hardware error, is raised at once."""
         port = self._require_port()
-        group = GroupSyncRead(port, self.ph, T.POLL_START, T.POLL_LENGTH)
+        group = GroupSyncRead(port, self.ph, address, length)
         for i in self.ids:
             group.addParam(i)
-        g = T.XM430["goal_position"].address - T.POLL_START
-        m = T.XM430["moving"].address - T.POLL_START
-        p = T.XM430["present_position"].address - T.POLL_START
         last: tuple[int, str] = (self.ids[0], "")
         for _ in range(self.retries + 1):
-            out: dict[int, ServoState] = {}
+            out: dict[int, bytes] = {}
             port.is_using = False
-            if self._io("sync read", group.txPacket) != COMM_SUCCESS:
-                last = (self.ids[0], "cannot send the sync read")
+            if self._io(what, group.txPacket) != COMM_SUCCESS:
+                last = (self.ids[0], f"cannot send the {what}")
                 self._recover()
                 continue
             for i in self.ids:
                 # readRx, not GroupSyncRead.rxPacket, so that the error byte is kept
-                data, result, error = self._io("sync read", self.ph.readRx, port, i, T.POLL_LENGTH)
-                if result != COMM_SUCCESS or error != 0 or len(data) != T.POLL_LENGTH:
+                data, result, error = self._io(what, self.ph.readRx, port, i, length)
+                if ignore_alert:
+                    error &= ~T.STATUS_ALERT
+                if result != COMM_SUCCESS or error != 0 or len(data) != length:
                     if result != COMM_SUCCESS or error:
                         text, final = self._fault(i, result, error)
                         if final:
                             port.is_using = False
-                            raise DynamixelError(i, f"sync read refused: {text}")
+                            raise DynamixelError(i, f"{what} refused: {text}")
                     else:
                         text = "short status packet"
                     last = (i, text)
                     break
-                out[i] = ServoState(goal=_from_le(data[g:g + 4], True), moving=bool(data[m]),
-                                    present=_from_le(data[p:p + 4], True))
+                out[i] = bytes(data)
             port.is_using = False
             if len(out) == len(self.ids):
                 return out
             self._recover()
-        raise DynamixelError(last[0], f"sync read failed {self.retries + 1} times: {last[1]}")
+        raise DynamixelError(last[0], f"{what} failed {self.retries + 1} times: {last[1]}")
+
+    def _poll(self) -> dict[int, ServoState]:
+        g = T.XM430["goal_position"].address - T.POLL_START
+        m = T.XM430["moving"].address - T.POLL_START
+        p = T.XM430["present_position"].address - T.POLL_START
+        return {i: ServoState(goal=_from_le(d[g:g + 4], True), moving=bool(d[m]),
+                              present=_from_le(d[p:p + 4], True))
+                for i, d in self._sync_read(T.POLL_START, T.POLL_LENGTH).items()}
+
+    def latched_errors(self) -> dict[int, int]:
+        """The servos that hold a hardware error, {id: Hardware Error Status bits}, by one
+        sync read of that byte from every servo (empty: none does)."""
+        f = T.XM430["hardware_error_status"]
+        with self._failsafe():
+            data = self._sync_read(f.address, f.size, "sync read of hardware error status",
+                                   ignore_alert=True)
+        return {i: d[0] for i, d in data.items() if d[0]}
 
     def present_ticks(self) -> np.ndarray:
         state = self.poll()
@@ -574,6 +632,9 @@ class ArmDriver:
         if not self.torque_on:
             raise DynamixelError(None, "torque is off; reset the rig before moving")
         with self._failsafe():
+            latched = self.latched_errors()  # before any goal: no servo may start moving
+            if latched:
+                raise LatchedHardwareError(latched)
             return self._move(ticks, float(timeout_s))
 
     def _move(self, ticks: np.ndarray, timeout_s: float) -> np.ndarray:

@@ -24,7 +24,7 @@ import numpy as np
 from ..kinematics import JOINT_LIMIT_DEG
 from ..rig import Observation, Rig
 from .camera import Camera
-from .dynamixel import ArmDriver, DynamixelError, log, torque_report
+from .dynamixel import ArmDriver, DynamixelError, TorqueOffError, log, torque_report
 
 
 class RigFaultError(RuntimeError):
@@ -87,13 +87,18 @@ class RealRig(Rig):
             self.arm.open()
             if self.camera is not None:
                 self.camera.start()
-        except BaseException:
-            self.close()
+        except BaseException as e:
+            try:
+                self.close()
+            except TorqueOffError as t:  # the error that stopped the opening comes first
+                e.add_note(str(t))
             raise
         return self
 
     def close(self) -> None:
-        """Torque off, camera off, signal handlers restored.  Safe to call twice."""
+        """Torque off, camera off, signal handlers restored.  A torque-off that fails is
+        raised (`TorqueOffError`, naming the servos that may still hold torque) once the
+        camera and the signals are back; closing a closed rig does nothing."""
         if not self._open:
             return
         self._open = False
