@@ -40,6 +40,35 @@ ABLATION_LEVELS = ("zero", "default", "high")
 #: The seed stream (`episode_seed`) of each reference planner; the floors other than
 #: ``random`` draw nothing.
 REFERENCE_STREAMS = {"nothing": 20, "random": 20, "target_joints": 20, "oracle": 30}
+#: The seed stream of each planner of Table I (10, 11, 12 in the order of `TABLE_METHODS`).
+PLAN_STREAMS = {m: 10 + i for i, m in enumerate(TABLE_METHODS)}
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One planner of an episode's rows: `method` (the rows' name), the planner, the seed
+    stream of its plans (`episode_seed(seed, episode, stream)`), and the rows' model label and
+    seed where they are not the run's (the planners on the simulator: "simulator", -1)."""
+
+    method: str
+    planner: object
+    stream: int
+    model_label: str | None = None
+    model_seed: int | None = None
+
+    def describe(self) -> dict:
+        """What a results folder's config.json records of it."""
+        return {"method": self.method, "planner": repr(self.planner), "stream": self.stream,
+                "model": self.model_label, "model_seed": self.model_seed}
+
+
+def entries(methods, scale: Scale) -> list[Entry]:
+    """`methods` as `Entry`s: a name is the registry's planner with the scale's options,
+    seeded from the stream of its place in the list (10, 11, ...); an `Entry` stays as it is."""
+    from .optimisers.planners import get_planner
+
+    return [m if isinstance(m, Entry) else Entry(m, get_planner(m, scale), 10 + i)
+            for i, m in enumerate(methods)]
 
 
 @dataclass
@@ -148,7 +177,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     results."""
     from .optimisers.planners import PlanProblem, get_planner
 
-    planners = [get_planner(m, scale) for m in methods]
+    plan_entries = entries(methods, scale)
     rig = rig if rig is not None else _sim_rig(scale.sim_noise)
     replay = not rig.supports_snapshot
     model_seed = scale.seed if model_seed is None else int(model_seed)
@@ -176,16 +205,20 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
             row[f"emd_target_robot_{lvl}_w2"] = emd_mod.emd_table(ep.target_mask, emd_mask(obs),
                                                                   EMD_FLOOR)["w2"]
 
-    for m_i, (method, planner) in enumerate(zip(methods, planners, strict=True)):
+    for m_i, entry in enumerate(plan_entries):
+        method = entry.method
         ep_m = make_episode(rig, scale, index) if replay and m_i > 0 else ep
-        problem = PlanProblem(ep_m.image_t, ep_m.joints_t, ep_m.image_target, model=model)
-        p = planner.plan(problem, seed=episode_seed(scale.seed, index, 10 + m_i))
+        problem = PlanProblem(ep_m.image_t, ep_m.joints_t, ep_m.image_target, model=model,
+                              rig=None if replay else rig, snapshot=ep.snapshot)
+        p = entry.planner.plan(problem, seed=episode_seed(scale.seed, index, entry.stream))
         if journals is not None and p.study is not None:
             save_journal(p.study, journal_file(journals, index, method))
         obs, robot_mask, exec_s = execute(p.executed_deg)
         imgs = {"target": ep_m.target_mask, "inferred": p.inferred, "robot": robot_mask}
         row = {
-            "episode": index, "method": method, "model": model_label, "model_seed": model_seed,
+            "episode": index, "method": method,
+            "model": model_label if entry.model_label is None else entry.model_label,
+            "model_seed": model_seed if entry.model_seed is None else entry.model_seed,
             **{f"j{k + 1}_planned": float(p.joints_deg[k]) for k in range(3)},
             **{f"j{k + 1}": float(p.executed_deg[k]) for k in range(3)},
             "clipped": bool(p.clipped), "sigma2": p.sigma2, "plan_mse": float(p.mse),
@@ -300,7 +333,8 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     model_seed = scale.seed if model_seed is None else int(model_seed)
     options = {"model_label": model_label, "model_seed": model_seed, "references": references,
                "ablation": ablation}
-    config = {"scale": scale.to_dict(), "model": str(Path(model_path).name), "methods": list(methods),
+    config = {"scale": scale.to_dict(), "model": str(Path(model_path).name),
+              "methods": [m if isinstance(m, str) else m.describe() for m in methods],
               "rig": "sim" if rig is None else type(rig).__name__, "n_episodes": n_episodes,
               **options}
     cfg_file = out / "config.json"
@@ -381,19 +415,28 @@ def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8
     if n_states < 1 or repeats < 2:
         raise ValueError("noise_floor_mse needs n_states >= 1 and repeats >= 2")
     rig = _sim_rig(noise)
-    rng = np.random.default_rng(episode_seed(seed, 0, 7))
     floors = []
-    for k in range(n_states):
-        rig.reset(seed=episode_seed(seed, k, 8))
-        for _ in range(2):
-            rig.move(kinematics.random_target(rng))
-        snap, command = rig.snapshot(), kinematics.random_target(rng)
+    for snap, _image, command in random_states(rig, n_states, seed):
         outcomes = []
         for _ in range(repeats):
             rig.restore(snap, stream=False)  # the same state, the rig's noise runs on
             outcomes.append(rig.move(command).image)
         floors.append(outcome_variance(outcomes))
     return float(np.mean(floors))
+
+
+def random_states(rig, n_states: int, seed: int = 0):
+    """The (state, command) pairs the floors are measured on: for each of `n_states`, a
+    seeded reset of `rig` and two random moves give the state (yielded as its snapshot and
+    its model-grid image), then one random command (deg).  Every floor of the same `seed`
+    sees the same pairs."""
+    rng = np.random.default_rng(episode_seed(seed, 0, 7))
+    for k in range(n_states):
+        rig.reset(seed=episode_seed(seed, k, 8))
+        for _ in range(2):
+            rig.move(kinematics.random_target(rng))
+        yield (rig.snapshot(), rig.observe().image.astype(np.float64),
+               kinematics.random_target(rng))
 
 
 def outcome_variance(outcomes) -> float:
@@ -439,14 +482,7 @@ def unseen_state_floor(sigmas_deg=(0.25, 0.5, 1.0), noise: str = "zero", n_state
     if n_states < 1 or repeats < 2:
         raise ValueError("unseen_state_floor needs n_states >= 1 and repeats >= 2")
     rig = _sim_rig(noise)
-    rng = np.random.default_rng(episode_seed(seed, 0, 7))
-    cases = []
-    for k in range(n_states):
-        rig.reset(seed=episode_seed(seed, k, 8))
-        for _ in range(2):
-            rig.move(kinematics.random_target(rng))
-        cases.append((rig.snapshot(), rig.observe().image.astype(np.float64),
-                      kinematics.random_target(rng)))
+    cases = list(random_states(rig, n_states, seed))
     rows = []
     for sigma in sigmas_deg:
         bend = np.random.default_rng(episode_seed(seed, int(round(sigma * 1000)), 9))

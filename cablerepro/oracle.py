@@ -8,15 +8,14 @@ their names where the evaluation and the book look them up.
 
 from __future__ import annotations
 
+from .optimisers.model_ops import NO_CABLE_COST, target_cost
 from .optimisers.references import (
     CEILING_METHODS,
     FLOOR_METHODS,
-    NO_CABLE_COST,
     REFERENCE_METHODS,
     OraclePlanner,
     best_so_far,
     oracle_search,
-    target_cost,
 )
 
 __all__ = ["CEILING_METHODS", "FLOOR_METHODS", "NO_CABLE_COST", "REFERENCE_METHODS",

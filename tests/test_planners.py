@@ -37,7 +37,7 @@ def problem(sim):
 
 
 def test_the_registry_holds_the_planners_and_the_references():
-    assert set(O.PLANNERS) == set(O.METHODS) | set(O.REFERENCE_METHODS)
+    assert set(O.PLANNERS) == set(O.METHODS) | set(O.REFERENCE_METHODS) | set(O.SIM_METHODS)
     with pytest.raises(ValueError, match="unknown method 'adam'.*'gradient'.*'oracle'"):
         O.get_planner("adam", SMALL)
     with pytest.raises(O.PlanInputError, match="no option"):
@@ -58,10 +58,11 @@ def test_every_planner_keeps_the_contract(name, problem):
     assert p.clipped == bool(np.any(p.executed_deg != p.joints_deg))
     # the trace: one loss per step (and one at J*), one objective per trial, or none
     n = {"gradient": SMALL.grad_steps + 1, "gradient_dt": SMALL.grad_steps + 1,
-         "bbo": SMALL.n_trials, "ours": SMALL.n_trials, "oracle": SMALL.oracle_trials}.get(name, 0)
+         "bbo": SMALL.n_trials, "ours": SMALL.n_trials, "oracle": SMALL.oracle_trials,
+         "bbo_sim": SMALL.sim_trials, "ours_sim": SMALL.sim_trials}.get(name, 0)
     assert p.trace.dtype == np.float64 and p.trace.shape == (n,)
     assert np.all(np.isfinite(p.trace))
-    assert (p.study is not None) == (name in ("bbo", "ours", "oracle"))
+    assert (p.study is not None) == (name in ("bbo", "ours", "oracle", *O.SIM_METHODS))
     if p.study is not None:
         assert p.trace.tolist() == [t.values[0] for t in O.complete_trials(p.study)]
     if name in MODEL_FREE:
@@ -109,6 +110,11 @@ def test_bad_input_is_refused_by_name(name, problem):
     elif name == "target_joints":
         refused("needs joints_target_deg", joints_target_deg=None)
         refused("joints_target: .*range of motion", joints_target_deg=[0.0, 120.0, 0.0])
+    elif name in O.SIM_METHODS:
+        refused("restores snapshots", rig=object())
+        refused("needs the snapshot", snapshot=None)
+        refused("image_t must have shape", image_t=np.zeros((40, 64), np.float32))
+        refused("joints_t: .*not finite", joints_t_deg=[0.0, np.nan, 0.0])
     elif name == "oracle":
         refused("restores snapshots", rig=object())
         refused("snapshot", snapshot=None)

@@ -13,13 +13,16 @@ Modules, one concept each:
   (gradient, gradient_dt, bbo, ours) and the registry (`PLANNERS`, `get_planner`,
   `register`, and `plan`, a shortcut for the model planners);
 - `references`: the planners that need no model, the floors (nothing, random,
-  target_joints) and the oracle that searches the simulator.
+  target_joints) and the oracle that searches the simulator;
+- `simulated`: BBO and Ours with the simulator as their forward model (bbo_sim, ours_sim).
 """
 
 from ..kinematics import JOINT_LIMIT_DEG, N_JOINTS
 from .checks import PlanInputError, check_image, check_n_trials, check_plan_joints, check_sigma2_range
 from .gradient import DT_LOSS, distance_image, dt_loss_fn, gradient_descent, joint_gradient, make_loss
 from .model_ops import (
+    NO_CABLE_COST,
+    OBJECTIVES,
     PLAN_TORCH_THREADS,
     Context,
     draw_eps,
@@ -31,6 +34,7 @@ from .model_ops import (
     predict,
     reparameterise,
     samples_deg,
+    target_cost,
     torch_threads,
 )
 from .planners import (
@@ -52,7 +56,6 @@ from .planners import (
 from .references import (
     CEILING_METHODS,
     FLOOR_METHODS,
-    NO_CABLE_COST,
     REFERENCE_METHODS,
     NothingPlanner,
     OraclePlanner,
@@ -60,8 +63,8 @@ from .references import (
     TargetJointsPlanner,
     best_so_far,
     oracle_search,
-    target_cost,
 )
+from .simulated import SIM_METHODS, SimulatedPlanner, SimulatorModel, sim_options
 from .study import (
     TPE_FIXED_DEFAULTS,
     TPE_SETTINGS,
@@ -77,13 +80,15 @@ from .study import (
 __all__ = [
     "BBOPlanner", "CEILING_METHODS", "Context", "DT_LOSS", "FLOOR_METHODS", "GradientPlanner",
     "GradientResult", "JOINT_LIMIT_DEG", "METHODS", "NO_CABLE_COST", "N_JOINTS", "NothingPlanner",
+    "OBJECTIVES",
     "OraclePlanner", "OursPlanner", "PLANNERS", "PLAN_TORCH_THREADS", "Plan", "PlanInputError",
-    "PlanProblem", "Planner", "REFERENCE_METHODS", "RandomPlanner", "TPE_FIXED_DEFAULTS",
+    "PlanProblem", "Planner", "REFERENCE_METHODS", "RandomPlanner",
+    "SIM_METHODS", "SimulatedPlanner", "SimulatorModel", "TPE_FIXED_DEFAULTS",
     "TPE_SETTINGS", "TargetJointsPlanner", "best_so_far", "check_image", "check_n_trials",
     "check_plan_joints", "check_sigma2_range", "clock", "complete_trials", "distance_image",
     "draw_eps", "dt_loss_fn", "eval_mode", "executed", "g1", "g1_batch", "g1_values",
     "get_planner", "gradient_descent", "joint_gradient", "make_context", "make_loss",
     "make_sampler", "open_study", "oracle_search", "pareto_front", "plan", "predict",
-    "reparameterise", "samples_deg",
+    "reparameterise", "samples_deg", "sim_options",
     "register", "resume_seed", "run_study", "select_ours", "target_cost", "torch_threads",
 ]

@@ -9,6 +9,7 @@ and the m samples of g1 are one batch under ``torch.inference_mode``.
 from __future__ import annotations
 
 import contextlib
+import math
 
 import numpy as np
 import torch
@@ -17,6 +18,15 @@ import torch.nn.functional as F
 from ..kinematics import N_JOINTS, denormalise, normalise
 from ..model import is_forward_model
 from .checks import PlanInputError, check_image, check_plan_joints
+
+#: What the search planners score an outcome with, per image against I_target: "mse", the
+#: paper's (eq. 4, and eq. 3 per sample), or "w2", the EMD the book evaluates with (W2^2 in
+#: mm^2 on the common grid, `NO_CABLE_COST` for an image without cable), which the planners
+#: on the simulator also use (book/specification.md, section Method or model).
+OBJECTIVES = ("mse", "w2")
+#: The cost of an outcome that has no cable in view (the EMD is undefined): worse than any
+#: reachable EMD (the table's diagonal is 944 mm, so W2^2 < 1e6 mm^2).
+NO_CABLE_COST = 1e7
 
 # Torch intra-op threads while planning [choice]: one batch of 200 small images does not
 # pay for thread hand-offs, and on a busy 2-core machine 2 threads were measured 7x slower
@@ -31,12 +41,29 @@ def _device(model: torch.nn.Module) -> torch.device:
         return torch.device("cpu")
 
 
+def target_cost(image_target, image) -> float:
+    """W2^2 (mm^2) between I_target and an outcome on the common grid; NO_CABLE_COST when the
+    outcome shows no cable."""
+    from .. import emd as emd_mod
+
+    v = emd_mod.emd_table(image_target, image)["w2"]
+    return NO_CABLE_COST if not math.isfinite(v) else float(v)
+
+
+def check_objective(objective: str) -> str:
+    if objective not in OBJECTIVES:
+        raise PlanInputError(f"unknown objective {objective!r}; choose one of {OBJECTIVES}")
+    return objective
+
+
 class Context:
-    """I_t encoded once, J_t and I_target as tensors on the model's device (section II-B)."""
+    """I_t encoded once, J_t and I_target as tensors on the model's device (section II-B);
+    `objective` (one of `OBJECTIVES`) is what `losses` scores a prediction with."""
 
     def __init__(self, model: torch.nn.Module, image_t: np.ndarray, joints_t_deg: np.ndarray,
-                 image_target: np.ndarray):
+                 image_target: np.ndarray, objective: str = "mse"):
         self.model = model
+        self.objective = check_objective(objective)
         self.device = _device(model)
         self.image_t = image_t
         self.target_np = image_target
@@ -65,6 +92,14 @@ class Context:
         """Per-image MSE against the target: (B,)."""
         return ((pred - self.target) ** 2).mean(dim=(1, 2, 3))
 
+    def losses(self, pred: torch.Tensor) -> torch.Tensor:
+        """Per-image `objective` against the target: (B,)."""
+        if self.objective == "mse":
+            return self.mse(pred)
+        images = pred[:, 0].detach().cpu().numpy()
+        return torch.as_tensor([target_cost(self.target_np, im) for im in images],
+                               dtype=torch.float64)
+
     def predict_deg(self, joints_deg) -> np.ndarray:
         """f(I_t, J_t, J) for joints in degrees, (N, 3) -> (N, H, W) float32."""
         j = torch.as_tensor(normalise(np.atleast_2d(joints_deg)), dtype=torch.float32,
@@ -74,14 +109,14 @@ class Context:
         return out[:, 0].float().cpu().numpy()
 
 
-def make_context(model, image_t, joints_t_deg, image_target) -> Context:
+def make_context(model, image_t, joints_t_deg, image_target, objective: str = "mse") -> Context:
     """A `Context` from checked inputs (PlanInputError naming the bad one otherwise)."""
     if model is None:
         raise PlanInputError("this planner needs a forward model (the plan problem has none)")
     it = check_image(image_t, "image_t")
     tg = check_image(image_target, "image_target")
     jt = check_plan_joints(joints_t_deg, "joints_t")
-    return Context(model, it, jt, tg)
+    return Context(model, it, jt, tg, objective)
 
 
 def predict(model: torch.nn.Module, image_t, joints_t_deg, joints_next_deg) -> np.ndarray:
@@ -139,9 +174,12 @@ def g1_batch(ctx: Context, mu01: torch.Tensor, sigma2: float, eps: torch.Tensor)
     """eq. 3, the one objective of MOBBO (the ``ours`` planner and `g1` both call it): the
     mean over the m rows of eps of MSE(f(I_t, J_t, mu + sigma^2 eps_i), I_target), for
     normalised joints `mu01` (3,), as a 0-d tensor.  The m samples are one fused decode; the
-    mean over every pixel of the m images equals the mean of the m per-image MSEs."""
+    mean over every pixel of the m images equals the mean of the m per-image MSEs.  With the
+    context's objective "w2", the mean of the m samples' W2^2 instead."""
     pred = ctx.decode(reparameterise(mu01, sigma2, eps))
-    return F.mse_loss(pred, ctx.target.expand_as(pred))
+    if ctx.objective == "mse":
+        return F.mse_loss(pred, ctx.target.expand_as(pred))
+    return ctx.losses(pred).mean()
 
 
 def g1_values(ctx: Context, mu_deg, sigma2: float, eps: torch.Tensor) -> float:

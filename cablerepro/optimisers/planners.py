@@ -55,6 +55,7 @@ from .gradient import DT_LOSS, LOSSES, gradient_descent, make_loss
 from .model_ops import (
     PLAN_TORCH_THREADS,
     Context,
+    check_objective,
     draw_eps,
     eval_mode,
     g1_batch,
@@ -166,11 +167,21 @@ def _inputs_digest(ctx: Context, *extra) -> str:
     return digest(ctx.image_t, ctx.jt.cpu().numpy(), ctx.target_np, *extra)
 
 
+def _variant_attrs(ctx: Context, repeats: int = 1) -> dict:
+    """What a study's name and user attributes add for the options beyond the paper's
+    planners (an objective other than MSE, several outcomes a trial); nothing for the
+    paper's, whose studies keep the names and attributes they had."""
+    return {**({} if ctx.objective == "mse" else {"objective": ctx.objective}),
+            **({} if repeats == 1 else {"repeats": repeats})}
+
+
 @contextlib.contextmanager
-def _planning(problem: PlanProblem):
+def _planning(problem: PlanProblem, objective: str = "mse"):
     """The model planners' set-up, in one place: the problem's checked `Context` (I_t encoded
-    once), then the model in eval mode on `PLAN_TORCH_THREADS` threads while planning."""
-    ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg, problem.image_target)
+    once, scoring with `objective`), then the model in eval mode on `PLAN_TORCH_THREADS`
+    threads while planning."""
+    ctx = make_context(problem.model, problem.image_t, problem.joints_t_deg, problem.image_target,
+                       objective)
     with eval_mode(problem.model), torch_threads(PLAN_TORCH_THREADS):
         yield ctx
 
@@ -257,45 +268,53 @@ class GradientPlanner:
 @dataclass(frozen=True, eq=False)
 class BBOPlanner:
     """``bbo``: TPE over three integers in `bbo_range` (deg), objective MSE, `n_trials`
-    trials; `storage`: a journal file in which a study of the same name resumes."""
+    trials; `storage`: a journal file in which a study of the same name resumes.
+    `repeats`: outcomes of f per trial, the objective their mean (1 for a deterministic
+    model; ``bbo_sim``, whose f is a rollout with fresh noise, averages several).
+    `objective`: "mse" (the paper's) or "w2" (`model_ops.OBJECTIVES`)."""
 
     n_trials: int
     bbo_range: tuple[int, int]
     storage: str | Path | None = None
     study_name: str | None = None
+    repeats: int = 1
+    objective: str = "mse"
 
     name: ClassVar[str] = "bbo"
     stochastic: ClassVar[bool] = True
 
     def __post_init__(self):
         object.__setattr__(self, "n_trials", check_n_trials(self.n_trials))
+        object.__setattr__(self, "repeats", check_n_trials(self.repeats, "repeats"))
+        check_objective(self.objective)
 
     def plan(self, problem: PlanProblem, *, seed: int) -> Plan:
         t0 = time.perf_counter()
-        with _planning(problem) as ctx:
+        with _planning(problem, self.objective) as ctx:
             return self._plan(ctx, seed, t0)
 
     def _plan(self, ctx: Context, seed: int, t0: float) -> Plan:
-        n, storage = self.n_trials, self.storage
+        n, storage, r = self.n_trials, self.storage, self.repeats
         lo, hi = (int(v) for v in self.bbo_range)
-        dg = _inputs_digest(ctx, "bbo", seed, lo, hi)
+        dg = _inputs_digest(ctx, "bbo", seed, lo, hi, *_variant_attrs(ctx, r).items())
         study = open_study(self.study_name or f"bbo-{dg}", ["minimize"], seed, storage)
 
         def objective(trial: optuna.Trial) -> float:
             j = [trial.suggest_int(f"j{i + 1}", lo, hi) for i in range(N_JOINTS)]
             t, c = time.perf_counter(), time.thread_time()
             x = torch.as_tensor(normalise(j), dtype=torch.float32, device=ctx.device).reshape(1, 3)
-            v = float(ctx.mse(ctx.decode(x))[0])
+            v = float(ctx.losses(ctx.decode(x.expand(r, N_JOINTS))).mean())
             clock.add(t, c)
             return v
 
         attrs = {"method": "bbo", "inputs": dg, "seed": int(seed), "bbo_range": [lo, hi],
-                 "optuna_version": optuna.__version__, "tpe": TPE_SETTINGS}
+                 "optuna_version": optuna.__version__, "tpe": TPE_SETTINGS,
+                 **_variant_attrs(ctx, repeats=r)}
         info = run_study(study, objective, n, seed, attrs)
         best = study.best_trial
         j = np.array([best.params[f"j{i + 1}"] for i in range(N_JOINTS)], dtype=np.float64)
         meta = {"tpe": TPE_SETTINGS, "tpe_fixed": TPE_FIXED_DEFAULTS, "n_trials": n,
-                "study_name": study.study_name,
+                "repeats": r, "objective": ctx.objective, "study_name": study.study_name,
                 "storage": None if storage is None else str(storage),
                 "best_value": best.value, **info}
         trace = [t.value for t in complete_trials(study)]
@@ -309,7 +328,8 @@ class BBOPlanner:
 class OursPlanner:
     """``ours`` (MOBBO, eqs. 3-4): TPE over mu (three integers in `bbo_range` deg) and sigma^2
     (in `sigma2_range`), objectives g1 (m = `m_samples`, minimised) and sigma^2 (maximised);
-    J* = the mu of the lowest g1 with sigma^2 in the band (`select_ours`)."""
+    J* = the mu of the lowest g1 with sigma^2 in the band (`select_ours`).  `objective`:
+    what g1 averages over the samples, "mse" (eq. 3) or "w2" (`model_ops.OBJECTIVES`)."""
 
     n_trials: int
     bbo_range: tuple[int, int]
@@ -317,6 +337,7 @@ class OursPlanner:
     sigma2_range: tuple[float, float]
     storage: str | Path | None = None
     study_name: str | None = None
+    objective: str = "mse"
 
     name: ClassVar[str] = "ours"
     stochastic: ClassVar[bool] = True
@@ -325,10 +346,11 @@ class OursPlanner:
         object.__setattr__(self, "n_trials", check_n_trials(self.n_trials))
         object.__setattr__(self, "sigma2_range", check_sigma2_range(self.sigma2_range))
         object.__setattr__(self, "m_samples", int(self.m_samples))
+        check_objective(self.objective)
 
     def plan(self, problem: PlanProblem, *, seed: int) -> Plan:
         t0 = time.perf_counter()
-        with _planning(problem) as ctx:
+        with _planning(problem, self.objective) as ctx:
             return self._plan(ctx, seed, t0)
 
     def _plan(self, ctx: Context, seed: int, t0: float) -> Plan:
@@ -337,7 +359,7 @@ class OursPlanner:
         s_lo, s_hi = band
         m = self.m_samples
         eps = draw_eps(m, seed, ctx.device)
-        dg = _inputs_digest(ctx, "ours", seed, lo, hi, s_lo, s_hi, m)
+        dg = _inputs_digest(ctx, "ours", seed, lo, hi, s_lo, s_hi, m, *_variant_attrs(ctx).items())
         study = open_study(self.study_name or f"ours-{dg}", ["minimize", "maximize"], seed,
                            storage)
         deg2n = 1.0 / (2 * JOINT_LIMIT_DEG)
@@ -353,13 +375,14 @@ class OursPlanner:
             return v, s2
 
         attrs = {"method": "ours", "inputs": dg, "seed": int(seed), "bbo_range": [lo, hi],
-                 "sigma2_range": [s_lo, s_hi], "m_samples": m,
+                 "sigma2_range": [s_lo, s_hi], "m_samples": m, **_variant_attrs(ctx),
                  "optuna_version": optuna.__version__, "tpe": TPE_SETTINGS}
         info = run_study(study, objective, n, seed, attrs)
         best = select_ours(study, band)
         mu = np.array([best.params[f"mu{i + 1}"] for i in range(N_JOINTS)], dtype=np.float64)
         meta = {"tpe": TPE_SETTINGS, "tpe_fixed": TPE_FIXED_DEFAULTS, "n_trials": n,
-                "m_samples": m, "sigma2_range": [s_lo, s_hi], "g1": best.values[0],
+                "m_samples": m, "sigma2_range": [s_lo, s_hi], "objective": ctx.objective,
+                "g1": best.values[0],
                 "study_name": study.study_name,
                 "storage": None if storage is None else str(storage),
                 "reparameterisation": "J = mu + sigma^2 * eps (as written in the paper)", **info}

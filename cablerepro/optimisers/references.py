@@ -22,7 +22,6 @@ take no planning time worth the name, except the oracle's (``seconds``).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import ClassVar
@@ -34,15 +33,13 @@ from .. import kinematics
 from ..config import Scale
 from ..rig import Rig, SnapshotRig
 from .checks import PlanInputError, check_image, check_plan_joints
+from .model_ops import target_cost
 from .planners import Plan, PlanProblem, build, executed, register
 from .study import complete_trials, make_sampler
 
 FLOOR_METHODS = ("nothing", "random", "target_joints")
 CEILING_METHODS = ("oracle",)
 REFERENCE_METHODS = FLOOR_METHODS + CEILING_METHODS
-#: The cost of a trial whose outcome has no cable in view (the EMD is undefined): worse than
-#: any reachable EMD (the table's diagonal is 944 mm, so W2^2 < 1e6 mm^2).
-NO_CABLE_COST = 1e7
 
 
 def _model_free(method: str, joints, *, execute: bool = True, trace=(), seconds: float = 0.0,
@@ -93,15 +90,6 @@ class TargetJointsPlanner:
                                  "at which I_target was taken (the plan problem has none)")
         return _model_free(self.name, check_plan_joints(problem.joints_target_deg,
                                                         "joints_target"))
-
-
-def target_cost(image_target, image) -> float:
-    """W2^2 (mm^2) between I_target and an outcome on the common grid; NO_CABLE_COST when the
-    outcome shows no cable."""
-    from .. import emd as emd_mod
-
-    v = emd_mod.emd_table(image_target, image)["w2"]
-    return NO_CABLE_COST if not math.isfinite(v) else float(v)
 
 
 def oracle_search(rig: SnapshotRig, snapshot: dict, image_target, *, n_trials: int,
