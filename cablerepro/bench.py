@@ -301,6 +301,51 @@ def bench_arm(args) -> int:
     return 0
 
 
+# --- simplan: BBO and Ours on the simulator (cablerepro.optimisers.simulated) --------------
+
+
+def bench_simplan(args) -> int:
+    """`cablerepro bench simplan`: ``bbo_sim`` and ``ours_sim`` planning one full-scale
+    episode (``sim_trials`` trials of ``m_sim`` rollouts each) with each objective, one
+    after the other in this process: rollouts per second, seconds per plan, the sampler's
+    share, and the projected wall time of the method-or-model run
+    (`cablerepro.method_or_model`: five plans on the simulator and two short ones on the
+    model per episode) on the given workers."""
+    from . import method_or_model
+
+    scale = get_scale(getattr(args, "scale", None) or "full", getattr(args, "seed", None))
+    workers = getattr(args, "workers", None) or os.cpu_count() or 1
+    rig = make_rig(f"sim:{scale.sim_noise}")
+    ep = experiment.make_episode(rig, scale, 0)
+    problem = PlanProblem(ep.image_t, ep.joints_t, ep.image_target, rig=rig, snapshot=ep.snapshot)
+    print(f"one episode, {scale.sim_trials} trials x {scale.m_sim} rollouts per plan "
+          f"(scale {scale.name}), {scale.sim_noise} noise, 1 process")
+    print(f"{'planner':16s}{'rollouts':>10s}{'s / plan':>10s}{'rollouts/s':>12s}"
+          f"{'ms / rollout':>14s}{'sampler s':>11s}")
+    per_rollout = []
+    for objective in optimisers.OBJECTIVES:
+        for name in optimisers.SIM_METHODS:
+            t0 = time.perf_counter()
+            p = get_planner(name, scale, objective=objective).plan(
+                problem, seed=experiment.episode_seed(scale.seed, 0, 11))
+            dt = time.perf_counter() - t0
+            n = p.meta["rollouts"]
+            per_rollout.append(dt / n)
+            print(f"{name + ', ' + objective:16s}{n:>10d}{dt:>10.1f}{n / dt:>12.1f}"
+                  f"{1e3 * p.meta['model_seconds'] / n:>14.1f}{p.meta['sampler_seconds']:>11.2f}")
+    # an episode: its random steps, the plans on the simulator and one execution per plan
+    plans = sum(method_or_model.TABLE_ROWS[m][1] == "simulator"
+                for m in method_or_model.RUN_METHODS)
+    moves = scale.episode_steps + plans * (scale.sim_trials * scale.m_sim + 1) + len(
+        method_or_model.RUN_METHODS)
+    episode = moves * float(np.mean(per_rollout))
+    n_ep = method_or_model.n_run_episodes(scale)
+    print(f"projected method-or-model run: {episode:.0f} s an episode ({plans} plans on the "
+          f"simulator, its moves and executions), {n_ep} episodes on {workers} workers: "
+          f"{episode * n_ep / workers / 60:.1f} min (target: at most 25 min on 2 workers)")
+    return 0
+
+
 # --- sweep: the Dask grid (cablerepro.sweep) -------------------------------------------------
 
 #: The grid the sweep's tests run (tests/test_sweep.py): deliberately tiny quick-scale cells.
@@ -414,5 +459,6 @@ BENCHMARKS = {
     "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
     "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),
     "arm": (bench_arm, "the real rig's move on the emulated bus, and its hardware-error check"),
+    "simplan": (bench_simplan, "rollouts per second and seconds per plan of bbo_sim and ours_sim"),
     "sweep": (bench_sweep, "a 2 x 2 Dask sweep on 1 and 2 workers; cost of a full-scale cell"),
 }

@@ -308,6 +308,15 @@ def _cli_evaluate(args) -> int:
                                 journals=args.keep_journals)
         print(args.out)
         return 0
+    if args.method_or_model:
+        if args.out or args.model or args.compare_arch:
+            raise SystemExit("evaluate --method-or-model takes neither --out, --model nor "
+                             "--compare-arch: it plans with the pipeline's model and the "
+                             "simulator on the scale's first sim_episodes episodes")
+        out = pipeline.method_or_model(scale, into=paths.RESULTS if args.commit else None,
+                                       workers=args.workers, progress=not args.quiet)
+        print(out)
+        return 0
     if args.compare_arch:
         if args.out or args.model:
             raise SystemExit("evaluate --compare-arch takes neither --out nor --model: it "
@@ -349,9 +358,13 @@ def add_evaluate(sub) -> None:
     p.add_argument("--compare-arch", default=None, choices=("kin", "paper", "unet", "frame"),
                    help="the planners with the model of this architecture on the first "
                    "seed_episodes episodes (pipeline.arch_evaluation), for Table I's comparison")
+    p.add_argument("--method-or-model", action="store_true",
+                   help="BBO and Ours with the simulator as their forward model beside the "
+                   "model at their budget, on the first sim_episodes episodes "
+                   "(pipeline.method_or_model; resumable)")
     p.add_argument("--commit", action="store_true",
-                   help="with --compare-arch: compute into data/results/ and list it in the "
-                   "manifest")
+                   help="with --compare-arch or --method-or-model: compute into data/results/ "
+                   "and list it in the manifest")
     p.add_argument("--rig", default="sim", choices=["sim", "real"])
     p.add_argument("--calibration", default=None, help="--rig real: the calibration file")
     p.add_argument("--keep-journals", action="store_true",

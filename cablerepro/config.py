@@ -71,6 +71,12 @@ class Scale:
     episode_steps: int = 6  # random steps before planning
     target_step: int = 3  # the image after this step is I_target
     oracle_trials: int = 100  # TPE trials of the oracle that searches the simulator itself
+    # --- method or model: BBO and Ours planning on the simulator itself ("bbo_sim",
+    # "ours_sim"; book/specification.md, section Method or model) ---
+    sim_trials: int = 50  # their TPE trials (a trial is m_sim rollouts, not one decode)
+    m_sim: int = 4  # rollouts per trial: g1's samples for ours_sim, repeats at mu for bbo_sim
+    sim_episodes: int = 40  # the first episodes of the robot experiment they plan on
+    spread_states: int = 24  # (state, command) pairs that measure the noise in joint degrees
     model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
     seed_episodes: int = 20  # episodes evaluated with each further training seed (the first ones)
     # --- figures ---
@@ -116,6 +122,10 @@ QUICK = Scale(
     grad_steps=60,
     n_episodes=4,
     oracle_trials=8,
+    sim_trials=8,
+    m_sim=2,
+    sim_episodes=2,
+    spread_states=3,
     model_seeds=(0, 1),
     seed_episodes=2,
     mirror_average=True,

@@ -90,6 +90,23 @@ def evaluation(scale: Scale) -> tuple[Any, dict, dict]:
     return load_evaluation(pipeline.evaluation(scale))
 
 
+def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *, n_boot: int = 2000):
+    """The answer to "does Ours beat BBO, and why?" (`method_or_model.answer`) for `scale`:
+    the planners on the simulator paired with the robot experiment's rows `df` (default: the
+    headline's, `pipeline.evaluation_frame`) at the fitted W2^2 unit `fit` (default: fitted
+    to them), with the study's noise measurement: (answer, paired frame, spread)."""
+    from . import method_or_model as study
+    from . import pipeline, units
+
+    if df is None:
+        df = pipeline.evaluation_frame(scale)[0]
+    if fit is None:
+        fit = units.fit_paper_unit(df, "w2", n_boot=n_boot, seed=scale.seed)
+    rows, spread = study.load(pipeline.method_or_model(scale))
+    frame = study.paired_frame(df, rows, scale.seed)
+    return study.answer(frame, fit, n_boot=n_boot, seed=scale.seed), frame, spread
+
+
 def column(df: Any, name: str, method: str) -> np.ndarray:
     """Column `name` of method `method`'s rows, in episode order, as float64."""
     if name not in df.columns:

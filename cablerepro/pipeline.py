@@ -199,6 +199,27 @@ def as_trained_evaluations(scale: Scale) -> list[Path]:
     return [f for f in found if f is not None]
 
 
+#: BBO and Ours planned on the simulator beside the learned model (`method_or_model.run`):
+#: what the robot experiment's planners read (its episodes, its model, its planners' settings)
+#: and the planners on the simulator's budget.
+METHOD_FIELDS = EVAL_FIELDS + ("sim_trials", "m_sim", "sim_episodes", "spread_states")
+
+
+def method_or_model(scale: Scale, into: Path | None = None, workers: int | None = None, *,
+                    progress: bool = True) -> Path:
+    """BBO and Ours with the simulator as their forward model, and with the book's model at
+    the same budget, on the first `scale.sim_episodes` episodes of the robot experiment (one
+    file per episode, resumable; `cablerepro.method_or_model`)."""
+    from . import method_or_model as study
+
+    ckpt = model(scale, into=into, progress=progress)
+
+    def compute(work: Path) -> None:
+        study.run(scale, ckpt, work, workers=workers, progress=progress)
+
+    return store.artifact("methodmodel", scale, key(scale, METHOD_FIELDS), compute, into=into)
+
+
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
     """Every evaluation folder of the headline: the main one, then one per further seed of
     `scale.model_seeds`."""
@@ -376,6 +397,7 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS,
     steps = [lambda: model(scale, into=into)]
     steps += [lambda s=s: model(scale, into=into, train_seed=s) for s in further_seeds(scale)]
     steps += evaluation_steps(scale, into=into)
+    steps += [lambda: method_or_model(scale, into=into)]
     steps += [lambda: fig3(scale, into=into), lambda: fig4(scale, into=into),
               lambda: fig5(scale, into=into)]
     produced = []

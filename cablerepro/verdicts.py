@@ -71,7 +71,14 @@ REASONS = {"claimed side": HOLDS, "reverse": DOES_NOT, "no effect": DOES_NOT,
 
 FLOOR_LABELS = {"nothing": "Do nothing", "random": "Random command",
                 "target_joints": "Target's joints", "oracle": "Oracle (simulator)"}
-METHOD_LABELS = {**TABLE1_METHOD_LABELS, **FLOOR_LABELS}
+#: BBO and Ours planned on the simulator itself, and with the learned model at their budget
+#: (`cablerepro.method_or_model`).
+SIM_LABELS = {"bbo_sim": "BBO, simulator as model", "ours_sim": "Ours, simulator as model",
+              "bbo_sim_w2": "BBO, simulator, W2² objective",
+              "ours_sim_w2": "Ours, simulator, W2² objective",
+              "ours_sim_w2_matched": "Ours, simulator, W2², matched band",
+              "bbo_short": "BBO, learned, short budget", "ours_short": "Ours, learned, short budget"}
+METHOD_LABELS = {**TABLE1_METHOD_LABELS, **FLOOR_LABELS, **SIM_LABELS}
 
 # --------------------------------------------------------------------------- the rule
 
@@ -756,11 +763,13 @@ def claims_summary(claims: dict[str, ClaimVerdict]):
 
 
 def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: int = 2000,
-                     seed: int = 0, level: float = 0.95, model: str = "main"):
+                     seed: int = 0, level: float = 0.95, model: str = "main",
+                     methods: Sequence[str] = TABLE1_METHODS):
     """Each method's place between the random floor (0) and the oracle (1) on the median EMD:
     score = (median_random - median_m) / (median_random - median_oracle).  A miss (NaN) counts
-    as +inf in the median.  The planners under `model`, the floors and the oracle are taken on
-    the same (model seed, episode) cells and resampled together (two-level bootstrap).  Returns
+    as +inf in the median.  The planners of `methods` under `model` (those `df` holds), the
+    floors and the oracle are taken on the same (model seed, episode) cells and resampled
+    together (two-level bootstrap).  Returns
     a DataFrame: method (its label), key (its name in the evaluation, e.g. "bbo"), median
     (mm^2 | mm), score, lo, hi (central `level` interval), seed_sd (spread of the per-seed
     score)."""
@@ -772,7 +781,7 @@ def unit_free_scores(df, pair: str = "target_robot", cost: str = "w2", n_boot: i
     for need in ("random", "oracle"):
         if need not in present:
             raise ValueError(f"the unit-free score needs the {need!r} rows")
-    ms = [m for m in (*TABLE1_METHODS, *stats.FLOORS) if m in present]
+    ms = [m for m in (*methods, *stats.FLOORS) if m in present]
     vals, seeds, _ = stats.evaluation_cells(df, pair, cost, ms, model)
     counts = stats.hierarchical_counts(seeds, n_boot, seed)
     ones = np.ones((1, seeds.size))

@@ -434,14 +434,14 @@ def test_reproduce_times_every_step_in_the_order_made(monkeypatch, tmp_path):
     monkeypatch.setattr(pipeline, "model", step("model"))
     monkeypatch.setattr(pipeline, "evaluation", step("evaluation", 0.05))
     monkeypatch.setattr(pipeline, "seed_evaluation", step("seed"))
-    for fig in ("fig3", "fig4", "fig5"):
+    for fig in ("fig3", "fig4", "fig5", "method_or_model"):
         monkeypatch.setattr(pipeline, fig, step(fig))
     scale = QUICK.replace(model_seeds=(0, 1, 2))
     timings = {}
     produced = pipeline.reproduce(scale, into=None, timings=timings)
     assert [p.name for p in produced] == calls == list(timings)
     assert calls == ["model-", "model-1", "model-2", "evaluation-", "seed-1", "seed-2",
-                     "fig3-", "fig4-", "fig5-"]
+                     "method_or_model-", "fig3-", "fig4-", "fig5-"]
     assert timings["evaluation-"] >= 0.05 > max(v for k, v in timings.items() if k != "evaluation-")
     # without `timings` the same results are made
     calls.clear()

@@ -23,7 +23,8 @@ PKG = Path(cablerepro.__file__).parent
 FIELDS = [f.name for f in dataclasses.fields(Scale)]
 PROPERTIES = {"n_frames": ("n_chains", "frames_per_chain"), "n_pairs": ("n_chains", "frames_per_chain")}
 ARTIFACTS = {"dataset": P.DATA_FIELDS, "model": P.MODEL_FIELDS, "evaluation": P.EVAL_FIELDS,
-             "fig3": P.FIG3_FIELDS, "fig4": P.FIG4_FIELDS, "fig5": P.FIG5_FIELDS}
+             "fig3": P.FIG3_FIELDS, "fig4": P.FIG4_FIELDS, "fig5": P.FIG5_FIELDS,
+             "method_or_model": P.METHOD_FIELDS}
 # Read only for labels, file names and the record of what made an artifact, not its content.
 NOT_CONTENT = {"name", "extra"}
 # Names of (configuration) arguments through which functions receive a Scale.
