@@ -71,6 +71,22 @@ def check_executed(path: Path) -> None:
                 raise NotebookCheckError(f"{path}: code cell {i} has an error: {out.get('ename')}")
 
 
+def hide_injected_parameters(path: Path) -> None:
+    """Tag the cell papermill injects with the page's parameters "remove-cell", so the
+    built page does not show it (the executed notebook keeps it)."""
+    nb = json.loads(Path(path).read_text())
+    changed = False
+    for cell in nb.get("cells", []):
+        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
+        if "injected-parameters" in tags and "remove-cell" not in tags:
+            tags.append("remove-cell")
+            changed = True
+    if changed:
+        from .store import atomic_write_text
+
+        atomic_write_text(path, json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
+
+
 def stage(scale: str, root: Path = ROOT) -> Path:
     """Copy the configuration and the pages into `_build/<scale>/src`."""
     dest = root / "_build" / scale / "src"
@@ -110,6 +126,7 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
         finally:
             source.unlink(missing_ok=True)
         check_executed(out)
+        hide_injected_parameters(out)
         print(f"[book] {rel}: ok in {time.perf_counter() - t0:.0f} s", flush=True)
         done.append(out)
     return done

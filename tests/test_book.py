@@ -131,6 +131,11 @@ def test_check_executed_passes_a_papermill_run(tmp_path):
     assert nb["metadata"]["papermill"]["parameters"] == {"scale": "quick"}
     assert any("quick" in "".join(o.get("text", "")) for c in nb["cells"]
                for o in c.get("outputs", []))
+    # the cell papermill injects is hidden from the page, and nothing else is
+    bookbuild.hide_injected_parameters(out)
+    tags = [c["metadata"].get("tags", []) for c in json.loads(out.read_text())["cells"]]
+    assert [("remove-cell" in t) for t in tags] == [("injected-parameters" in t) for t in tags]
+    assert sum("remove-cell" in t for t in tags) == 1
 
 
 STAGED = ROOT / "_build" / "quick" / "src"
