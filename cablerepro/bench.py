@@ -18,12 +18,12 @@ import numpy as np
 import optuna
 import torch
 
-from . import dataset, experiment, kinematics, optimisers, pipeline, train
+from . import dataset, experiment, kinematics, optimisers, paper, pipeline, train
 from .config import Scale, get_scale
 from .imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, dilate, mm_to_px, to_grid
 from .kinematics import joint_positions
-from .model import (
-    ARCHS,
+from .models import (
+    ARCHITECTURES,
     ForwardModel,
     MirrorAveraged,
     build_model,
@@ -88,11 +88,11 @@ def bench_model(args=None) -> int:
     m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
     after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
     initialised (the time does not depend on the weights), each also mirror-averaged
-    (`model.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target
+    (`models.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target
     for the model the book uses: <= 25 ms."""
     batch = 200
     rows: list[tuple[str, torch.nn.Module]] = []
-    for arch in ARCHS:
+    for arch in ARCHITECTURES:
         torch.manual_seed(0)
         rows.append((arch, build_model(arch).eval()))
         rows.append((f"{arch}, mirror-averaged", MirrorAveraged(rows[-1][1]).eval()))
@@ -169,7 +169,7 @@ def _synthetic_frame(joints_deg, shape: tuple[int, int] = GRID_SHAPE) -> np.ndar
 def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Module, str]:
     """The trained model at `path` or the one the book uses for `scale` when it has been
     made, else a freshly initialised ForwardModel (the timing does not depend on the weights);
-    mirror-averaged where the scale's planners use it so (`model.for_planning`)."""
+    mirror-averaged where the scale's planners use it so (`models.for_planning`)."""
     if path is None:
         path = str(pipeline.existing_model(scale))
     how = ", mirror-averaged" if scale.mirror_average else ""
@@ -246,7 +246,7 @@ def bench_evaluate(args) -> int:
         dt = time.perf_counter() - t0
         df, _, _ = experiment.load_evaluation(tmp)
     per = df.groupby("method")["plan_s"].mean()
-    print(f"{n} episodes x {len(experiment.TABLE_METHODS)} methods on {workers} workers: {dt:.1f} s")
+    print(f"{n} episodes x {len(paper.TABLE1_METHODS)} methods on {workers} workers: {dt:.1f} s")
     for m, s in per.items():
         print(f"  plan time per episode, {m}: {s:.2f} s")
     print(f"projected {scale.n_episodes} episodes: {dt / n * scale.n_episodes / 60:.1f} min "
@@ -309,9 +309,9 @@ def bench_simplan(args) -> int:
     episode (``sim_trials`` trials of ``m_sim`` rollouts each) with each objective, one
     after the other in this process: rollouts per second, seconds per plan, the sampler's
     share, and the projected wall time of the method-or-model run
-    (`cablerepro.method_or_model`: five plans on the simulator and two short ones on the
+    (`studies.method_or_model`: five plans on the simulator and two short ones on the
     model per episode) on the given workers."""
-    from . import method_or_model
+    from .studies import method_or_model
 
     scale = get_scale(getattr(args, "scale", None) or "full", getattr(args, "seed", None))
     workers = getattr(args, "workers", None) or os.cpu_count() or 1
@@ -376,7 +376,7 @@ def _planners_share() -> tuple[float, str]:
     except (FileNotFoundError, ValueError):
         return PLANNERS_SHARE, "assumed"
     per = df.groupby("method")["plan_s"].sum()
-    planners = float(per.reindex(list(experiment.TABLE_METHODS)).sum())
+    planners = float(per.reindex(list(paper.TABLE1_METHODS)).sum())
     return planners / (planners + float(per.get("oracle", 0.0))), f"from {folder.name}"
 
 

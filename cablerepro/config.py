@@ -2,7 +2,8 @@
 
 `quick` runs the whole pipeline in minutes and proves the code runs; `full` has the
 paper's sizes and is what the book reports.  Every artifact stores the configuration
-that made it (`Scale.to_dict()`), and caches are keyed by `Scale.key(...)`.
+that made it (`Scale.to_dict()`), and caches are keyed by the values that make it
+(`models.key_values`).
 """
 
 from __future__ import annotations
@@ -22,36 +23,21 @@ class Scale:
     n_val_pairs: int  # validation pairs, taken from the end of the dataset
     sim_noise: str = "default"  # uncertainty level of the simulator: zero | default | high
     # --- training (section 3) ---
+    # the paper architecture's recipe (section III-C): Adam at `lr`, at most `epochs`,
+    # stopped after `patience` epochs without improvement
     epochs: int = 40
-    batch_size: int = 128
+    batch_size: int = 128  # every architecture's minibatch, unless its recipe sets its own
     lr: float = 1e-3
     patience: int = 6  # epochs without validation improvement before stopping
-    # forward-model architecture: "paper" (`model.ForwardModel`, trained with epochs/lr/patience
-    # above), "kin" (`model.KinematicForwardModel`, trained with the kin_* fields below),
-    # "unet" (`model.UNetForwardModel`, the unet_* fields) or "frame"
-    # (`model.FrameForwardModel`, the frame_* fields).  The book's results use "paper"
-    # (mirror-averaged, `mirror_average` below), the most accurate that decodes a planning
-    # batch within budget: the others predict better (Fig. 2 page) but decode it many times
-    # more slowly, which puts the full robot experiment over its time budget
+    # the forward-model architecture (`cablerepro.models.ARCHITECTURES`).  The book's results
+    # use "paper" (mirror-averaged, `mirror_average` below), the most accurate that decodes a
+    # planning batch within budget: the others predict better (Fig. 2 page) but decode it
+    # many times more slowly, which puts the full robot experiment over its time budget
     # (book/specification.md, section The forward model).
     model_arch: str = "paper"
-    kin_epochs: int = 8  # "kin" trains this many epochs (no early stop; best kept)
-    kin_lr: float = 3e-3  # its peak learning rate
-    kin_schedule: str = "cosine"  # one epoch of linear warm-up, then cosine to 0 | "constant"
-    kin_mirror: bool = True  # also train on left-right mirrored pairs (x flipped, joints negated)
-    # each architecture's minibatch size; None trains at `batch_size` and leaves the cache
-    # key as it was before the field existed (`key_fields`)
-    kin_batch: int | None = None
-    # "unet" (`model.UNetForwardModel`): the same recipe as "kin" (warm-up + cosine, mirrored
-    # pairs) at its own length, peak rate and batch; at 3e-3 it stalls at the all-background
-    # image, and at batches of 128 it is short of steps (Fig. 2 page)
-    unet_epochs: int = 32
-    unet_lr: float = 1e-3
-    unet_batch: int | None = 32
-    # "frame" (`model.FrameForwardModel`): the same recipe (warm-up + cosine, mirrored pairs)
-    frame_epochs: int = 16
-    frame_lr: float = 2e-3
-    frame_batch: int | None = 32
+    # changes to the other architectures' registered training recipes, per architecture
+    # (`cablerepro.models.recipe`): e.g. {"kin": {"epochs": 6}}
+    recipes: dict = field(default_factory=dict)
     # --- planning (section 4) ---
     n_trials: int = 1000  # TPE trials for BBO and Ours
     m_samples: int = 200  # samples of eps in g1 (eq. 3)
@@ -61,10 +47,10 @@ class Scale:
     grad_steps: int = 300  # Adam steps for the gradient methods
     grad_lr: float = 0.02  # Adam step size on normalised joints
     # the planners (and the figures that plan) use the forward model mirror-averaged
-    # (`model.MirrorAveraged`: the mean of its prediction and its left-right mirror's): the
+    # (`models.MirrorAveraged`: the mean of its prediction and its left-right mirror's): the
     # same weights, a lower validation MSE, twice the decode time (Fig. 2 page).  None or
-    # False plans with the model as trained and leaves the keys as they were before the field
-    # existed (`key_fields`).
+    # False plans with the model as trained; either is left out of the keys (a switch of
+    # `OFF_BY_DEFAULT`).
     mirror_average: bool | None = None
     # --- robot experiment (section 5) ---
     n_episodes: int = 150
@@ -100,13 +86,17 @@ class Scale:
     def replace(self, **changes) -> Scale:
         return dataclasses.replace(self, **changes)
 
-    def key(self, *fields: str) -> str:
-        """Short hash of the named fields (all when none are named), for cache keys."""
-        d = self.to_dict()
-        if fields:
-            d = {k: d[k] for k in fields}
-        blob = json.dumps(d, sort_keys=True, default=str).encode()
-        return hashlib.sha256(blob).hexdigest()[:12]
+    def with_recipe(self, arch: str, **changes) -> Scale:
+        """This scale with architecture `arch`'s training recipe changed (`Scale.recipes`,
+        read by `models.recipe`)."""
+        return self.replace(recipes={**self.recipes, arch: {**self.recipes.get(arch, {}),
+                                                            **changes}})
+
+
+def values_key(values: dict) -> str:
+    """Short hash of named values (JSON, keys sorted), for cache keys."""
+    blob = json.dumps(values, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:12]
 
 
 QUICK = Scale(
@@ -116,7 +106,7 @@ QUICK = Scale(
     n_val_pairs=60,
     epochs=6,
     patience=3,
-    kin_epochs=6,
+    recipes={"kin": {"epochs": 6}},
     n_trials=60,
     m_samples=200,
     grad_steps=60,
@@ -149,29 +139,13 @@ FULL = Scale(
 
 SCALES = {"quick": QUICK, "full": FULL}
 
-# --- the fields each artifact's cache key holds (`pipeline.key`) --------------------------
+# --- the fields each artifact's cache key holds (`pipeline.key`, `models.key_values`) ----------
 DATA_FIELDS = ("n_chains", "frames_per_chain", "sim_noise", "seed")
+#: "recipes" stands for the recipe of the scale's architecture, keyed field by field.
 MODEL_FIELDS = DATA_FIELDS + ("n_val_pairs", "epochs", "batch_size", "lr", "patience", "model_arch",
-                              "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror",
-                              "unet_epochs", "unet_lr", "frame_epochs", "frame_lr",
-                              "kin_batch", "unet_batch", "frame_batch")
-#: Training fields that only one forward-model architecture reads: a key leaves out the other
-#: architecture's, so adding a field for one architecture never re-keys the other's artifacts.
-ARCH_FIELDS = {"paper": ("epochs", "lr", "patience"),
-               "kin": ("kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "kin_batch"),
-               "unet": ("unet_epochs", "unet_lr", "unet_batch"),
-               "frame": ("frame_epochs", "frame_lr", "frame_batch")}
-#: Switches whose off state (False, like None) is the behaviour from before they existed.
+                              "recipes")
+#: Switches whose off state (False, like None) is left out of a key.
 OFF_BY_DEFAULT = frozenset({"mirror_average"})
-
-
-def key_fields(scale: Scale, fields: tuple[str, ...]) -> tuple[str, ...]:
-    """The fields of `fields` that make a key for `scale`: less those of the architectures
-    the scale does not use, and less an optional field left unset (None; for a switch of
-    `OFF_BY_DEFAULT`, also False), so that adding one keeps every existing key."""
-    unused = {f for arch, fs in ARCH_FIELDS.items() if arch != scale.model_arch for f in fs}
-    return tuple(f for f in fields if f not in unused and getattr(scale, f) is not None
-                 and not (f in OFF_BY_DEFAULT and getattr(scale, f) is False))
 
 
 def get_scale(name: str, seed: int | None = None) -> Scale:

@@ -20,28 +20,31 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import optuna
 
 from . import emd as emd_mod
-from . import imaging, kinematics, oracle, store
+from . import imaging, kinematics, store
 from .config import Scale
-from .paper import TABLE1_METHODS as TABLE_METHODS
-from .paper import TABLE1_PAIRS as EMD_PAIRS
+from .paper import TABLE1_METHODS, TABLE1_PAIRS
+from .rig import Rig
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 # Every EMD of the evaluation is computed on ONE common grid, the model's 64 x 42 grid: the
 # rig's images come to it through `imaging.to_grid` (as the training images did), the model's
 # output is on it already, with cells at or below EMD_FLOOR carrying no mass.  Both costs are
 # recorded, in table units: W2^2 in mm^2 (`emd_<pair>_w2`) and W1 in mm (`emd_<pair>_w1`).
 EMD_FLOOR = emd_mod.FLOOR
-EMD_COSTS = tuple(emd_mod.COSTS)  # ("w2", "w1")
 ABLATION_LEVELS = ("zero", "default", "high")
 #: The seed stream (`episode_seed`) of each reference planner; the floors other than
 #: ``random`` draw nothing.
 REFERENCE_STREAMS = {"nothing": 20, "random": 20, "target_joints": 20, "oracle": 30}
-#: The seed stream of each planner of Table I (10, 11, 12 in the order of `TABLE_METHODS`).
-PLAN_STREAMS = {m: 10 + i for i, m in enumerate(TABLE_METHODS)}
+#: The seed stream of each planner of Table I (10, 11, 12 in the order of `TABLE1_METHODS`).
+PLAN_STREAMS = {m: 10 + i for i, m in enumerate(TABLE1_METHODS)}
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,8 @@ def make_episode(rig, scale: Scale, index: int, seed: int | None = None) -> Epis
     return Episode(index, target, joints_target, obs.image.copy(), obs.joints.copy(), snap, mask)
 
 
-def _sim_rig(noise: str):
+def sim_rig(noise: str) -> Rig:
+    """The simulator at uncertainty level `noise`."""
     from .rigfactory import make_rig
 
     return make_rig(f"sim:{noise}")
@@ -121,12 +125,12 @@ def _sim_rig(noise: str):
 def _emd_columns(images: dict, prefix: str = "emd") -> dict:
     """The three pairs of section V-D, both costs: {"emd_target_robot_w2": ..., ...}."""
     out = {}
-    for a, b in EMD_PAIRS:
+    for a, b in TABLE1_PAIRS:
         if images.get(a) is None or images.get(b) is None:
-            vals = {c: float("nan") for c in EMD_COSTS}
+            vals = {c: float("nan") for c in emd_mod.COSTS}
         else:
             vals = emd_mod.emd_table(images[a], images[b], EMD_FLOOR)
-        for c in EMD_COSTS:
+        for c in emd_mod.COSTS:
             out[f"{prefix}_{a}_{b}_{c}"] = vals[c]
     return out
 
@@ -155,7 +159,7 @@ def save_journal(study, path: str | Path) -> Path:
         return store.atomic_write_bytes(path, log.read_bytes())
 
 
-def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
+def run_episode(model, scale: Scale, index: int, methods=TABLE1_METHODS,
                 ablation: bool = True, rig=None, *, model_label: str = "main",
                 model_seed: int | None = None, references: bool = True,
                 journals: str | Path | None = None) -> dict:
@@ -168,7 +172,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
 
     Rows carry `model` (`model_label`) and `model_seed` (the forward model's training seed).
     With `references`, the episode also records the floors and the ceiling of
-    `cablerepro.oracle` (model "none"); the oracle needs a simulator and is skipped on a
+    `cablerepro.optimisers.references` (model "none"); the oracle needs a simulator and is skipped on a
     rig that cannot restore its state.
 
     With `journals` (a folder), the study of each method that plans with one (BBO, Ours) is
@@ -176,15 +180,16 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
     inspection (`cablerepro dashboard`); planning itself is unchanged (in memory), so are the
     results."""
     from .optimisers.planners import PlanProblem, get_planner
+    from .optimisers.references import REFERENCE_METHODS
 
     plan_entries = entries(methods, scale)
-    rig = rig if rig is not None else _sim_rig(scale.sim_noise)
+    rig = rig if rig is not None else sim_rig(scale.sim_noise)
     replay = not rig.supports_snapshot
     model_seed = scale.seed if model_seed is None else int(model_seed)
     ep = make_episode(rig, scale, index)
     others = {}
     if ablation and not replay:
-        others = {lvl: _sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
+        others = {lvl: sim_rig(lvl) for lvl in ABLATION_LEVELS if lvl != scale.sim_noise}
     rows, images = [], {"target": ep.image_target, "start": ep.image_t, "target_mask": ep.target_mask}
     arrays: dict[str, np.ndarray] = {}
 
@@ -244,7 +249,7 @@ def run_episode(model, scale: Scale, index: int, methods=TABLE_METHODS,
         budget = {"oracle": {"n_trials": scale.oracle_trials}}
         plans = {method: get_planner(method, scale, **budget.get(method, {})).plan(
                      problem, seed=episode_seed(scale.seed, index, REFERENCE_STREAMS[method]))
-                 for method in oracle.REFERENCE_METHODS if not (replay and method == "oracle")}
+                 for method in REFERENCE_METHODS if not (replay and method == "oracle")}
         if "oracle" in plans:
             arrays["oracle_costs"] = plans["oracle"].trace
         for method, p in plans.items():
@@ -293,7 +298,7 @@ _MODEL = None
 def _init_worker(model_path: str, threads: int, mirror_average: bool | None = None) -> None:
     import torch
 
-    from .model import for_planning, keep_freed_memory, load_checkpoint
+    from .models import for_planning, keep_freed_memory, load_checkpoint
 
     global _MODEL
     torch.set_num_threads(threads)
@@ -308,13 +313,13 @@ def _worker(job) -> tuple[int, dict]:
 
 
 def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int | None = None,
-             methods=TABLE_METHODS, progress: bool = True, rig=None, model_label: str = "main",
+             methods=TABLE1_METHODS, progress: bool = True, rig=None, model_label: str = "main",
              model_seed: int | None = None, references: bool = True, ablation: bool = True,
              n_episodes: int | None = None, journals: bool = False) -> Path:
     """Run (or continue) the robot experiment into folder `out`; one file per episode.
 
     Simulated episodes run in `workers` processes (default: all cores); with `rig` (e.g. the
-    real arm from `cablerepro.real.make_rig`) they run one after another on that rig.
+    real arm from `cablerepro.real.open_rig`) they run one after another on that rig.
     `model_label`/`model_seed` name the forward model in every row; `references` adds the
     floors and the oracle (`run_episode`); `n_episodes` runs the first n episodes of the scale
     (the same episodes, e.g. for a further training seed on fewer episodes).  `journals` keeps
@@ -374,7 +379,7 @@ def evaluate(scale: Scale, model_path: str | Path, out: str | Path, *, workers: 
     return out
 
 
-def load_evaluation(folder: str | Path, n_episodes: int | None = None):
+def load_evaluation(folder: str | Path, n_episodes: int | None = None) -> tuple[pd.DataFrame, dict, dict]:
     """(rows as a pandas DataFrame, images {name: (n_episodes, 42, 64) float32}, arrays): the
     arrays are joints_t and joints_target (n_episodes, 3) and, when the episodes hold the
     oracle, oracle_costs (n_episodes, trials): every trial's cost, in order."""
@@ -404,162 +409,3 @@ def load_evaluation(folder: str | Path, n_episodes: int | None = None):
             raise ValueError(f"{f} is damaged ({e}); delete it and run again to redo that episode") from e
     return (pd.DataFrame(rows), {k: np.stack(v) for k, v in images.items()},
             {k: np.stack(v) for k, v in joints.items()})
-
-
-def noise_floor_mse(noise: str = "default", n_states: int = 40, repeats: int = 8,
-                    seed: int = 0) -> float:
-    """The MSE no forward model can beat on the simulator at uncertainty level `noise`: for
-    `n_states` random (state, command) pairs the command is executed `repeats` times from the
-    same state with fresh noise, and the best prediction, the per-pixel mean of the outcomes,
-    misses them by the per-pixel variance (unbiased over the repeats), averaged."""
-    if n_states < 1 or repeats < 2:
-        raise ValueError("noise_floor_mse needs n_states >= 1 and repeats >= 2")
-    rig = _sim_rig(noise)
-    floors = []
-    for snap, _image, command in random_states(rig, n_states, seed):
-        outcomes = []
-        for _ in range(repeats):
-            rig.restore(snap, stream=False)  # the same state, the rig's noise runs on
-            outcomes.append(rig.move(command).image)
-        floors.append(outcome_variance(outcomes))
-    return float(np.mean(floors))
-
-
-def random_states(rig, n_states: int, seed: int = 0):
-    """The (state, command) pairs the floors are measured on: for each of `n_states`, a
-    seeded reset of `rig` and two random moves give the state (yielded as its snapshot and
-    its model-grid image), then one random command (deg).  Every floor of the same `seed`
-    sees the same pairs."""
-    rng = np.random.default_rng(episode_seed(seed, 0, 7))
-    for k in range(n_states):
-        rig.reset(seed=episode_seed(seed, k, 8))
-        for _ in range(2):
-            rig.move(kinematics.random_target(rng))
-        yield (rig.snapshot(), rig.observe().image.astype(np.float64),
-               kinematics.random_target(rng))
-
-
-def outcome_variance(outcomes) -> float:
-    """The MSE by which the best prediction of repeated outcomes, their per-pixel mean,
-    misses a further outcome: the per-pixel variance over the repeats (unbiased, ddof = 1),
-    averaged over the pixels.  `outcomes`: (repeats >= 2, H, W)."""
-    a = np.asarray(outcomes, np.float64)
-    if a.ndim < 2 or a.shape[0] < 2:
-        raise ValueError(f"outcome_variance needs at least 2 repeats, got shape {a.shape}")
-    return float(np.var(a, axis=0, ddof=1).mean())
-
-
-def bend_cable(snap: dict, rng: np.random.Generator, sigma_deg: float, segment_mm: float) -> dict:
-    """A copy of a SimRig snapshot whose cable is bent a little: every joint between
-    neighbouring segments turned by an independent N(0, sigma_deg) angle, the first segment
-    kept where it is clamped to the end-effector and the chain rebuilt from there, so it stays
-    closed and the cable keeps its length (segments of `segment_mm`).  Velocities and
-    everything else are unchanged."""
-    if not sigma_deg >= 0:
-        raise ValueError(f"sigma_deg must be >= 0, got {sigma_deg!r}")
-    out = {k: np.array(v, copy=True) for k, v in snap.items()}
-    angle = np.asarray(snap["seg_angle"], np.float64)
-    pos = np.asarray(snap["seg_pos"], np.float64)
-    n, half = angle.size, segment_mm / 2
-    turns = np.concatenate([[0.0], rng.normal(0.0, np.radians(sigma_deg), n - 1)])
-    new_angle = angle + np.cumsum(turns)
-    d = np.stack([np.cos(new_angle), np.sin(new_angle)], axis=-1) * half
-    head = pos[0] - np.array([np.cos(angle[0]), np.sin(angle[0])]) * half
-    heads = head + np.concatenate([np.zeros((1, 2)), np.cumsum(2 * d, axis=0)[:-1]])
-    out["seg_angle"], out["seg_pos"] = new_angle, heads + d
-    return out
-
-
-def unseen_state_floor(sigmas_deg=(0.25, 0.5, 1.0), noise: str = "zero", n_states: int = 40,
-                       repeats: int = 8, seed: int = 0) -> list[dict]:
-    """The MSE that what the camera cannot see costs a model of I_t: for `n_states` random
-    (state, command) pairs, as `noise_floor_mse`, the command is executed from `repeats`
-    copies of the state whose cable was bent by `bend_cable(sigma_deg)` (changes too small
-    to show well on the 42 x 64 grid) at uncertainty level `noise` (default: none, so the
-    spread comes from the bending alone).  Per sigma: sigma_deg, image_change (the MSE
-    between I_t and the bent cable's image, averaged: how visible the bending is),
-    floor_mse (the outcomes' per-pixel variance, as `outcome_variance`), n_states, repeats."""
-    if n_states < 1 or repeats < 2:
-        raise ValueError("unseen_state_floor needs n_states >= 1 and repeats >= 2")
-    rig = _sim_rig(noise)
-    cases = list(random_states(rig, n_states, seed))
-    rows = []
-    for sigma in sigmas_deg:
-        bend = np.random.default_rng(episode_seed(seed, int(round(sigma * 1000)), 9))
-        change, floors = [], []
-        for snap, image, command in cases:
-            outcomes = []
-            for _ in range(repeats):
-                rig.restore(bend_cable(snap, bend, sigma, rig.config.segment_mm), stream=False)
-                change.append(float(np.mean((rig.observe().image - image) ** 2)))
-                outcomes.append(rig.move(command).image)
-            floors.append(outcome_variance(outcomes))
-        rows.append({"sigma_deg": float(sigma), "image_change": float(np.mean(change)),
-                     "floor_mse": float(np.mean(floors)), "n_states": n_states,
-                     "repeats": repeats, "noise": noise})
-    return rows
-
-
-@dataclass(frozen=True)
-class RepeatSpread:
-    """One command executed `repeats` times from one restored state (Fig. 1, section I: the
-    aleatory uncertainty of the cable).  `images`: (repeats, H, W) on the common grid; `w2`
-    (mm^2) and `w1` (mm): the EMD (`emd.emd_table`) of every pair of repeats; `identical`:
-    whether all repeats gave the very same image."""
-
-    noise: str
-    joints_start: np.ndarray  # deg
-    command: np.ndarray  # deg
-    images: np.ndarray
-    w2: np.ndarray
-    w1: np.ndarray
-    identical: bool
-
-    @property
-    def mean_w2(self) -> float:
-        """Mean W2^2 between repeats (mm^2); NaN where no pair has cable in both images."""
-        return float(np.nanmean(self.w2)) if np.isfinite(self.w2).any() else float("nan")
-
-    @property
-    def rms_mm(self) -> float:
-        """The RMS cable shift between repeats, sqrt(mean W2^2) (mm)."""
-        return float(np.sqrt(self.mean_w2))
-
-
-def repeat_spread(levels=ABLATION_LEVELS, repeats: int = 8, seed: int = 0,
-                  warmup_moves: int = 2) -> dict[str, RepeatSpread]:
-    """How far apart the same command lands from the same state, at each uncertainty level of
-    the simulator: one state (a seeded reset and `warmup_moves` random moves, at the default
-    level) is snapshotted, one random command is drawn, and for each level in `levels` the state
-    is restored `repeats` times and the command executed with fresh noise (the level's random
-    stream restored once, then running on).  Every level sees the same state and command."""
-    from .sim import NOISE_LEVELS
-
-    if repeats < 2:
-        raise ValueError(f"repeat_spread needs repeats >= 2, got {repeats}")
-    if warmup_moves < 0:
-        raise ValueError(f"warmup_moves must be >= 0, got {warmup_moves}")
-    levels = tuple(levels)
-    bad = [lv for lv in levels if lv not in NOISE_LEVELS]
-    if not levels or bad:
-        raise ValueError(f"unknown noise level(s) {bad}; choose from {list(NOISE_LEVELS)}")
-    rng = np.random.default_rng(episode_seed(seed, 0, 11))
-    rig0 = _sim_rig("default")
-    obs = rig0.reset(seed=episode_seed(seed, 0, 12))
-    for _ in range(warmup_moves):
-        obs = rig0.move(kinematics.random_target(rng))
-    snap, start = rig0.snapshot(), np.array(obs.joints, np.float64)
-    command = np.asarray(kinematics.random_target(rng), np.float64)
-    out = {}
-    for level in levels:
-        rig = _sim_rig(level)
-        imgs = []
-        for k in range(repeats):
-            rig.restore(snap, stream=(k == 0))
-            imgs.append(np.asarray(emd_mask(rig.move(command)), np.float64))
-        pairs = [emd_mod.emd_table(imgs[i], imgs[j]) for i in range(repeats)
-                 for j in range(i + 1, repeats)]
-        out[level] = RepeatSpread(level, start, command, np.stack(imgs),
-                                  np.array([p["w2"] for p in pairs]), np.array([p["w1"] for p in pairs]),
-                                  all(np.array_equal(imgs[0], im) for im in imgs[1:]))
-    return out

@@ -15,11 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .config import Scale, get_scale
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Plot style of every page.
 RC_PARAMS = {"figure.dpi": 110, "font.size": 9}
@@ -40,7 +43,6 @@ def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> 
     build)."""
     import matplotlib.pyplot as plt
 
-    from . import verdicts
 
     if isinstance(scale, Scale):
         scale_obj = scale if seed is None else scale.replace(seed=seed)
@@ -54,7 +56,7 @@ def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> 
         from IPython.display import Markdown
         from myst_nb import glue as _glue
 
-        _glue("scale_note", Markdown(verdicts.scale_note(scale_obj)), display=False)
+        _glue("scale_note", Markdown(scale_note(scale_obj)), display=False)
     return scale_obj
 
 
@@ -90,13 +92,14 @@ def evaluation(scale: Scale) -> tuple[Any, dict, dict]:
     return load_evaluation(pipeline.evaluation(scale))
 
 
-def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *, n_boot: int = 2000):
+def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *,
+                    n_boot: int = 2000) -> tuple[Any, pd.DataFrame, dict]:
     """The answer to "does Ours beat BBO, and why?" (`method_or_model.answer`) for `scale`:
     the planners on the simulator paired with the robot experiment's rows `df` (default: the
     headline's, `pipeline.evaluation_frame`) at the fitted W2^2 unit `fit` (default: fitted
     to them), with the study's noise measurement: (answer, paired frame, spread)."""
-    from . import method_or_model as study
     from . import pipeline, units
+    from .studies import method_or_model as study
 
     if df is None:
         df = pipeline.evaluation_frame(scale)[0]
@@ -120,7 +123,7 @@ def column(df: Any, name: str, method: str) -> np.ndarray:
 # --------------------------------------------------------------------------- display helpers
 
 
-def verdict_table(verdicts_: Sequence, digits: int = 3):
+def verdict_table(verdicts_: Sequence, digits: int = 3) -> pd.DataFrame:
     """The parts of one or several claims as a table for a page: numbers to `digits`
     significant digits (an MSE of 0.0112 stays readable), columns with no value dropped
     (e.g. the seed spread where there is one model seed)."""
@@ -212,3 +215,44 @@ def share_power_note(successes_a: int, successes_b: int, n: int, verdict: str,
             f"within {threshold}, the share comparison has no power: its interval only says that "
             f"few episodes came within the threshold, not that {labels[0]} and {labels[1]} would "
             f"not differ with more, so its verdict ({verdict}) is no evidence either way.")
+
+
+# --------------------------------------------------------------------------- text
+
+
+def verdict_frame(verdicts_: Sequence) -> pd.DataFrame:
+    """The parts of one or several claims as a table."""
+    import pandas as pd
+
+    return pd.DataFrame([v.as_row() for v in verdicts_]).round(3)
+
+
+def format_duration(seconds: float) -> str:
+    """A duration that is never rounded to zero: '850 ms', '36 s', '4.2 min', '1.5 h'."""
+    s = float(seconds)
+    if not np.isfinite(s) or s < 0:
+        raise ValueError(f"a duration must be a finite number >= 0, got {seconds!r}")
+    if s == 0:
+        return "0 s"
+    if s < 1e-3:
+        return "< 1 ms"
+    if s < 1:
+        return f"{s * 1e3:.0f} ms"
+    if s < 120:
+        return f"{s:.0f} s" if s >= 10 else f"{s:.1f} s"
+    if s < 2 * 3600:
+        return f"{s / 60:.1f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def scale_note(scale) -> str:
+    """A sentence (Markdown) that says what the numbers of a page executed at `scale` mean."""
+    if scale.name == "quick":
+        return (f"**This page was executed at `quick` scale** ({scale.n_pairs} training pairs, "
+                f"{scale.n_episodes} episodes, {scale.n_trials} TPE trials): its numbers only "
+                "show that the code runs end to end; they say nothing about the paper's claims, "
+                "and neither do the verdicts below.")
+    return (f"This page was executed at `{scale.name}` scale: {scale.n_pairs:,} pairs, "
+            f"{scale.n_episodes} episodes, {scale.n_trials} TPE trials and m = "
+            f"{scale.m_samples} samples, the paper's sizes.")
+

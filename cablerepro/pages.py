@@ -11,6 +11,7 @@ text diff, and no executed output can be committed with it.  `bookbuild` turns e
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from .paths import ROOT
 
@@ -32,7 +33,7 @@ def is_text_notebook(path: str | Path) -> bool:
     return head.startswith("---") and "kernelspec:" in head and "jupytext:" in head
 
 
-def read_notebook(path: str | Path):
+def read_notebook(path: str | Path) -> Any:
     """The nbformat notebook of a text notebook (no outputs: the text holds none)."""
     import jupytext
 

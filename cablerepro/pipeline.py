@@ -13,11 +13,15 @@ import os
 import time
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import paths, store
-from .config import DATA_FIELDS, MODEL_FIELDS, Scale, key_fields
+from .config import DATA_FIELDS, MODEL_FIELDS, Scale
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 PLAN_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range", "grad_steps",
                               "grad_lr", "mirror_average")
@@ -33,7 +37,7 @@ FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
 def _sim_key() -> str:
     """Hash of the simulator's configuration at every uncertainty level: a changed simulator
     makes new data, so nothing computed with the old one is reused."""
-    from .sim import NOISE_LEVELS, sim_config
+    from .simconfig import NOISE_LEVELS, sim_config
 
     blob = json.dumps({lvl: sim_config(lvl).to_dict() for lvl in NOISE_LEVELS}, sort_keys=True,
                       default=str)
@@ -41,9 +45,11 @@ def _sim_key() -> str:
 
 
 def key(scale: Scale, fields: tuple[str, ...]) -> str:
-    """The cache key of an artifact: the named Scale fields that matter (`config.key_fields`)
-    and the simulator's configuration."""
-    return f"{scale.key(*key_fields(scale, fields))}-{_sim_key()}"
+    """The cache key of an artifact: the named Scale fields that matter for the scale's
+    architecture (`models.key_values`) and the simulator's configuration."""
+    from .models import scale_key
+
+    return f"{scale_key(scale, fields)}-{_sim_key()}"
 
 
 def dataset(scale: Scale, *, workers: int | None = None, progress: bool = True) -> Path:
@@ -155,10 +161,9 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     the same planner seeds as the main evaluation; planners only, rows labelled `arch`.  It
     tells what a more accurate model buys the planners, beside the book's model."""
     from .experiment import evaluate
-    from .model import ARCHS
+    from .models import get
 
-    if arch not in ARCHS:
-        raise ValueError(f"unknown architecture {arch!r}; choose one of {sorted(ARCHS)}")
+    get(arch)  # an unknown architecture is refused by name
     if arch == scale.model_arch:
         raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
     other = scale.replace(model_arch=arch)
@@ -209,13 +214,13 @@ def method_or_model(scale: Scale, into: Path | None = None, workers: int | None 
                     progress: bool = True) -> Path:
     """BBO and Ours with the simulator as their forward model, and with the book's model at
     the same budget, on the first `scale.sim_episodes` episodes of the robot experiment (one
-    file per episode, resumable; `cablerepro.method_or_model`)."""
-    from . import method_or_model as study
+    file per episode, resumable; `studies.method_or_model`)."""
+    from .studies.method_or_model import run
 
     ckpt = model(scale, into=into, progress=progress)
 
     def compute(work: Path) -> None:
-        study.run(scale, ckpt, work, workers=workers, progress=progress)
+        run(scale, ckpt, work, workers=workers, progress=progress)
 
     return store.artifact("methodmodel", scale, key(scale, METHOD_FIELDS), compute, into=into)
 
@@ -238,7 +243,7 @@ def further_seeds(scale: Scale) -> list[int]:
     return [int(s) for s in scale.model_seeds if int(s) != scale.seed]
 
 
-def evaluation_frame(scale: Scale, into: Path | None = None):
+def evaluation_frame(scale: Scale, into: Path | None = None) -> tuple[pd.DataFrame, dict, dict]:
     """All rows of `evaluations(scale)` as one DataFrame (columns `model`, `model_seed`
     tell the runs apart), with the main run's images and arrays: (df, images, arrays)."""
     import pandas as pd
@@ -251,10 +256,10 @@ def evaluation_frame(scale: Scale, into: Path | None = None):
     return pd.concat(frames, ignore_index=True), images, arrays
 
 
-def load_model(scale: Scale):
+def load_model(scale: Scale) -> tuple[Any, dict]:
     """(the forward model the planners of `scale` use, checkpoint meta): the scale's trained
-    model, mirror-averaged when `scale.mirror_average` (`model.for_planning`)."""
-    from .model import for_planning, load_checkpoint
+    model, mirror-averaged when `scale.mirror_average` (`models.for_planning`)."""
+    from .models import for_planning, load_checkpoint
 
     net, meta = load_checkpoint(model(scale))
     return for_planning(net, mirror_average=scale.mirror_average), meta
@@ -304,7 +309,7 @@ def fig3(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
                             suffix=".npz", into=into)
 
 
-def fig4_starts(scale: Scale, index: int = 0):
+def fig4_starts(scale: Scale, index: int = 0) -> tuple[np.ndarray, np.ndarray, list]:
     """One target and `scale.fig4_starts` different (I_t, J_t) that lead on from it: after the
     target is taken (step 3), each start continues with its own random steps."""
     from . import kinematics

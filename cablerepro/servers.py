@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 from . import paths, pipeline
 from .config import Scale
@@ -62,7 +63,7 @@ class JournalNotFound(FileNotFoundError):
     """No Optuna journal where one was looked for."""
 
 
-def journal_storage(journal: str | Path):
+def journal_storage(journal: str | Path) -> Any:
     """The Optuna storage of an existing journal file (never creates one)."""
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend

@@ -22,12 +22,8 @@ another process) take the identical path and give bit-identical results.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
-from typing import ClassVar
 
-import cv2
 import numpy as np
 import pymunk
 import pymunk.batch
@@ -35,213 +31,12 @@ import pymunk.batch
 from . import imaging, kinematics
 from .kinematics import LINK_LENGTHS_MM, WORKSPACE_MM
 from .rig import Observation, SnapshotRig
+from .simconfig import MoveInfo, SimConfig
+from .simmotion import joint_trajectory, link_poses, render_rgb, servo_duration
 
 SNAPSHOT_VERSION = 1
 
-# Colours of the rendered frame (RGB).  The threshold of `imaging` keeps grey levels below 90.
-TABLE_RGB = (208, 206, 200)  # light table top
-ARM_RGB = (150, 178, 226)  # light blue links: grey level about 177, removed by the threshold
-BASE_RGB = (128, 128, 132)  # the arm's base: grey level about 128, removed by the threshold
-CABLE_RGB = (28, 28, 32)  # dark cable: the only thing the threshold keeps
-ARM_WIDTH_MM = 18.0
 
-
-@dataclass(frozen=True)
-class SimConfig:
-    """Parameters of the simulated rig (book/specification.md, sections The simulator
-    and Noise knobs).  Units: mm, g, s.
-
-    The physical defaults describe a light, flexible 250 mm cable (1 g per 10 mm; bending
-    stiffness EI = k L = 2e-5 N m^2, a thin signal cable) on a table with a friction
-    coefficient of 0.4, so it stops within a few tenths of a second after the arm does, as a
-    real cable on a table does.  The arm moves in 0.4 s (section IV-B: "the robot moves
-    quickly"), or longer where a joint would otherwise exceed the XM430-W350's no-load speed
-    (46 rpm = 276 deg/s at 12 V; a minimum-jerk profile peaks at 1.875 times its mean speed),
-    so a 180 deg swing takes about 1.2 s; the cable whips.  The motion is integrated at 0.6 ms
-    steps, the slide to rest at 2 ms, and the chain's joints are pulled shut almost at once
-    (`joint_error_bias`); a move whose cable length changes by more than 0.6 % at a check, or
-    that does not come to rest before the cap, is simulated again from the same state with
-    half the steps (at most twice).  Over 300 random moves, checked at every step, the length
-    stays within 0.6 % at all times (median 0.04 %) at the default and high noise levels.
-
-    The noise knobs (aleatory uncertainty, paper section I: friction conditions and delays of
-    the robot's motion) default to a level at which a repeated command gives a visibly
-    different image; `sim_config("zero")` switches them all off and makes the simulator
-    deterministic.
-    """
-
-    # --- cable ---
-    cable_length_mm: float = 250.0
-    n_segments: int = 25  # rigid segments of the chain (>= 25)
-    cable_mass_g: float = 25.0
-    cable_radius_mm: float = 2.5  # collision radius against the walls; drawn 5 mm wide
-    bend_stiffness: float = 2.0e6  # g mm^2 / s^2 per rad, per joint between segments
-    bend_damping: float = 1.0e4  # g mm^2 / s per rad, per joint
-    clamp_stiffness: float = 2.0e6  # bending spring between the last link and the cable
-    friction_mu: float = 0.4  # Coulomb coefficient of cable on table
-    gravity_mm_s2: float = 9810.0  # only sets the normal force of the table friction
-    wall_friction: float = 0.3
-    # --- integration ---
-    dt_s: float = 0.0006  # step while the arm moves and the cable whips
-    settle_dt_s: float = 0.002  # step while the cable slides to rest
-    iterations: int = 4  # pymunk solver iterations per step
-    joint_error_bias: float = 1e-48  # share of a chain joint's opening left after 1 s
-    refine_stretch: float = 0.006  # simulate a move again with half the steps above this
-    refine_levels: int = 2  # at most this many halvings
-    collision_slop_mm: float = 0.05  # allowed overlap, well below one camera pixel (1.23 mm)
-    # --- motion ---
-    move_duration_s: float = 0.4  # minimum-jerk joint trajectory, "the robot moves quickly"
-    max_joint_speed_deg_s: float = 276.0  # XM430-W350 no-load speed, 46 rpm at 12 V
-    settle_speed_mm_s: float = 2.0  # at rest when no point of the cable moves faster than this
-    settle_check_steps: int = 10  # check for rest every this many steps
-    stretch_check_steps: int = 10  # measure the chain's stretch every this many motion steps
-    settle_cap_s: float = 3.0  # give up waiting for rest after this long past the motion
-    reset_moves: int = 2  # random moves from a straight lay that make a reset's rest pose
-    # --- aleatory uncertainty: each knob is drawn afresh for every move; 0 switches it off ---
-    friction_jitter: float = 0.10  # relative std of the table friction, whole cable
-    friction_jitter_segment: float = 0.05  # relative std of the friction, per segment
-    stiffness_jitter: float = 0.05  # relative std of the bending stiffness, whole cable
-    start_delay_s: float = 0.02  # each joint starts after a delay uniform in [0, this]
-    duration_jitter: float = 0.03  # relative std of each joint's motion duration
-    track_noise_deg: float = 0.5  # std of a smooth servo deviation along the trajectory
-    final_error_deg: float = 0.2  # std of the joint error where the servo comes to rest
-
-    NOISE_FIELDS: ClassVar[tuple[str, ...]] = (
-        "friction_jitter", "friction_jitter_segment", "stiffness_jitter", "start_delay_s",
-        "duration_jitter", "track_noise_deg", "final_error_deg")
-
-    def __post_init__(self):
-        if self.n_segments < 2:
-            raise ValueError("the cable needs at least 2 segments")
-        if (min(self.dt_s, self.settle_dt_s, self.move_duration_s, self.max_joint_speed_deg_s)
-                <= 0 or self.settle_cap_s < 0):
-            raise ValueError("dt_s, settle_dt_s, move_duration_s and max_joint_speed_deg_s must "
-                             "be positive, settle_cap_s >= 0")
-        for name in self.NOISE_FIELDS:
-            if getattr(self, name) < 0:
-                raise ValueError(f"noise knob {name} must be >= 0")
-
-    @property
-    def segment_mm(self) -> float:
-        return self.cable_length_mm / self.n_segments
-
-    def replace(self, **changes) -> SimConfig:
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
-
-    def noise_free(self) -> SimConfig:
-        return self.replace(**{k: 0.0 for k in self.NOISE_FIELDS})
-
-
-NOISE_LEVELS = ("zero", "default", "high")
-
-
-def sim_config(noise: str = "default", **changes) -> SimConfig:
-    """The simulator's configuration at an uncertainty level (config.Scale.sim_noise):
-    "zero" (deterministic), "default" (the documented defaults of `SimConfig`) or "high"
-    (every knob 2.5 times the default)."""
-    base = SimConfig()
-    if noise == "zero":
-        base = base.noise_free()
-    elif noise == "high":
-        base = base.replace(**{k: 2.5 * getattr(base, k) for k in SimConfig.NOISE_FIELDS})
-    elif noise != "default":
-        raise ValueError(f"unknown noise level {noise!r}; choose one of {list(NOISE_LEVELS)}")
-    return base.replace(**changes)
-
-
-@dataclass(frozen=True)
-class MoveInfo:
-    """What happened during the last move."""
-
-    motion_s: float  # duration of the arm's trajectory, delays included
-    settle_s: float  # time from the end of the trajectory until the cable was at rest
-    capped: bool  # True when the cable was still moving at `settle_cap_s`
-    steps: int  # physics steps in all
-    max_gap_mm: float  # largest opening of a joint of the chain during the move
-    max_stretch: float  # largest relative change of the cable's length during the move
-    commanded: np.ndarray  # the target as commanded, deg
-    reached: np.ndarray  # where the servos came to rest, deg
-    refined: int = 0  # how often the step was halved to hold the chain together
-
-
-# ---------------------------------------------------------------------------------------------
-# rendering
-
-
-def render_rgb(joints_deg, cable_points_mm) -> np.ndarray:
-    """An RGB camera frame (CAMERA_H x CAMERA_W x 3, uint8) of the table seen from above: the
-    arm at `joints_deg` in a light colour and the cable, a polyline through `cable_points_mm`
-    (n x 2, mm), in a dark one, so `imaging`'s threshold keeps only the cable (Fig. 1).
-
-    The cable is drawn over the links: the real links are narrow and ride above it, and the
-    threshold removes them either way."""
-    img = np.empty((imaging.CAMERA_H, imaging.CAMERA_W, 3), np.uint8)
-    img[:] = TABLE_RGB
-    shift = 4  # sub-pixel precision of the drawing
-    scale = 1 << shift
-    arm_px = imaging.mm_to_px(kinematics.joint_positions(joints_deg))
-    arm = np.round(arm_px * scale).astype(np.int32)
-    base_r = int(round(30.0 * imaging.PX_PER_MM * scale))
-    cv2.circle(img, tuple(int(v) for v in arm[0]), base_r, BASE_RGB, -1, cv2.LINE_AA, shift)
-    arm_w = max(1, int(round(ARM_WIDTH_MM * imaging.PX_PER_MM)))
-    cv2.polylines(img, [arm], False, ARM_RGB, arm_w, cv2.LINE_AA, shift)
-    pts = np.asarray(cable_points_mm, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise ValueError(f"cable points must have shape (n, 2), got {pts.shape}")
-    if len(pts) >= 2:
-        cable = np.round(imaging.mm_to_px(pts) * scale).astype(np.int32)
-        cable_w = max(1, int(round(2 * SimConfig.cable_radius_mm * imaging.PX_PER_MM)))
-        cv2.polylines(img, [cable], False, CABLE_RGB, cable_w, cv2.LINE_AA, shift)
-    return img
-
-
-# ---------------------------------------------------------------------------------------------
-# trajectories
-
-
-def _min_jerk(tau: np.ndarray) -> np.ndarray:
-    tau = np.clip(tau, 0.0, 1.0)
-    return tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
-
-
-def joint_trajectory(start_deg, end_deg, dt_s: float, duration_s, delay_s=0.0,
-                     wobble_deg=0.0) -> np.ndarray:
-    """Joint angles (deg) at t = 0, dt, ..., up to the end of the slowest joint: each joint
-    follows a minimum-jerk profile from `start_deg` to `end_deg` over its `duration_s` after its
-    `delay_s`, plus a smooth servo deviation `wobble_deg * sin(pi s)` that vanishes at both
-    ends (section IV-B: the robot moves quickly).  Shape (n_steps + 1, 3)."""
-    start = np.asarray(start_deg, np.float64)
-    end = np.asarray(end_deg, np.float64)
-    dur = np.broadcast_to(np.asarray(duration_s, np.float64), start.shape)
-    delay = np.broadcast_to(np.asarray(delay_s, np.float64), start.shape)
-    wobble = np.broadcast_to(np.asarray(wobble_deg, np.float64), start.shape)
-    n = max(1, int(math.ceil(float(np.max(delay + dur)) / dt_s - 1e-9)))
-    t = np.arange(n + 1, dtype=np.float64)[:, None] * dt_s
-    s = _min_jerk((t - delay) / dur)
-    out = start + (end - start) * s + wobble * np.sin(np.pi * s)
-    out[-1] = end
-    return out
-
-
-MIN_JERK_PEAK = 1.875  # peak speed of a minimum-jerk profile over its mean speed
-
-
-def servo_duration(start_deg, end_deg, max_speed_deg_s: float) -> np.ndarray:
-    """Per joint, the shortest minimum-jerk duration (s) from `start_deg` to `end_deg` whose
-    peak speed stays within the servo's `max_speed_deg_s`."""
-    delta = np.abs(np.asarray(end_deg, np.float64) - np.asarray(start_deg, np.float64))
-    return MIN_JERK_PEAK * delta / max_speed_deg_s
-
-
-def _link_poses(joints_traj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Origins (n, 3, 2) and angles (n, 3) of the three links: each link's body frame sits at
-    its proximal joint with x along the link."""
-    pos = kinematics.joint_positions(joints_traj)[..., :3, :]
-    ang = np.pi / 2 + np.cumsum(np.radians(joints_traj), axis=-1)
-    return pos, ang
 
 
 # ---------------------------------------------------------------------------------------------
@@ -424,7 +219,7 @@ class SimRig(SnapshotRig):
             wall.friction = c.wall_friction
             space.add(wall)
 
-        pos, ang = _link_poses(self.joints[None])
+        pos, ang = link_poses(self.joints[None])
         links = []
         for i in range(3):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -510,7 +305,7 @@ class SimRig(SnapshotRig):
         at the cap (only when `give_up` is given)."""
         c = self.config
         traj = joint_trajectory(self.joints, reached, dt, dur, noise["delay"], noise["wobble"])
-        lpos, lang = _link_poses(traj)
+        lpos, lang = link_poses(traj)
         # Velocities that carry each link exactly from one pose of the trajectory to the next.
         lvel = (np.diff(lpos, axis=0) / dt).tolist()
         lw = (np.diff(lang, axis=0) / dt).tolist()

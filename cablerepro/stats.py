@@ -17,11 +17,14 @@ that when set to n // 2; the default resamples n episodes, the usual bootstrap.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .paper import TABLE1_THRESHOLDS as PAPER_THRESHOLDS
+from .emd import COSTS
+from .optimisers.references import REFERENCE_METHODS
+from .paper import TABLE1_THRESHOLDS
 
 
 def _values(x, name: str = "values") -> np.ndarray:
@@ -92,7 +95,7 @@ def cdf(x, thresholds: Sequence[float] | np.ndarray | None = None, n_boot: int =
             "level": level, "n": int(a.size), "n_boot": int(n_boot)}
 
 
-def summarise(x, thresholds: Sequence[float] = PAPER_THRESHOLDS, n_boot: int = 1000,
+def summarise(x, thresholds: Sequence[float] = TABLE1_THRESHOLDS, n_boot: int = 1000,
               seed: int = 0, resample_size: int | None = None) -> dict:
     """One row of Table I: mean, std and the bootstrap success rates at each threshold."""
     m, s = mean_std(x)
@@ -192,22 +195,18 @@ def weighted_median(x, w) -> np.ndarray:
 
 # --------------------------------------------------------------------------- evaluation frames
 
-#: The planners of Table I and the rows that need no model (floors and the oracle ceiling).
-PLANNERS = ("gradient", "bbo", "ours")
-FLOORS = ("nothing", "random", "target_joints", "oracle")
-#: EMD costs: the squared Euclidean (W2^2, mm^2 of the table) and the Euclidean (W1, mm).
-COSTS = ("w2", "w1")
 EVALUATION_COLUMNS = ("episode", "method", "model", "model_seed")
 
 
 def emd_column(pair: str, cost: str) -> str:
     """'emd_<pair>_<cost>', e.g. emd_target_robot_w2."""
     if cost not in COSTS:
-        raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
+        raise ValueError(f"cost must be one of {tuple(COSTS)}, got {cost!r}")
     return f"emd_{pair}_{cost}"
 
 
-def evaluation_cells(df, pair: str, cost: str, methods, model: str = "main"):
+def evaluation_cells(df, pair: str, cost: str, methods, model: str = "main"
+                     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """The values of `methods` on one EMD pair and cost, aligned on common cells.
 
     `df` has one row per (episode, method, model, model_seed).  A cell is a (model seed,
@@ -224,8 +223,8 @@ def evaluation_cells(df, pair: str, cost: str, methods, model: str = "main"):
     methods = list(dict.fromkeys(methods))
     if not methods:
         raise ValueError("no methods asked")
-    planners = [m for m in methods if m not in FLOORS]
-    floors = [m for m in methods if m in FLOORS]
+    planners = [m for m in methods if m not in REFERENCE_METHODS]
+    floors = [m for m in methods if m in REFERENCE_METHODS]
 
     def table(rows, index):
         if rows.duplicated(index + ["method"]).any():
@@ -272,3 +271,58 @@ def evaluation_cells(df, pair: str, cost: str, methods, model: str = "main"):
         raise ValueError(f"no (seed, episode) cell has a row for every one of {methods}")
     return ({m: vals[m].to_numpy(np.float64) for m in methods}, np.asarray(seeds),
             np.asarray(episodes))
+
+
+# --------------------------------------------------------------------------- statistics of verdicts
+
+def nanmean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Mean ignoring NaN (an EMD that could not be computed); NaN when all are NaN."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(x, axis=axis)
+
+
+def within(threshold: float) -> Callable[[np.ndarray], np.ndarray]:
+    """The share (%) of values <= `threshold`; NaN (no cable in an image) counts as a miss."""
+    def rate(x: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.mean(np.nan_to_num(x, nan=np.inf) <= threshold, axis=axis) * 100.0
+
+    rate.__name__ = f"within_{threshold:g}"
+    return rate
+
+
+def spread(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Spread of a set of joint solutions (runs, 3): the root of the summed per-joint variance
+    (deg), reducing `axis` (the runs)."""
+    x = np.asarray(x, np.float64)
+    return np.sqrt(np.sum(np.var(x, axis=axis), axis=-1))
+
+
+def spearman(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Spearman rank correlation of the two columns of x (n, 2), reducing `axis` (the n
+    points); for Fig. 5's 'g1 grows with sigma^2 along the Pareto front'."""
+    x = np.asarray(x, np.float64)
+    x = np.moveaxis(x, axis, -2)
+    r = np.argsort(np.argsort(x, axis=-2), axis=-2).astype(np.float64)
+    r -= r.mean(axis=-2, keepdims=True)
+    num = np.sum(r[..., 0] * r[..., 1], axis=-1)
+    den = np.sqrt(np.sum(r[..., 0] ** 2, axis=-1) * np.sum(r[..., 1] ** 2, axis=-1))
+    with np.errstate(all="ignore"):
+        return num / den
+
+
+def interval(boot: np.ndarray, level: float) -> tuple[float, float]:
+    """The central `level` interval of the finite bootstrap values; NaNs when none is."""
+    boot = np.asarray(boot, np.float64)
+    boot = boot[np.isfinite(boot)]
+    if boot.size == 0:
+        return float("nan"), float("nan")
+    q = (1 - level) / 2
+    return float(np.quantile(boot, q)), float(np.quantile(boot, 1 - q))
+
+
+def boot_sd(boot: np.ndarray) -> float:
+    """Std (ddof 1) of the finite bootstrap values; NaN when fewer than two."""
+    b = np.asarray(boot, np.float64)
+    b = b[np.isfinite(b)]
+    return float(np.std(b, ddof=1)) if b.size > 1 else float("nan")

@@ -40,10 +40,14 @@ import uuid
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import paths, pipeline, store
 from .config import Scale
 from .paper import TABLE1_METHODS, TABLE1_THRESHOLDS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 KIND = "sweep"
 #: The Scale fields a sweep varies (besides the training seed).
@@ -100,7 +104,7 @@ def grid(base: Scale, *, sim_noise: Iterable[str] | None = None,
          n_episodes: Iterable[int] | None = None) -> list[Cell]:
     """Every combination of the given values (an axis not given keeps `base`'s value; the
     training seeds default to `base.seed`), in order, without repeats."""
-    from .sim import NOISE_LEVELS
+    from .simconfig import NOISE_LEVELS
 
     axes = {"sim_noise": sim_noise, "n_chains": n_chains, "frames_per_chain": frames_per_chain,
             "n_episodes": n_episodes}
@@ -157,7 +161,7 @@ def summarise(cell: Cell, model_path: str | Path, episodes: str | Path) -> dict:
     import numpy as np
 
     from .experiment import load_evaluation
-    from .model import load_checkpoint
+    from .models import load_checkpoint
 
     df, _, _ = load_evaluation(episodes, cell.scale.n_episodes)
     _, meta = load_checkpoint(model_path)
@@ -214,7 +218,7 @@ class SweepResult:
     found: list[str] = field(default_factory=list)  # cells that were in the store already
 
 
-def table(summaries: list[dict]):
+def table(summaries: list[dict]) -> pd.DataFrame:
     """One row per summary: the grid's coordinates, the model's figures and, per method,
     `<method>_<figure>`."""
     import pandas as pd

@@ -18,14 +18,19 @@ Euclidean cost) and v s mm under W1 (Euclidean cost).  Our EMDs are in mm^2 (W2^
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import paper, stats
+from .emd import COSTS
 from .kinematics import WORKSPACE_MM
+from .optimisers.references import REFERENCE_METHODS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TABLE_WIDTH_MM = float(WORKSPACE_MM[0])
-COSTS = stats.COSTS
 COST_POWER = {"w2": 2, "w1": 1}
 COST_UNIT = {"w2": "mm²", "w1": "mm"}
 COST_LABEL = {"w2": "W2² (squared Euclidean cost)", "w1": "W1 (Euclidean cost)"}
@@ -49,19 +54,19 @@ def mm_per_px(width_px: float) -> float:
     return TABLE_WIDTH_MM / float(width_px)
 
 
-def paper_to_mm(value, width_px: float, cost: str):
+def paper_to_mm(value, width_px: float, cost: str) -> Any:
     """A paper EMD value (paper pixels) in our unit: mm^2 under 'w2', mm under 'w1'."""
     _check_cost(cost)
     return np.asarray(value, np.float64) * mm_per_px(width_px) ** COST_POWER[cost]
 
 
-def mm_to_paper(value, width_px: float, cost: str):
+def mm_to_paper(value, width_px: float, cost: str) -> Any:
     """Our EMD (mm^2 under 'w2', mm under 'w1') in paper pixels of an image `width_px` wide."""
     _check_cost(cost)
     return np.asarray(value, np.float64) / mm_per_px(width_px) ** COST_POWER[cost]
 
 
-def to_axis(value, cost: str):
+def to_axis(value, cost: str) -> Any:
     """An EMD in the x-axis unit of `share_curves` (mm): sqrt under 'w2', itself under 'w1'."""
     _check_cost(cost)
     v = np.asarray(value, np.float64)
@@ -113,7 +118,7 @@ class UnitFit:
         """The thresholds on the x-axis of `share_curves` (mm)."""
         return {t: float(to_axis(v, self.cost)) for t, v in self.thresholds(which).items()}
 
-    def to_paper(self, value):
+    def to_paper(self, value) -> Any:
         return mm_to_paper(value, self.width_px, self.cost)
 
     @property
@@ -184,7 +189,7 @@ def fit_both(df, n_boot: int = 2000, seed: int = 0, level: float = 0.95,
 
 
 def paper_unit_predictions(df, fit: UnitFit, n_boot: int = 1000, seed: int = 0,
-                           model: str = "main"):
+                           model: str = "main") -> pd.DataFrame:
     """Table I's nine rows: the paper's value beside ours converted to the fitted paper unit.
 
     Columns: pair, method, role ('fitted' for the two Gradient rows the unit was fitted to,
@@ -227,7 +232,7 @@ def _methods_for(pair: str, methods) -> list[str]:
     if methods is not None:
         return list(methods)
     # the floors and the oracle have no inferred image: they are shown for Target-Robot only
-    return list(paper.TABLE1_METHODS) + (list(stats.FLOORS) if pair == "target_robot" else [])
+    return list(paper.TABLE1_METHODS) + (list(REFERENCE_METHODS) if pair == "target_robot" else [])
 
 
 def share_curves(df, cost: str = "w2", thresholds_mm=None, n_boot: int = 1000, seed: int = 0,

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from cablerepro import dataset, experiment, store
-from cablerepro.model import ForwardModel, save_checkpoint
+from cablerepro.models import ForwardModel, save_checkpoint
 from cablerepro.real.calibration import Calibration
 
 _NET = None
@@ -31,16 +31,16 @@ def _net() -> ForwardModel:
 
 def _shard(folder: Path, v: int) -> Path:
     path = folder / dataset.shard_name(0, 0)
-    dataset._atomic_write(path, dataset._npz_bytes({"v": np.array(v)}))
+    store.atomic_write_bytes(path, store.npz_bytes({"v": np.array(v)}))
     return path
 
 
-def _read_shard(path: Path) -> int:
-    return int(dataset._read_shard(path)["v"])
+def read_shard(path: Path) -> int:
+    return int(dataset.read_shard(path)["v"])
 
 
 def _manifest(folder: Path, v: int) -> Path:
-    dataset._write_manifest(folder, {"v": v})
+    dataset.write_manifest(folder, {"v": v})
     return folder / dataset.MANIFEST
 
 
@@ -89,7 +89,7 @@ def _read_calibration(path: Path) -> int:
 
 
 WRITERS: dict[str, tuple[Callable[[Path, int], Path], Callable[[Path], int]]] = {
-    "dataset shard": (_shard, _read_shard),
+    "dataset shard": (_shard, read_shard),
     "dataset manifest": (_manifest, _read_json),
     "model checkpoint": (_checkpoint, _read_checkpoint),
     "episode file": (_episode, _read_episode),
@@ -149,7 +149,7 @@ def test_npz_bytes_depend_on_the_arrays_only():
     a = store.npz_bytes({"x": np.arange(5)}, {"v": 1})
     assert a == store.npz_bytes({"x": np.arange(5)}, {"v": 1})  # no time stamps inside
     assert a != store.npz_bytes({"x": np.arange(6)}, {"v": 1})
-    assert store.npz_bytes({"x": np.arange(5)}) == dataset._npz_bytes({"x": np.arange(5)})
+    assert a != store.npz_bytes({"x": np.arange(5)}, {"v": 2})  # the metadata counts too
 
 
 def test_a_failed_write_leaves_no_temporary_file(tmp_path, monkeypatch):

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from cablerepro import pages, paper, verdicts
+from cablerepro.notebook import format_duration
 from cablerepro.paths import ROOT
 
 NOTEBOOKS = pages.notebook_sources()
@@ -166,7 +167,7 @@ def test_verdict_sentences_never_repeat_themselves():
 
 def test_format_duration_is_never_a_rounded_zero():
     for s in (1e-6, 4e-4, 0.03, 0.4, 2.0, 36.0, 59.9, 61.0, 700.0, 7300.0):
-        assert not zero_durations(f"training took {verdicts.format_duration(s)}"), s
+        assert not zero_durations(f"training took {format_duration(s)}"), s
 
 
 # --------------------------------------------------------------------------- the book's sources

@@ -14,10 +14,10 @@ from cablerepro.config import QUICK
 
 def test_cli_collect(monkeypatch, tmp_path, capsys):
     small = QUICK.replace(n_chains=1, frames_per_chain=12, sim_noise="zero")
-    monkeypatch.setattr(cli, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
+    monkeypatch.setattr(cli.options, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
     out = tmp_path / "cli"
     parser = argparse.ArgumentParser()
-    cli.add_collect(parser.add_subparsers())
+    cli.COMMANDS["collect"](parser.add_subparsers())
 
     def main(argv: list[str]) -> int:
         args = parser.parse_args(argv)
@@ -30,7 +30,9 @@ def test_cli_collect(monkeypatch, tmp_path, capsys):
     assert main([*args[:4], "3", *args[5:]]) == 1
     assert "seed" in capsys.readouterr().err
     assert main([*args, "--rig", "real"]) == 1
-    assert "--calibration" in capsys.readouterr().err
+    assert "bad rig spec 'real'" in capsys.readouterr().err  # a spec names its argument
+    assert main([*args, "--rig", "sim:loud"]) == 1
+    assert "no noise level 'loud'" in capsys.readouterr().err
 
 
 def test_cli_registers_train():
@@ -76,11 +78,11 @@ def test_collect_train_evaluate_find_each_others_outputs(tmp_path, monkeypatch, 
     import json
 
     from cablerepro import paths
-    from cablerepro.model import load_checkpoint
+    from cablerepro.models import load_checkpoint
 
     small = QUICK.replace(n_chains=1, frames_per_chain=40, n_val_pairs=8, epochs=1, patience=1,
                           n_trials=6, m_samples=8, grad_steps=3, n_episodes=1)
-    monkeypatch.setattr(cli, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
+    monkeypatch.setattr(cli.options, "get_scale", lambda name, seed=None: small.replace(seed=seed or 0))
     cache = tmp_path / "cache"
     monkeypatch.setenv("CABLEREPRO_CACHE", str(cache))
     monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")  # nothing committed
@@ -133,15 +135,15 @@ def test_default_outputs_need_the_default_inputs(capsys):
     assert "--model needs --out" in capsys.readouterr().err
     assert cli.main(["reproduce", "--scale", "quick", "--seed", "5"]) == 2
     assert "--no-commit" in capsys.readouterr().err
-    assert cli.main(["collect", "--scale", "quick", "--rig", "real", "--calibration", "c.json"]) == 1
+    assert cli.main(["collect", "--scale", "quick", "--rig", "real:c.json"]) == 1
     assert "--out" in capsys.readouterr().err
 
 
 def test_seed_flows_into_the_scale():
     args = cli.build_parser().parse_args(["evaluate", "--scale", "quick", "--seed", "7"])
-    assert cli.scale_of(args) == QUICK.replace(seed=7)
+    assert cli.options.scale_of(args) == QUICK.replace(seed=7)
     args = cli.build_parser().parse_args(["reproduce", "--scale", "full"])
-    assert cli.scale_of(args).seed == 0
+    assert cli.options.scale_of(args).seed == 0
     for command in ("collect", "train", "evaluate", "reproduce", "bench"):
         extra = ["sim"] if command == "bench" else []
         ns = cli.build_parser().parse_args([command, *extra, "--scale", "quick", "--seed", "2"])
@@ -169,7 +171,8 @@ def test_the_default_paths_are_keyed_by_what_made_them(tmp_path, monkeypatch):
 
 
 def test_ablation_checkpoint_arguments_are_checked_before_any_work(tmp_path, capsys):
-    from cablerepro.cli import main, parse_checkpoints
+    from cablerepro.cli import main
+    from cablerepro.studies.ablation import parse_checkpoints
 
     ck = tmp_path / "kin.pt"
     ck.write_bytes(b"x")

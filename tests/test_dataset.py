@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from cablerepro import dataset as ds
-from cablerepro import kinematics
+from cablerepro import kinematics, store
 from cablerepro.config import QUICK
 from cablerepro.imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, mm_to_px
 from cablerepro.rig import Observation, Rig, SnapshotRig
@@ -421,7 +421,7 @@ def test_pairs_and_split(fake_ref):
 def test_package_versions_only_matter_while_unfinished(tmp_path, fake_ref, monkeypatch):
     out = tmp_path / "copy"
     shutil.copytree(fake_ref, out)
-    versions = dict(ds.package_versions(), numpy="0.0")
+    versions = dict(store.package_versions(), numpy="0.0")
     from cablerepro.dataset import collection
 
     monkeypatch.setattr(collection, "package_versions", lambda: versions)  # what it records

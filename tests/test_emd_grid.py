@@ -15,7 +15,8 @@ CELL_MM = WORKSPACE_MM[0] / imaging.GRID_W  # 12.27 mm, also WORKSPACE_MM[1] / G
 
 def test_the_same_cable_state_on_the_camera_and_the_model_grid_scores_zero():
     """A rig's camera mask and the model-grid image of the same state are one image on the
-    common grid, so their EMD is exactly 0 (the grid mismatch alone used to cost ~41 px^2)."""
+    common grid, so their EMD is exactly 0 (scored on two grids, the mismatch alone would cost
+    about 41 px^2)."""
     rig = make_rig("sim:default", seed=3)
     for _ in range(3):
         obs = rig.move(np.random.default_rng(_).uniform(-60, 60, 3))

@@ -13,14 +13,14 @@ from cablerepro.emd import emd_table
 from cablerepro.experiment import (
     ABLATION_LEVELS,
     EMD_FLOOR,
-    TABLE_METHODS,
     evaluate,
     load_evaluation,
     make_episode,
     run_episode,
 )
-from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
-from cablerepro.oracle import REFERENCE_METHODS
+from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
+from cablerepro.optimisers import REFERENCE_METHODS
+from cablerepro.paper import TABLE1_METHODS
 from cablerepro.rigfactory import make_rig
 
 TINY = QUICK.replace(n_trials=8, grad_steps=5, n_episodes=2, m_samples=16, oracle_trials=6)
@@ -50,17 +50,17 @@ def test_episode_is_reproducible_and_target_precedes_start():
 
 
 def test_every_method_executes_from_the_identical_state(checkpoint):
-    from cablerepro.model import load_checkpoint
+    from cablerepro.models import load_checkpoint
 
     net, _ = load_checkpoint(checkpoint)
     res = run_episode(net, TINY, 0)
     rows = {r["method"]: r for r in res["rows"]}
-    assert set(rows) == set(TABLE_METHODS) | set(REFERENCE_METHODS)
+    assert set(rows) == set(TABLE1_METHODS) | set(REFERENCE_METHODS)
     # the same command executed from the restored snapshot gives the same robot image, for
     # the planners, the random floor, the target's joints and the oracle alike
     rig = make_rig("sim:default")
     ep = make_episode(rig, TINY, 0)
-    for m in (*TABLE_METHODS, "random", "target_joints", "oracle"):
+    for m in (*TABLE1_METHODS, "random", "target_joints", "oracle"):
         rig.restore(ep.snapshot)
         j = [rows[m][f"j{k}"] for k in (1, 2, 3)]
         robot = rig.move(j).image
@@ -71,7 +71,7 @@ def test_every_method_executes_from_the_identical_state(checkpoint):
     assert np.allclose(ep.joints_target, [rows["target_joints"][f"j{k}"] for k in (1, 2, 3)])
     for r in res["rows"]:
         assert all(abs(r[f"j{k}"]) <= 90 for k in (1, 2, 3))
-        assert (r["model"], r["model_seed"]) == (("main", TINY.seed) if r["method"] in TABLE_METHODS
+        assert (r["model"], r["model_seed"]) == (("main", TINY.seed) if r["method"] in TABLE1_METHODS
                                                  else ("none", -1))
         for c in ("w2", "w1"):
             assert np.isfinite(r[f"emd_target_robot_{c}"])
@@ -107,8 +107,7 @@ def test_oracle_refuses_a_rig_without_snapshots_and_an_empty_budget():
 def test_oracle_search_finds_a_known_command_on_the_noiseless_simulator():
     """Without noise, the target made by a known command from the episode's own state is
     reachable exactly: the oracle gets close to it, far below the random floor."""
-    from cablerepro.optimisers import PlanProblem, get_planner
-    from cablerepro.oracle import target_cost
+    from cablerepro.optimisers import PlanProblem, get_planner, target_cost
 
     rig = make_rig("sim:zero")
     scale = TINY.replace(oracle_trials=40)
@@ -129,7 +128,7 @@ def test_oracle_search_finds_a_known_command_on_the_noiseless_simulator():
 def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint, tmp_path):
     full = evaluate(TINY, checkpoint, tmp_path / "a", workers=1, progress=False)
     df_a, img_a, _ = load_evaluation(full, TINY.n_episodes)
-    assert len(df_a) == TINY.n_episodes * (len(TABLE_METHODS) + len(REFERENCE_METHODS))
+    assert len(df_a) == TINY.n_episodes * (len(TABLE1_METHODS) + len(REFERENCE_METHODS))
     out = tmp_path / "b"
     evaluate(TINY.replace(n_episodes=1), checkpoint, out / "x", workers=1, progress=False)
     # an interrupted run: episode 0 written, episode 1 missing; a leftover temp file
@@ -144,9 +143,9 @@ def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint,
     assert df_a.episode.tolist() == sorted(df_a.episode.tolist()) and set(df_a.episode) == {0, 1}
     oracle = df_a[df_a.method == "oracle"]
     assert len(oracle) == 2 and np.isfinite(oracle.emd_target_robot_w2).all()
-    methods = (*TABLE_METHODS, *REFERENCE_METHODS)
+    methods = (*TABLE1_METHODS, *REFERENCE_METHODS)
     assert set(img_a) == {"target", "start", "target_mask", *(f"{m}_robot" for m in methods),
-                          *(f"{m}_inferred" for m in TABLE_METHODS)}
+                          *(f"{m}_inferred" for m in TABLE1_METHODS)}
     # by default every plan is also executed at the other uncertainty levels (the ablation)
     assert {f"emd_target_robot_{lvl}_w2" for lvl in ABLATION_LEVELS} <= set(df_a.columns)
     assert json.loads((full / "config.json").read_text())["rig"] == "sim"
@@ -171,7 +170,7 @@ def test_a_further_seed_runs_the_first_episodes_without_references(checkpoint, t
     evaluate(TINY, checkpoint, tmp_path, workers=1, progress=False, model_seed=7,
              references=False, ablation=False, n_episodes=1)
     df, _, _ = load_evaluation(tmp_path, 1)
-    assert set(df.method) == set(TABLE_METHODS) and set(df.model_seed) == {7}
+    assert set(df.method) == set(TABLE1_METHODS) and set(df.model_seed) == {7}
     assert not any(c.startswith("emd_target_robot_zero") for c in df.columns)
     with pytest.raises(ValueError, match="n_episodes"):
         evaluate(TINY, checkpoint, tmp_path / "x", n_episodes=TINY.n_episodes + 1)
@@ -210,7 +209,7 @@ def test_artifact_computes_once_and_checks_committed_hashes(tmp_path, monkeypatc
 
 
 def test_noise_floor_is_zero_without_noise_and_positive_with_it():
-    from cablerepro.experiment import noise_floor_mse
+    from cablerepro.studies.floors import noise_floor_mse
 
     assert noise_floor_mse("zero", n_states=2, repeats=3) == 0.0
     assert noise_floor_mse("default", n_states=3, repeats=4) > 0.0
@@ -220,7 +219,7 @@ def test_noise_floor_is_the_unbiased_variance_of_the_repeats():
     """Outcomes drawn per pixel from Bernoulli(q): the best prediction (their mean) misses a
     further outcome by q(1 - q) on average, which the floor must recover already from 2
     repeats (the biased variance would give half of it)."""
-    from cablerepro.experiment import noise_floor_mse, outcome_variance
+    from cablerepro.studies.floors import noise_floor_mse, outcome_variance
 
     rng = np.random.default_rng(3)
     q = rng.uniform(0, 1, (100, 200))
@@ -241,8 +240,9 @@ def test_bending_the_cable_keeps_it_clamped_closed_and_as_long():
     """`bend_cable`: the first segment stays where it is clamped, every joint stays closed
     (the cable keeps its length), a bend changes the shape by about its size, 0 changes
     nothing but closing the chain, and velocities are untouched."""
-    from cablerepro.experiment import bend_cable
-    from cablerepro.sim import SimRig, sim_config
+    from cablerepro.sim import SimRig
+    from cablerepro.simconfig import sim_config
+    from cablerepro.studies.floors import bend_cable
 
     rig = SimRig(sim_config("zero"), seed=3)
     rig.move(np.array([30.0, -40.0, 20.0]))
@@ -273,7 +273,7 @@ def test_bending_the_cable_keeps_it_clamped_closed_and_as_long():
 def test_unseen_state_floor_is_zero_unbent_and_grows_with_the_bend():
     """Without noise and without bending every copy of a state gives the same outcome; bent
     copies spread, and a larger bend changes I_t and the outcomes more."""
-    from cablerepro.experiment import unseen_state_floor
+    from cablerepro.studies.floors import unseen_state_floor
 
     rows = unseen_state_floor(sigmas_deg=(0.0, 0.5, 3.0), n_states=3, repeats=3)
     assert [r["sigma_deg"] for r in rows] == [0.0, 0.5, 3.0]
@@ -502,7 +502,7 @@ def test_extra_data_comes_from_the_next_seed_and_its_own_key(monkeypatch):
 
 def test_unseen_floor_is_written_beside_the_other_sections(monkeypatch, tmp_path):
     from cablerepro import experiment
-    from cablerepro import train as T
+    from cablerepro.studies import ablation as T
 
     out = tmp_path / "a.json"
     out.write_text(json.dumps({"rows": [1], "full": {"rows": [2]}}))

@@ -14,7 +14,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "cablerepro"
-COMMAND_LAYER = {f"{PACKAGE}.cli", f"{PACKAGE}.bench", f"{PACKAGE}.__main__", f"{PACKAGE}.bookbuild"}
 FORBIDDEN_IN_DOMAIN = {"argparse"}
 
 
@@ -94,6 +93,16 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
+def command_layer(root: Path, package: str = PACKAGE) -> set[str]:
+    """The command layer's modules: `cli` and its submodules, `bench`, `__main__`,
+    `bookbuild`."""
+    names = {f"{package}.{m}" for m in ("cli", "bench", "__main__", "bookbuild")}
+    return names | {m for m in modules(root, package) if m.startswith(f"{package}.cli.")}
+
+
+COMMAND_LAYER = command_layer(ROOT)
+
+
 def violations(root: Path, package: str = PACKAGE,
                command_layer: set[str] = COMMAND_LAYER) -> list[str]:
     """What is wrong with the package's imports, one line each (empty when all is well)."""
@@ -116,8 +125,10 @@ def test_the_package_has_no_import_cycle_and_a_clean_command_layer():
 
 def test_the_command_layer_reaches_every_command_module():
     edges, _ = import_graph(ROOT)
+    cli = set().union(*(edges[m] for m in COMMAND_LAYER if m.startswith(f"{PACKAGE}.cli")))
+    assert {f"{PACKAGE}.cli.{m}" for m in ("options", "run", "studies", "rig", "tools")} <= COMMAND_LAYER
     for m in ("dataset", "train", "experiment", "pipeline", "real.calibrate", "bench"):
-        assert f"{PACKAGE}.{m}" in edges[f"{PACKAGE}.cli"]
+        assert f"{PACKAGE}.{m}" in cli
 
 
 def _write(root: Path, files: dict[str, str]) -> None:
@@ -150,23 +161,53 @@ def test_a_module_that_does_not_parse_is_an_error(tmp_path, source):
 
 
 def test_each_concept_is_defined_once():
-    """Names kept in several modules for their callers are one object, not copies."""
-    from cablerepro import dataset, experiment, paper, stats, store, verdicts
+    """A name lives where it is defined; no module keeps another's under an alias."""
+    from cablerepro import dataset, emd, experiment, stats, units, verdicts
 
-    assert experiment.TABLE_METHODS is paper.TABLE1_METHODS is verdicts.TABLE1_METHODS
-    assert experiment.EMD_PAIRS is paper.TABLE1_PAIRS is verdicts.TABLE1_PAIRS
-    assert stats.PAPER_THRESHOLDS is paper.TABLE1_THRESHOLDS is verdicts.TABLE1_THRESHOLDS
-    assert dataset.package_versions is store.package_versions
-    assert dataset._atomic_write is store.atomic_write_bytes
-    assert dataset._npz_bytes is store.npz_bytes
+    for module, name in ((experiment, "TABLE_METHODS"), (experiment, "EMD_PAIRS"),
+                         (experiment, "EMD_COSTS"), (stats, "PAPER_THRESHOLDS"),
+                         (stats, "PLANNERS"), (stats, "FLOORS"), (verdicts, "TABLE1_METHODS"),
+                         (dataset, "package_versions"), (dataset, "_atomic_write"),
+                         (dataset, "_npz_bytes")):
+        assert not hasattr(module, name), f"{module.__name__}.{name}"
+    assert stats.COSTS is units.COSTS is emd.COSTS  # one definition, imported where used
 
 
 def test_one_checker_per_kind_of_image_and_one_prediction_helper():
     """An EMD input (any grid, mass >= 0) and a model-grid image in [0, 1] are two kinds, each
     checked in one place; predictions for pages and planners come from one helper."""
-    from cablerepro import emd, model, optimisers
+    from cablerepro import emd, models, optimisers
 
     assert not hasattr(emd, "check_image") and callable(emd.check_mass)
-    assert not hasattr(model, "check_image_array") and not hasattr(model, "predict")
+    assert not hasattr(models, "check_image_array") and not hasattr(models, "predict")
     assert optimisers.check_image is optimisers.checks.check_image
     assert optimisers.predict is optimisers.model_ops.predict
+
+
+#: The floors of the package, bottom up (README, section Layout): a module may
+#: import from its own floor and the floors below, never from one above.  Modules not named
+#: here (imaging, kinematics, emd, stats, verdicts, ...) are shared helpers.
+FLOORS = {"rig": ("rig", "sim", "simconfig", "simmotion", "real", "rigfactory"),
+          "dataset": ("dataset",), "models": ("models",), "train": ("train",),
+          "planners": ("optimisers",), "experiment": ("experiment",), "studies": ("studies",),
+          "pipeline": ("pipeline",), "pages": ("notebook", "pages")}
+
+
+def upward_imports(edges: dict[str, set[str]], package: str = PACKAGE) -> list[str]:
+    """Every import from a floor of `FLOORS` to one above it."""
+    order = list(FLOORS)
+
+    def floor(module: str) -> int | None:
+        top = module.split(".")[1] if "." in module else ""
+        return next((order.index(f) for f, tops in FLOORS.items() if top in tops), None)
+
+    return [f"{a} -> {b}" for a in sorted(edges) for b in sorted(edges[a])
+            if floor(a) is not None and floor(b) is not None and floor(b) > floor(a)]
+
+
+def test_the_floors_import_only_downwards():
+    edges, _ = import_graph(ROOT)
+    assert upward_imports(edges) == []
+    # the check sees an upward import: the models importing the planners
+    assert upward_imports({f"{PACKAGE}.models.kin": {f"{PACKAGE}.optimisers.planners"}}) == [
+        f"{PACKAGE}.models.kin -> {PACKAGE}.optimisers.planners"]

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import cablerepro
-from cablerepro import config
+from cablerepro import models
 from cablerepro import pipeline as P
 from cablerepro.config import FULL, QUICK, Scale
 
@@ -41,6 +41,8 @@ def _changed(scale: Scale, field: str) -> Scale:
         new = tuple(x + 1 for x in v)
     elif isinstance(v, str):
         new = v + "-other"
+    elif field == "recipes":  # a change to the recipe of the scale's own architecture
+        new = {**v, scale.model_arch: {**v.get(scale.model_arch, {}), "epochs": 99}}
     elif isinstance(v, dict):
         new = {**v, "other": 1}
     elif v is None:  # an optional field left unset (an architecture's own batch)
@@ -55,8 +57,8 @@ def _changed(scale: Scale, field: str) -> Scale:
 def test_a_field_changes_the_key_exactly_when_it_is_one_of_the_artifacts(artifact, field):
     fields = ARTIFACTS[artifact]
     for base in (QUICK, FULL, QUICK.replace(model_arch="kin")):
-        # a training field of the other forward-model architecture is not read (config.ARCH_FIELDS)
-        other = {f for arch, fs in config.ARCH_FIELDS.items() if arch != base.model_arch for f in fs}
+        # a training field the architecture does not read (models.unused_fields)
+        other = models.unused_fields(base)
         changed = _changed(base, field)
         if field == "model_arch":
             changed = base.replace(model_arch="kin" if base.model_arch == "paper" else "paper")
@@ -129,7 +131,7 @@ def _reads_and_calls(fn: ast.AST, mod: str, imports: dict[str, str], funcs) -> t
 
 
 # The key function itself reads the architecture only to leave out the other architecture's
-# training fields (config.ARCH_FIELDS); that read makes no content, so the walk does not enter it.
+# training fields (models.unused_fields); that read makes no content, so the walk does not enter it.
 KEY_FUNCTIONS = {"cablerepro.pipeline:key"}
 # Fields read with getattr over a list (e.g. dataset.collection_config).
 DYNAMIC = {"cablerepro.dataset.files:collection_config": ("cablerepro.dataset", "COLLECTION_FIELDS")}

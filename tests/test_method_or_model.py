@@ -1,4 +1,4 @@
-"""Method or model (`cablerepro.optimisers.simulated`, `cablerepro.method_or_model`): BBO and
+"""Method or model (`cablerepro.optimisers.simulated`, `studies.method_or_model`): BBO and
 Ours with the simulator as their forward model are BBO and Ours themselves, spend the same
 rollouts, and beat each other only where the spread term should make a difference; the
 study's verdicts come out every way the rule allows; its noise-in-degrees and its bands."""
@@ -10,12 +10,14 @@ import pandas as pd
 import pytest
 from test_optimisers import SCALE, BlobModel, blob_image
 
-from cablerepro import method_or_model as M
 from cablerepro import optimisers as O
+from cablerepro import stats
 from cablerepro import verdicts as V
 from cablerepro.imaging import GRID_H, GRID_W
 from cablerepro.optimisers import planners as P
 from cablerepro.rig import Observation, SnapshotRig
+from cablerepro.studies import floors
+from cablerepro.studies import method_or_model as M
 from cablerepro.units import UnitFit
 
 SIM = SCALE.replace(sim_trials=10, m_sim=3)
@@ -213,7 +215,7 @@ def test_spread_helps_where_a_cliff_lies_next_to_the_optimum_and_only_there(clif
         for name in loss:
             p = O.get_planner(name, scale).plan(_problem(rig, target), seed=episode)
             loss[name].append(_expected_loss(rig, snap, target, p.executed_deg))
-    v = V.compare(loss["ours_sim"], loss["bbo_sim"], V.nanmean, "less", paired=True, seed=0)
+    v = V.compare(loss["ours_sim"], loss["bbo_sim"], stats.nanmean, "less", paired=True, seed=0)
     assert (v.verdict == V.HOLDS) == cliff, v.sentence
     if not cliff:
         assert v.verdict == V.DOES_NOT  # the spread costs a little in a bowl
@@ -238,15 +240,15 @@ def test_the_equivalent_spread_grows_with_the_noise():
     """Measured on the simulator (tiny sizes): more noise, a larger equivalent spread; no
     noise, none worth the name."""
     kw = {"n_states": 2, "repeats": 3, "spreads_deg": (0.5, 2.0, 8.0), "seed": 1}
-    default, high = (M.equivalent_joint_spread(level, **kw) for level in ("default", "high"))
+    default, high = (floors.equivalent_joint_spread(level, **kw) for level in ("default", "high"))
     assert 0 < default["noise_mse"] < high["noise_mse"]
     assert default["equivalent_deg"] < high["equivalent_deg"]
     assert np.all(np.diff(default["spread_mse"]) > 0)
-    zero = M.equivalent_joint_spread("zero", **kw)
+    zero = floors.equivalent_joint_spread("zero", **kw)
     assert zero["noise_mse"] == 0 and not zero["bracketed"]
     assert zero["equivalent_deg"] == pytest.approx(0.5)  # the smallest spread tried
     with pytest.raises(ValueError, match="repeats"):
-        M.equivalent_joint_spread(repeats=1)
+        floors.equivalent_joint_spread(repeats=1)
 
 
 # ------------------------------------------------------------------ the 2 x 2 and its verdicts
@@ -319,7 +321,7 @@ def test_the_detectable_difference_is_what_the_episodes_resolve():
     got = []
     for n in (100, 400):
         d = np.random.default_rng(n).standard_normal(n)
-        v = V.compare(d, np.zeros(n), V.nanmean, "less", paired=True, n_boot=4000, seed=1)
+        v = V.compare(d, np.zeros(n), stats.nanmean, "less", paired=True, n_boot=4000, seed=1)
         got.append(M.detectable(v))
         assert M.detectable(v) == pytest.approx(2.80 / np.sqrt(n), rel=0.12)
     assert got[1] == pytest.approx(got[0] / 2, rel=0.15)

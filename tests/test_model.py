@@ -19,9 +19,7 @@ import torch
 
 from cablerepro import imaging, kinematics
 from cablerepro.config import QUICK
-from cablerepro.model import (
-    CABLE_CELLS,
-    N_KIN_MAPS,
+from cablerepro.models import (
     CheckpointError,
     CheckpointNotFoundError,
     ForwardModel,
@@ -35,15 +33,19 @@ from cablerepro.model import (
     UNetForwardModel,
     block_artefact_ratio,
     build_model,
-    end_effector_frame,
     is_forward_model,
-    joints_to_cells,
-    kinematic_maps,
     layer_summary,
     layer_table,
     load_checkpoint,
     save_checkpoint,
     time_decoder,
+)
+from cablerepro.models.drawing import (
+    CABLE_CELLS,
+    N_KIN_MAPS,
+    end_effector_frame,
+    joints_to_cells,
+    kinematic_maps,
 )
 from cablerepro.train import (
     check_pairs,
@@ -282,7 +284,7 @@ def test_training_reduces_validation_loss_and_keeps_the_best(data):
 
 
 def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
-    from cablerepro.train import _tensors, evaluate
+    from cablerepro.train import evaluate, tensors
 
     tr, va = data
     scale = PAPER.replace(epochs=30, batch_size=64, patience=2, lr=1e-5)  # barely moves
@@ -292,7 +294,7 @@ def test_early_stopping_on_a_plateau_restores_the_best_weights(data):
     assert h[-1]["val_loss"] != h[rec["best_epoch"] - 1]["val_loss"]
     # the model returned is the best epoch's, not the last one's (compared by distance: the
     # sums are summed in another order under another thread count)
-    again = evaluate(model, _tensors(va, torch.device("cpu")))
+    again = evaluate(model, tensors(va, torch.device("cpu")))
     assert abs(again - rec["best_val_loss"]) < abs(again - h[-1]["val_loss"])
 
 
@@ -323,8 +325,8 @@ def test_checkpoint_round_trip_gives_identical_outputs(trained, data):
         assert torch.equal(model(img, jt, jn), again(img, jt, jn))
     # and the weights saved are the best epoch's: its validation loss is reproduced
     va = data[1]
-    from cablerepro.train import _tensors, evaluate
-    val = evaluate(model, _tensors(va, torch.device("cpu")))
+    from cablerepro.train import evaluate, tensors
+    val = evaluate(model, tensors(va, torch.device("cpu")))
     assert val == pytest.approx(meta["extra"]["best_val_loss"], rel=1e-5)
 
 
@@ -661,8 +663,8 @@ def test_the_kin_model_has_no_block_artefacts_and_the_paper_model_does(data):
     model's output changes as much across those boundaries (and across its own 2 x 2
     sub-pixels) as inside them."""
     tr, va = data
-    kin, _ = fit(tr, va, QUICK.replace(model_arch="kin", kin_epochs=4, batch_size=64), device="cpu",
-                 progress=False, seed=0)
+    kin, _ = fit(tr, va, QUICK.replace(model_arch="kin", batch_size=64).with_recipe("kin", epochs=4),
+                 device="cpu", progress=False, seed=0)
     paper, _ = fit(tr, va, PAPER.replace(epochs=4, batch_size=64, patience=4), device="cpu",
                    progress=False, seed=0)
     img, jt, jn = (torch.from_numpy(a) for a in (va.image_t[:, None], va.joints_t, va.joints_next))

@@ -12,9 +12,8 @@ import torch
 from test_model import batch, frame_model, kin_model, unet_model
 from test_train_kin import KIN_QUICK, fake_pairs
 
-from cablerepro import cli
 from cablerepro import train as T
-from cablerepro.model import (
+from cablerepro.models import (
     Ensemble,
     ForwardModel,
     KinConfig,
@@ -22,10 +21,12 @@ from cablerepro.model import (
     ModelConfig,
     ModelInputError,
     is_forward_model,
+    load_checkpoint,
     save_checkpoint,
     time_decoder,
 )
 from cablerepro.optimisers.model_ops import Context
+from cablerepro.studies import ablation as A
 
 MAKERS = {"paper": lambda: ForwardModel(ModelConfig()), "kin": kin_model, "unet": unet_model,
           "frame": frame_model}
@@ -119,25 +120,25 @@ def _fake_dataset(monkeypatch, tr, va):
 def test_an_ablation_row_measures_the_averaged_checkpoint(tmp_path, monkeypatch):
     tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
     _fake_dataset(monkeypatch, tr, va)
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
                        progress=False, seed=3)
     ck = T.save_checkpoint(model, tmp_path / "kin.pt", data_key=T.pairs_key(tr, va),
                            history=rec["history"], extra={k: v for k, v in rec.items() if k != "history"})
-    variants = cli._mirror_rows([{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"])
+    variants = A.mirror_rows([{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"])
     assert [v["variant"] for v in variants] == ["kin", "kin, mirror-averaged"]
-    out = T.ablation(scale, "unused", tmp_path / "a.json", section="full", floor=0.002,
+    out = A.ablation(scale, "unused", tmp_path / "a.json", section="full", floor=0.002,
                      variants=variants)
     rows = {r["variant"]: r for r in json.loads(out.read_text())["full"]["rows"]}
     plain, avg = rows["kin"], rows["kin, mirror-averaged"]
-    data = T._tensors(va, torch.device("cpu"))
+    data = T.tensors(va, torch.device("cpu"))
     assert plain["val_mse"] == pytest.approx(T.evaluate(model, data))
     assert avg["val_mse"] == pytest.approx(T.evaluate(MirrorAveraged(model), data))
     assert avg["val_mse"] != plain["val_mse"]
     assert avg["mirror_average"] and not plain["mirror_average"] and avg["arch"] == "kin"
     assert avg["checkpoint_sha256"] == plain["checkpoint_sha256"]
     # a trained variant, averaged: its MSE is the averaged model's, not its training record's
-    trained = T.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=cli._mirror_rows(
+    trained = A.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=A.mirror_rows(
         [{"variant": "kin", "change": "x", "scale": {}, "config": KinConfig(features=8)}], ["kin"]))
     rows = {r["variant"]: r for r in json.loads(trained.read_text())["rows"]}
     assert rows["kin, mirror-averaged"]["val_mse"] != rows["kin"]["val_mse"]
@@ -145,10 +146,10 @@ def test_an_ablation_row_measures_the_averaged_checkpoint(tmp_path, monkeypatch)
 
 def test_the_cli_refuses_to_average_a_row_it_was_not_given():
     with pytest.raises(ValueError, match="--mirror-average unet: no such row"):
-        cli._mirror_rows([{"variant": "kin", "change": "x", "checkpoint": "k.pt"}], ["unet"])
+        A.mirror_rows([{"variant": "kin", "change": "x", "checkpoint": "k.pt"}], ["unet"])
     with pytest.raises(ValueError, match="none given"):
-        cli._mirror_rows(None, ["kin"])
-    assert cli._mirror_rows(None, []) is None
+        A.mirror_rows(None, ["kin"])
+    assert A.mirror_rows(None, []) is None
 
 
 def test_an_ensemble_is_its_members_mean_and_never_worse_than_their_mean_error():
@@ -192,7 +193,7 @@ def test_an_ablation_row_of_several_checkpoints_measures_their_ensemble(tmp_path
 
     tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
     _fake_dataset(monkeypatch, tr, va)
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     files, models = [], []
     for seed in (3, 4):
         model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
@@ -201,20 +202,20 @@ def test_an_ablation_row_of_several_checkpoints_measures_their_ensemble(tmp_path
         files.append(T.save_checkpoint(model, tmp_path / f"kin-{seed}.pt", data_key=T.pairs_key(tr, va),
                                        history=rec["history"],
                                        extra={k: v for k, v in rec.items() if k != "history"}))
-    rows = cli._mirror_rows(cli._checkpoint_rows(cli.parse_checkpoints(
+    rows = A.mirror_rows(A.checkpoint_rows(A.parse_checkpoints(
         [f"kin={files[0]}", f"kin={files[0]},{files[1]}"])), ["kin"])
     assert [r["variant"] for r in rows] == ["kin", "kin, mirror-averaged", "kin, ensemble of 2",
                                             "kin, ensemble of 2, mirror-averaged"]
-    out = T.ablation(scale, "unused", tmp_path / "a.json", floor=0.002, variants=rows)
+    out = A.ablation(scale, "unused", tmp_path / "a.json", floor=0.002, variants=rows)
     got = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
-    data = T._tensors(va, torch.device("cpu"))
+    data = T.tensors(va, torch.device("cpu"))
     ens = got["kin, ensemble of 2"]
     assert ens["val_mse"] == pytest.approx(T.evaluate(Ensemble(models), data))
     assert got["kin, ensemble of 2, mirror-averaged"]["val_mse"] == pytest.approx(
         T.evaluate(MirrorAveraged(Ensemble(models)), data))
     assert ens["checkpoint"] == "kin-3.pt + kin-4.pt"
     assert ens["checkpoint_sha256"] == [store.sha256(f) for f in files]
-    each = [json.loads(json.dumps(T.load_checkpoint(f)[1]["extra"]))["seconds"] for f in files]
+    each = [json.loads(json.dumps(load_checkpoint(f)[1]["extra"]))["seconds"] for f in files]
     assert ens["train_seconds"] == pytest.approx(sum(each))
 
 
@@ -222,9 +223,9 @@ def test_a_mirror_row_reuses_the_model_of_the_row_before_and_a_changed_config_re
         tmp_path, monkeypatch):
     tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
     _fake_dataset(monkeypatch, tr, va)
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     trained, loads = [], []
-    real_fit, real_load = T.fit, T.load_checkpoint
+    real_fit, real_load = T.fit, load_checkpoint
 
     def counted_fit(*a, **k):
         trained.append(k.get("model_config"))
@@ -235,26 +236,26 @@ def test_a_mirror_row_reuses_the_model_of_the_row_before_and_a_changed_config_re
         return real_load(*a, **k)
 
     monkeypatch.setattr(T, "fit", counted_fit)
-    monkeypatch.setattr(T, "load_checkpoint", counted_load)
-    rows = cli._mirror_rows([{"variant": "kin", "change": "x", "scale": {},
+    monkeypatch.setattr(A, "load_checkpoint", counted_load)
+    rows = A.mirror_rows([{"variant": "kin", "change": "x", "scale": {},
                               "config": KinConfig(features=8)}], ["kin"])
     out = tmp_path / "a.json"
-    T.ablation(scale, "unused", out, floor=0.002, variants=rows)
+    A.ablation(scale, "unused", out, floor=0.002, variants=rows)
     assert len(trained) == 1  # the mirror-averaged row measured the same trained weights
     # the same variant name with another model configuration is trained again, both rows
-    rows = cli._mirror_rows([{"variant": "kin", "change": "x", "scale": {},
+    rows = A.mirror_rows([{"variant": "kin", "change": "x", "scale": {},
                               "config": KinConfig(features=4)}], ["kin"])
-    T.ablation(scale, "unused", out, floor=0.002, variants=rows)
+    A.ablation(scale, "unused", out, floor=0.002, variants=rows)
     assert len(trained) == 2 and trained[-1] == KinConfig(features=4)
     got = {r["variant"]: r for r in json.loads(out.read_text())["rows"]}
     assert got["kin"]["config"]["features"] == got["kin, mirror-averaged"]["config"]["features"] == 4
-    T.ablation(scale, "unused", out, floor=0.002, variants=rows)  # unchanged: nothing again
+    A.ablation(scale, "unused", out, floor=0.002, variants=rows)  # unchanged: nothing again
     assert len(trained) == 2
     model, rec = real_fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
                           progress=False, seed=3)
     ck = T.save_checkpoint(model, tmp_path / "kin.pt", data_key=T.pairs_key(tr, va),
                            history=rec["history"], extra={k: v for k, v in rec.items() if k != "history"})
-    T.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=cli._mirror_rows(
+    A.ablation(scale, "unused", tmp_path / "b.json", floor=0.002, variants=A.mirror_rows(
         [{"variant": "kin", "change": "x", "checkpoint": str(ck)}], ["kin"]))
     assert loads == [ck]  # loaded once for both rows
 
@@ -263,7 +264,7 @@ def test_a_mirror_row_reuses_the_model_of_the_row_before_and_a_changed_config_re
 
 
 def test_for_planning_wraps_exactly_when_the_scale_says_so():
-    from cablerepro.model import for_planning
+    from cablerepro.models import for_planning
 
     net = ForwardModel(ModelConfig()).train()
     assert for_planning(net, mirror_average=None) is net and not net.training

@@ -14,7 +14,7 @@ from torch import nn
 from cablerepro import optimisers as O
 from cablerepro.imaging import GRID_H, GRID_W
 from cablerepro.kinematics import normalise
-from cablerepro.model import ARCHS, model_classes
+from cablerepro.models import ARCHITECTURES, get
 from cablerepro.optimisers import model_ops
 
 I_T = np.zeros((GRID_H, GRID_W), np.float32)
@@ -75,11 +75,11 @@ def test_a_model_without_parameters_plans_on_the_cpu():
     assert ctx.device == torch.device("cpu") and ctx.code.shape == (1, 4)
 
 
-@pytest.mark.parametrize("arch", ARCHS)
+@pytest.mark.parametrize("arch", sorted(ARCHITECTURES))
 def test_the_projects_models_decode_by_broadcast_without_the_per_call_check(arch):
     """The planning-speed path: a batch-1 code and J_t broadcast over the candidates, and
     the input check (done once by `make_context`) skipped on every decode."""
-    cls, cfg = model_classes(arch)
+    cls, cfg = get(arch).model, get(arch).config
     model = cls(cfg())
     ctx = model_ops.make_context(model, I_T, J_T, TARGET)
     assert ctx.broadcast is True and ctx.decode_kwargs == {"check": False}

@@ -115,7 +115,7 @@ def _committed_episodes(n: int):
 @pytest.fixture(scope="module")
 def trained():
     from cablerepro import pipeline
-    from cablerepro.model import for_planning, load_checkpoint
+    from cablerepro.models import for_planning, load_checkpoint
 
     path = pipeline.existing_model(FULL)
     if not path.exists():

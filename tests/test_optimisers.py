@@ -320,7 +320,7 @@ def test_figure_data(blob):
 
 
 def test_with_the_forward_model():
-    M = pytest.importorskip("cablerepro.model")
+    M = pytest.importorskip("cablerepro.models")
     torch.manual_seed(0)
     model = M.ForwardModel()
     rng = np.random.default_rng(0)

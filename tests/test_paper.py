@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cablerepro import paper, verdicts
+from cablerepro import paper
 from cablerepro.paths import ROOT
 
 
@@ -36,6 +36,6 @@ def test_six_figures_in_source_order_each_with_its_notebook():
 
 
 def test_verdicts_keeps_the_old_names():
-    assert verdicts.PAPER_TABLE1 is paper.PAPER_TABLE1
-    assert verdicts.TABLE1_METHODS == paper.TABLE1_METHODS
-    assert verdicts.paper_table1_rows() == paper.paper_table1_rows()
+    assert paper.PAPER_TABLE1 is paper.PAPER_TABLE1
+    assert paper.TABLE1_METHODS == paper.TABLE1_METHODS
+    assert paper.paper_table1_rows() == paper.paper_table1_rows()

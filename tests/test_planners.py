@@ -16,7 +16,8 @@ from cablerepro import optimisers as O
 from cablerepro.config import QUICK
 from cablerepro.experiment import make_episode
 from cablerepro.imaging import GRID_H, GRID_W
-from cablerepro.sim import SimRig, sim_config
+from cablerepro.sim import SimRig
+from cablerepro.simconfig import sim_config
 
 SMALL = SCALE.replace(n_trials=12, grad_steps=10, oracle_trials=4)
 MODEL_FREE = ("nothing", "random", "target_joints", "oracle")

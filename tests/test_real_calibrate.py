@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from cablerepro.cli import add_calibrate
+from cablerepro.cli.rig import add_calibrate
 from cablerepro.real.calibration import Calibration
 from cablerepro.real.emulator import BusEmulator
 from cablerepro.real.synthetic import example_corners, raw_view, render_workspace

@@ -9,8 +9,9 @@ import pytest
 
 from cablerepro.kinematics import JointTargetError
 from cablerepro.real import tables as T
-from cablerepro.real.dynamixel import ArmDriver, DynamixelError, UnsafeTargetError
+from cablerepro.real.dynamixel import ArmDriver
 from cablerepro.real.emulator import BusEmulator
+from cablerepro.real.faults import DynamixelError, UnsafeTargetError
 from cablerepro.real.synthetic import EMULATED_DIRECTION, EMULATED_ZERO_TICKS, allowed_ticks
 
 ZERO, DIRECTION, ALLOWED = EMULATED_ZERO_TICKS, EMULATED_DIRECTION, allowed_ticks()

@@ -63,26 +63,27 @@ def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
     again before its plan is executed; nothing outside the range of motion reaches a servo."""
     import torch
 
-    from cablerepro.experiment import TABLE_METHODS, evaluate, load_evaluation
-    from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
-    from cablerepro.real import make_rig
+    from cablerepro.experiment import evaluate, load_evaluation
+    from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
+    from cablerepro.paper import TABLE1_METHODS
+    from cablerepro.real import open_rig
 
     torch.manual_seed(0)
     ckpt = save_checkpoint(ForwardModel(ModelConfig()), tmp_path / "model.pt")
     scale = QUICK.replace(n_episodes=1, n_trials=4, grad_steps=3, m_samples=8)
     with EmulatedSetup(tmp_path) as setup:
         options = setup.rig_options()
-        with make_rig(setup.calibration_path, **options) as rig:
+        with open_rig(setup.calibration_path, **options) as rig:
             evaluate(scale, ckpt, tmp_path / "eval", rig=rig, progress=False)
         assert setup.emulator.violations == []
         n_goals = len(setup.emulator.goal_log)
     df, images, _ = load_evaluation(tmp_path / "eval", 1)
     # the planners, then the floors; the oracle needs a rig that restores its state
-    assert df.method.tolist() == [*TABLE_METHODS, "nothing", "random", "target_joints"]
+    assert df.method.tolist() == [*TABLE1_METHODS, "nothing", "random", "target_joints"]
     # each method replayed the 6 steps and then executed its plan: 3 x 7 moves at least, and
     # the random and target-joints floors replayed and executed theirs
-    assert n_goals >= (3 * len(TABLE_METHODS) + 2 * 3) * (scale.episode_steps + 1)
-    for m in TABLE_METHODS:
+    assert n_goals >= (3 * len(TABLE1_METHODS) + 2 * 3) * (scale.episode_steps + 1)
+    for m in TABLE1_METHODS:
         assert images[f"{m}_target"].shape == (1, 42, 64)
     assert np.isfinite(df["emd_target_robot_w2"]).all() and np.isfinite(df["emd_target_robot_w1"]).all()
     config = json.loads((tmp_path / "eval" / "config.json").read_text())

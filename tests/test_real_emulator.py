@@ -18,7 +18,7 @@ from dynamixel_sdk import (
 )
 
 from cablerepro.real import tables as T
-from cablerepro.real.dynamixel import LatencyPort
+from cablerepro.real.bus import LatencyPort
 from cablerepro.real.emulator import BusEmulator, crc16, make_packet, stuff, unstuff
 
 

@@ -19,7 +19,7 @@ from cablerepro.real import (
     PortError,
     RigFaultError,
     TorqueOffError,
-    make_rig,
+    open_rig,
 )
 from cablerepro.real import tables as T
 from cablerepro.real.dynamixel import ArmDriver
@@ -31,7 +31,7 @@ ZERO, DIRECTION, ALLOWED = EMULATED_ZERO_TICKS, EMULATED_DIRECTION, allowed_tick
 
 @pytest.fixture
 def rig(setup):
-    r = make_rig(setup.calibration_path, **setup.rig_options())
+    r = open_rig(setup.calibration_path, **setup.rig_options())
     r.reset()
     yield r
     r.close()
@@ -220,7 +220,7 @@ def test_refusals_by_the_servo_are_not_retried(emu, arm):
 # --- arm-only rig and the direction check ---------------------------------------------------
 
 def test_arm_only_rig(setup):
-    with make_rig(setup.calibration_path, arm_only=True, settle_s=0.0, cadence_s=0.0) as r:
+    with open_rig(setup.calibration_path, arm_only=True, settle_s=0.0, cadence_s=0.0) as r:
         assert r.camera is None
         r.rearm()
         n = len(setup.emulator.packets)

@@ -12,7 +12,7 @@ import pytest
 
 from cablerepro import kinematics
 from cablerepro.kinematics import JointTargetError
-from cablerepro.real import make_rig
+from cablerepro.real import open_rig
 from cablerepro.real.dynamixel import ArmDriver
 from cablerepro.real.emulator import BusEmulator
 from cablerepro.real.synthetic import EmulatedSetup
@@ -108,7 +108,7 @@ def test_fuzz_driver_move_to():
 
 def test_fuzz_rig_move(tmp_path):
     with EmulatedSetup(tmp_path, zero_ticks=ZERO, direction=DIRECTION, speed_scale=50.0) as s:
-        with make_rig(s.calibration_path, **s.rig_options()) as rig:
+        with open_rig(s.calibration_path, **s.rig_options()) as rig:
             rig.reset()
             rng = random.Random(3)
             good_rng = np.random.default_rng(4)

@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from cablerepro.kinematics import JointTargetError
-from cablerepro.real import CalibrationError, CameraError, RigFaultError, make_rig
+from cablerepro.real import CalibrationError, CameraError, RigFaultError, open_rig
 from cablerepro.real.synthetic import expected_grid
 
 
 @pytest.fixture
 def rig(setup):
-    r = make_rig(setup.calibration_path, **setup.rig_options(ids="1,2,3", baud="57600"))
+    r = open_rig(setup.calibration_path, **setup.rig_options(ids="1,2,3", baud="57600"))
     yield r
     r.close()
 
@@ -96,7 +96,7 @@ def test_ctrl_c_switches_torque_off(setup, rig):
 
 
 def test_close_and_context_manager(setup):
-    with make_rig(setup.calibration_path, **setup.rig_options()) as r:
+    with open_rig(setup.calibration_path, **setup.rig_options()) as r:
         r.move([5.0, 5.0, 5.0], unit="deg")
         assert setup.emulator.torque() == {1: 1, 2: 1, 3: 1}
     assert setup.emulator.torque() == {1: 0, 2: 0, 3: 0}
@@ -107,19 +107,19 @@ def test_close_and_context_manager(setup):
 
 def test_make_rig_checks_its_options(setup):
     with pytest.raises(CalibrationError, match="2 servo IDs"):
-        make_rig(setup.calibration_path, **setup.rig_options(ids=[1, 2]))
+        open_rig(setup.calibration_path, **setup.rig_options(ids=[1, 2]))
     with pytest.raises(CalibrationError, match="does not exist"):
-        make_rig(setup.calibration_path.parent / "none.json", **setup.rig_options())
+        open_rig(setup.calibration_path.parent / "none.json", **setup.rig_options())
 
 
 CHILD = textwrap.dedent("""
     import json, sys, tempfile
-    from cablerepro.real import make_rig
+    from cablerepro.real import open_rig
     from cablerepro.real.synthetic import EmulatedSetup
     s = EmulatedSetup(tempfile.mkdtemp(), speed_scale=0.2).start()
     try:
         try:
-            with make_rig(s.calibration_path, **s.rig_options(motion_timeout_s=60)) as rig:
+            with open_rig(s.calibration_path, **s.rig_options(motion_timeout_s=60)) as rig:
                 print("ready", flush=True)
                 while True:
                     rig.move([60.0, 0.0, 0.0], unit="deg")

@@ -1,9 +1,9 @@
-"""experiment.repeat_spread: one command repeated from one restored state (Fig. 1)."""
+"""floors.repeat_spread: one command repeated from one restored state (Fig. 1)."""
 
 import numpy as np
 import pytest
 
-from cablerepro.experiment import repeat_spread
+from cablerepro.studies.floors import repeat_spread
 
 
 @pytest.fixture(scope="module")

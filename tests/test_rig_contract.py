@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from cablerepro import kinematics
-from cablerepro.dataset import package_versions
 from cablerepro.kinematics import JointTargetError
 from cablerepro.rig import Observation, Rig
 from cablerepro.rigcheck import DEFAULT_TARGETS, RigCheckError, check_rig
 from cablerepro.rigfactory import make_rig
-from cablerepro.sim import NOISE_LEVELS, SimRig, sim_config
+from cablerepro.sim import SimRig
+from cablerepro.simconfig import NOISE_LEVELS, sim_config
+from cablerepro.store import package_versions
 
 # --- the contract on the project's rigs -----------------------------------------------------
 

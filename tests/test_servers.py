@@ -20,7 +20,7 @@ import torch
 from cablerepro import cli, pages, paths, pipeline, servers
 from cablerepro.config import QUICK
 from cablerepro.experiment import evaluate, journal_file
-from cablerepro.model import ForwardModel, ModelConfig, save_checkpoint
+from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = QUICK.replace(n_trials=4, grad_steps=2, n_episodes=1, m_samples=4)

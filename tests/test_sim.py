@@ -11,14 +11,9 @@ import pytest
 
 from cablerepro import imaging, kinematics
 from cablerepro.kinematics import JointTargetError
-from cablerepro.sim import (
-    NOISE_LEVELS,
-    SimConfig,
-    SimRig,
-    joint_trajectory,
-    render_rgb,
-    sim_config,
-)
+from cablerepro.sim import SimRig
+from cablerepro.simconfig import NOISE_LEVELS, SimConfig, sim_config
+from cablerepro.simmotion import joint_trajectory, render_rgb
 
 # Big fast moves: every joint swings by 100-150 deg as fast as the servos go.
 FAST_MOVES = [(60.0, -50.0, 40.0), (-70.0, 60.0, -80.0), (80.0, 20.0, 70.0), (-40.0, -80.0, 10.0)]
@@ -220,7 +215,8 @@ def test_snapshot_restores_in_another_process(tmp_path, noisy_rig):
     expected = [noisy_rig.move(t).rgb for t in targets]
     script = textwrap.dedent(f"""
         import numpy as np
-        from cablerepro.sim import SimRig, sim_config
+        from cablerepro.sim import SimRig
+        from cablerepro.simconfig import sim_config
         rig = SimRig(sim_config("default"), seed=1)
         with np.load({str(path)!r}) as f:
             rig.restore(dict(f))

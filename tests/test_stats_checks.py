@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cablerepro import stats as S
+from cablerepro.paper import TABLE1_THRESHOLDS
 
 
 def test_a_value_at_the_threshold_is_within():
@@ -79,7 +80,7 @@ def test_cdf_band_is_the_central_quantiles_of_the_bootstrap_curves(level, resamp
 def test_summarise_passes_its_options_and_formats_the_row():
     x = np.array([100.0, 120.0, 150.0, 200.0, 1000.0, 90.0, 130.0, 180.0, 60.0, 5000.0])
     row = S.summarise(x, n_boot=200, seed=3, resample_size=5)
-    for t in S.PAPER_THRESHOLDS:
+    for t in TABLE1_THRESHOLDS:
         assert row["within"][t] == S.success_rate(x, t, 200, 3, 5)
     summary = {"mean": 712.25, "std": 10.04, "within": {125.0: {"mean": 40.0, "std": 4.56},
                                                          175.0: {"mean": 62.5, "std": 5.0}}}

@@ -74,7 +74,7 @@ def test_a_cached_file_is_committed_as_it_is_not_computed_again(folders, monkeyp
     assert len(calls) == 1 and committed.parent == results
     assert committed.read_text() == cached.read_text() == "value 1"
     assert store.read_manifest()[committed.name]["sha256"] == store.sha256(committed)
-    # another key is computed into the results folder as before
+    # another key is computed into the results folder, like the first
     other = store.artifact("thing", QUICK, "k6", _writer(calls), suffix=".txt", into=results)
     assert len(calls) == 2 and other.read_text() == "value 2"
     assert calls[-1] == results / (other.name + ".partial")

@@ -140,7 +140,7 @@ def test_the_sweep_command_parses_its_grid(monkeypatch, tmp_path, capsys):
          "--scheduler", "tcp://10.0.0.1:8786", "--out", "t.csv"])
     assert (args.noise, args.train_seeds, args.frames_per_chain) == (["zero", "high"], [0, 1, 2],
                                                                     [51, 101])
-    cells = cli.sweep_cells(args)
+    cells = cli.studies.sweep_cells(args)
     assert len(cells) == 12 and {c.scale.n_episodes for c in cells} == {3}
     assert args.scheduler == "tcp://10.0.0.1:8786" and args.workers is None
     monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cablerepro import experiment, verdicts
+from cablerepro import experiment, paper, verdicts
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The committed evaluations of the book's model (another architecture's are labelled apart).
@@ -41,9 +41,9 @@ def plain_table(rows: list[dict], width: float = WIDTH) -> dict[tuple[str, str],
     out = {}
     mm2 = (TABLE_MM / width) ** 2
     present = {r["method"] for r in rows}
-    for a, b in verdicts.TABLE1_PAIRS:
+    for a, b in paper.TABLE1_PAIRS:
         col = f"emd_{a}_{b}_w2"
-        methods = list(verdicts.TABLE1_METHODS)
+        methods = list(paper.TABLE1_METHODS)
         if (a, b) == ("target", "robot"):
             methods += [m for m in FLOORS if m in present]
         for m in methods:
@@ -57,12 +57,12 @@ def plain_table(rows: list[dict], width: float = WIDTH) -> dict[tuple[str, str],
             out[(f"{a}_{b}", m)] = {
                 "n": n, "n_missing": n - k, "emd_mean": mean, "emd_std": std,
                 **{f"w{t:g}": 100.0 * sum(v <= t * mm2 for v in finite) / n
-                   for t in verdicts.TABLE1_THRESHOLDS}}
+                   for t in paper.TABLE1_THRESHOLDS}}
     return out
 
 
 def _compare(ours: list[dict], plain: dict, n_episodes: int) -> None:
-    labels = {v: k for k, v in verdicts.TABLE1_PAIR_LABELS.items()}
+    labels = {v: k for k, v in paper.TABLE1_PAIR_LABELS.items()}
     methods = {v: k for k, v in verdicts.METHOD_LABELS.items()}
     assert len(ours) == len(plain)
     for row in ours:
@@ -75,7 +75,7 @@ def _compare(ours: list[dict], plain: dict, n_episodes: int) -> None:
         assert row["emd_std"] == pytest.approx(p["emd_std"], rel=1e-12, nan_ok=True)
         assert row["emd_mean_paper_unit"] == pytest.approx(
             p["emd_mean"] / (TABLE_MM / WIDTH) ** 2, rel=1e-12, nan_ok=True)
-        for t in verdicts.TABLE1_THRESHOLDS:
+        for t in paper.TABLE1_THRESHOLDS:
             rate = p[f"w{t:g}"]
             # the bootstrap mean sits on the point share; its std is the binomial one
             assert row[f"w{t:g}_mean"] == pytest.approx(rate, abs=1.0)
@@ -98,9 +98,9 @@ def _frame(n: int, nan_every: int = 0, nan_method: str = "ours", seed: int = 0) 
     rows = []
     mm2 = (TABLE_MM / WIDTH) ** 2
     for ep in range(n):
-        for m in verdicts.TABLE1_METHODS:
+        for m in paper.TABLE1_METHODS:
             row = {"episode": ep, "method": m, "model": "main", "model_seed": 0}
-            for a, b in verdicts.TABLE1_PAIRS:
+            for a, b in paper.TABLE1_PAIRS:
                 v = float(rng.lognormal(np.log(150 * mm2), 1))  # around the thresholds
                 missing = nan_every and ep % nan_every == 0 and m == nan_method
                 row[f"emd_{a}_{b}_w2"] = float("nan") if missing else v

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from cablerepro import kinematics, paths
+from cablerepro import kinematics, models, paths
 from cablerepro import train as T
 from cablerepro.config import FULL, QUICK
-from cablerepro.model import KinConfig, KinematicForwardModel
+from cablerepro.models import KinConfig, KinematicForwardModel
 from cablerepro.rigfactory import make_rig
+from cablerepro.studies import ablation as A
 
 KIN_QUICK = QUICK.replace(model_arch="kin")
 
@@ -99,24 +100,25 @@ def fake_pairs(n: int, seed: int) -> FakePairs:
 
 def test_kin_fit_runs_its_epochs_and_keeps_the_best():
     tr, va = fake_pairs(96, 0), fake_pairs(32, 1)
-    scale = KIN_QUICK.replace(kin_epochs=3, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=3)
     model, rec = T.fit(tr, va, scale, device="cpu", progress=False, seed=0)
     assert isinstance(model, KinematicForwardModel) and rec["arch"] == "kin"
     h = rec["history"]
     assert len(h) == 3 and rec["stopped"] == "max_epochs"
     assert rec["best_val_loss"] == min(e["val_loss"] for e in h)
     assert h[-1]["train_loss"] < h[0]["train_loss"]
-    with pytest.raises(ValueError, match="kin_schedule"):
-        T.fit(tr, va, scale.replace(kin_schedule="step"), device="cpu", progress=False)
+    with pytest.raises(ValueError, match="schedule must be one of"):
+        T.fit(tr, va, scale.with_recipe("kin", schedule="step"), device="cpu", progress=False)
     with pytest.raises(ValueError, match="unknown forward-model architecture"):
         T.fit(tr, va, scale.replace(model_arch="transformer"), device="cpu", progress=False)
 
 
 def test_unet_fit_runs_its_own_epochs():
-    from cablerepro.model import UNetConfig, UNetForwardModel
+    from cablerepro.models import UNetConfig, UNetForwardModel
 
     tr, va = fake_pairs(64, 0), fake_pairs(16, 1)
-    scale = KIN_QUICK.replace(model_arch="unet", unet_epochs=2, kin_epochs=5, batch_size=32)
+    scale = KIN_QUICK.replace(model_arch="unet", batch_size=32).with_recipe(
+        "unet", epochs=2).with_recipe("kin", epochs=5)
     model, rec = T.fit(tr, va, scale, model_config=UNetConfig(channels=(4, 8, 8)), device="cpu",
                        progress=False, seed=0)
     assert isinstance(model, UNetForwardModel) and rec["arch"] == "unet"
@@ -133,28 +135,32 @@ def test_each_architecture_trains_at_its_own_batch(monkeypatch):
 
     monkeypatch.setattr(torch.optim.Adam, "step", counted)
     tr, va = fake_pairs(64, 0), fake_pairs(16, 1)
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     T.fit(tr, va, scale, device="cpu", progress=False)
     assert len(steps) == 2  # 64 pairs at batch_size 32
     steps.clear()
-    T.fit(tr, va, scale.replace(kin_batch=16, unet_batch=64), device="cpu", progress=False)
-    assert len(steps) == 4  # its own field wins; another architecture's is not read
-    assert T.batch_size(scale.replace(kin_batch=16)) == 16
-    assert T.batch_size(scale.replace(model_arch="paper", kin_batch=16)) == 32
+    T.fit(tr, va, scale.with_recipe("kin", batch=16).with_recipe("unet", batch=64), device="cpu",
+          progress=False)
+    assert len(steps) == 4  # its own recipe's batch wins; another architecture's is not read
+    assert models.train_batch(scale.with_recipe("kin", batch=16)) == 16
+    assert models.train_batch(scale.replace(model_arch="paper").with_recipe("kin", batch=16)) == 32
     for bad in (0, -3, 2.5, True):
-        with pytest.raises(ValueError, match="kin_batch must be a positive integer"):
-            T.batch_size(scale.replace(kin_batch=bad))
+        with pytest.raises(ValueError, match="batch must be a positive integer"):
+            models.train_batch(scale.with_recipe("kin", batch=bad))
     with pytest.raises(ValueError, match="batch_size must be a positive integer"):
-        T.batch_size(scale.replace(batch_size=0))
+        models.train_batch(scale.replace(batch_size=0))
 
 
 def test_checkpoint_batch_reads_the_field_its_architecture_trained_at():
-    before = {"arch": "unet", "scale": {"batch_size": 128}}  # written before the field existed
-    assert T.checkpoint_batch(before) == 128
-    assert T.checkpoint_batch({**before, "extra": {"batch": 16}}) == 16  # its record wins
-    assert T.checkpoint_batch({"arch": "unet", "scale": {"batch_size": 128, "unet_batch": 32}}) == 32
-    assert T.checkpoint_batch({"arch": "paper", "scale": {"batch_size": 128, "unet_batch": 32}}) == 128
-    assert T.checkpoint_batch({"arch": "frame", "scale": {"batch_size": 64, "frame_batch": None}}) == 64
+    plain = {"arch": "unet", "scale": {"batch_size": 128}}  # a scale without a batch of its own
+    assert A.checkpoint_batch(plain) == 128
+    assert A.checkpoint_batch({**plain, "extra": {"batch": 16}}) == 16  # its record wins
+    assert A.checkpoint_batch({"arch": "unet", "scale": {"batch_size": 128, "unet_batch": 32}}) == 32
+    assert A.checkpoint_batch({"arch": "paper", "scale": {"batch_size": 128, "unet_batch": 32}}) == 128
+    assert A.checkpoint_batch({"arch": "frame", "scale": {"batch_size": 64, "frame_batch": None}}) == 64
+    recipes = {"batch_size": 128, "recipes": {"unet": {"batch": 16}}}
+    assert A.checkpoint_batch({"arch": "unet", "scale": recipes}) == 16
+    assert A.checkpoint_batch({"arch": "kin", "scale": recipes}) == 128
 
 
 def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
@@ -170,12 +176,13 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
     variants = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)},
                 {"variant": "paper", "change": "paper", "scale": {"model_arch": "paper", "epochs": 1},
                  "config": None}]
-    out = T.ablation(KIN_QUICK.replace(kin_epochs=1, batch_size=32), "unused", tmp_path / "a.json",
+    out = A.ablation(KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1), "unused",
+                     tmp_path / "a.json",
                      variants=variants, floor=0.002)
     table = json.loads(out.read_text())
     rows = {r["variant"]: r for r in table["rows"]}
     assert set(rows) == {"kin", "paper"} and table["floor_mse"] == 0.002
-    mean = T.mean_image_mse(tr, va)
+    mean = A.mean_image_mse(tr, va)
     assert table["mean_image_mse"] == pytest.approx(mean)
     for r in rows.values():
         assert r["ratio_to_floor"] == pytest.approx(r["val_mse"] / 0.002)
@@ -190,7 +197,7 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
     real_fit = T.fit
 
     monkeypatch.setattr(T, "fit", no_training)
-    again = json.loads(T.ablation(KIN_QUICK.replace(kin_epochs=1, batch_size=32), "unused",
+    again = json.loads(A.ablation(KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1), "unused",
                                   tmp_path / "a.json", variants=variants, floor=0.002).read_text())
     assert again["rows"] == table["rows"]
     # a changed recipe (here the kin batch) trains that variant again, and only that one
@@ -201,7 +208,7 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
         return real_fit(tr_, va_, sc, **k)
 
     monkeypatch.setattr(T, "fit", counted_fit)
-    third = json.loads(T.ablation(KIN_QUICK.replace(kin_epochs=1, batch_size=32, kin_batch=16),
+    third = json.loads(A.ablation(KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1, batch=16),
                                   "unused", tmp_path / "a.json", variants=variants,
                                   floor=0.002).read_text())
     assert trained == ["kin"]
@@ -214,7 +221,7 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
     """A section sits beside the top-level table without touching it; a variant with a
     checkpoint is measured, not trained, and must have been trained on the same split."""
     from cablerepro import store
-    from cablerepro.model import CheckpointError
+    from cablerepro.models import CheckpointError
 
     tr, va = fake_pairs(64, 0), fake_pairs(32, 1)
 
@@ -225,10 +232,10 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
     import cablerepro.dataset as D
 
     monkeypatch.setattr(D, "load_dataset", lambda path, scale=None: FakeDataset())
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     small = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)}]
     out = tmp_path / "a.json"
-    T.ablation(scale, "unused", out, variants=small, floor=0.002)
+    A.ablation(scale, "unused", out, variants=small, floor=0.002)
     top = json.loads(out.read_text())
     model, rec = T.fit(tr, va, scale, model_config=KinConfig(features=8), device="cpu",
                        progress=False, seed=3)
@@ -240,7 +247,7 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
         raise AssertionError("a variant with a checkpoint was trained")
 
     monkeypatch.setattr(T, "fit", no_training)
-    T.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
+    A.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
         {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck)}])
     both = json.loads(out.read_text())
     assert {k: both[k] for k in top} == top  # the top-level table is untouched
@@ -250,13 +257,13 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
         return model, rec
 
     monkeypatch.setattr(T, "fit", fit_while_another_writes)
-    T.ablation(scale, "unused", out, section="late", floor=0.002, variants=small)
+    A.ablation(scale, "unused", out, section="late", floor=0.002, variants=small)
     after = json.loads(out.read_text())
     assert "meanwhile" in after and after["late"]["rows"][0]["variant"] == "kin"
     monkeypatch.setattr(T, "fit", no_training)
     row = both["full"]["rows"][0]
     assert row["checkpoint"] == "kin.pt" and row["checkpoint_sha256"] == store.sha256(ck)
-    assert row["val_mse"] == pytest.approx(T.evaluate(model, T._tensors(va, torch.device("cpu"))))
+    assert row["val_mse"] == pytest.approx(T.evaluate(model, T.tensors(va, torch.device("cpu"))))
     assert row["ratio_to_floor"] is None  # a zero floor (the deterministic simulator)
     assert row["epochs"] == 1 and row["block_artefact_ratio_7x8"] > 0 and row["batch"] == 32
     # a new checkpoint under a measured variant's name is measured, not skipped
@@ -265,14 +272,14 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
     ck2 = T.save_checkpoint(model, tmp_path / "kin2.pt", data_key=T.pairs_key(tr, va),
                             history=rec["history"],
                             extra={k: v for k, v in rec.items() if k != "history"})
-    T.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
+    A.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
         {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck2)}])
     remeasured = json.loads(out.read_text())["full"]["rows"][0]
     assert remeasured["checkpoint"] == "kin2.pt" and remeasured["checkpoint_sha256"] == store.sha256(ck2)
     assert remeasured["val_mse"] != row["val_mse"]
     other = T.save_checkpoint(model, tmp_path / "other.pt", data_key="0" * 16)
     with pytest.raises(CheckpointError, match="trained on other data"):
-        T.ablation(scale, "unused", out, section="other", floor=0.002, variants=[
+        A.ablation(scale, "unused", out, section="other", floor=0.002, variants=[
             {"variant": "kin", "change": "other data", "checkpoint": str(other)}])
 
 
@@ -309,9 +316,9 @@ def test_ablation_extra_data_joins_training_only_and_must_be_other_chains(tmp_pa
 
     real_fit = T.fit
     monkeypatch.setattr(T, "fit", fit)
-    scale = KIN_QUICK.replace(kin_epochs=1, batch_size=32)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=1)
     small = [{"variant": "kin", "change": "chosen", "scale": {}, "config": KinConfig(features=8)}]
-    out = T.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
+    out = A.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
                      extra_data="more", n_train=60, section="scaling-60")
     table = json.loads(out.read_text())["scaling-60"]
     assert table["settings"]["n_train"] == 60 and len(seen["train"].image_t) == 60
@@ -319,51 +326,54 @@ def test_ablation_extra_data_joins_training_only_and_must_be_other_chains(tmp_pa
     np.testing.assert_array_equal(seen["train"].image_t[40:], more.image_t[:20])
     assert seen["val"] is va
     # the points of one curve name the same validation pairs, whatever their training pairs
-    again = T.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
+    again = A.ablation(scale, "base", tmp_path / "a.json", variants=small, floor=0.002,
                        n_train=30, section="scaling-30")
     both = json.loads(again.read_text())
     assert both["scaling-30"]["settings"]["val_key"] == table["settings"]["val_key"] == T.arrays_key(va)
     assert both["scaling-30"]["settings"]["data_key"] != table["settings"]["data_key"]
     assert T.arrays_key(tr) != T.arrays_key(va) and T.pairs_key(tr, va) == T.arrays_key(tr, va)
     with pytest.raises(ValueError, match="n_train must be in"):
-        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002, n_train=60)
+        A.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002, n_train=60)
     with pytest.raises(ValueError, match="own seed"):
-        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
+        A.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
                    extra_data="same")
     with pytest.raises(ValueError, match="must not mix"):
-        T.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
+        A.ablation(scale, "base", tmp_path / "b.json", variants=small, floor=0.002,
                    extra_data="zero")
 
 
 def test_model_fields_key_every_new_setting():
     from cablerepro import pipeline
 
-    for f in ("model_arch", "kin_epochs", "kin_lr", "kin_schedule", "kin_mirror", "unet_epochs",
-              "unet_lr"):
+    for f in ("model_arch", "recipes"):
         assert f in pipeline.MODEL_FIELDS
     kin = FULL.replace(model_arch="kin")
     base = pipeline.key(kin, pipeline.MODEL_FIELDS)
     assert pipeline.key(FULL, pipeline.MODEL_FIELDS) != base  # the architecture is in the key
-    assert pipeline.key(kin.replace(kin_mirror=False), pipeline.MODEL_FIELDS) != base
+    assert pipeline.key(kin.with_recipe("kin", mirror=False), pipeline.MODEL_FIELDS) != base
     # a field only the other architecture reads does not re-key an artifact
-    assert pipeline.key(FULL.replace(kin_mirror=False), pipeline.MODEL_FIELDS) == pipeline.key(
+    assert pipeline.key(FULL.with_recipe("kin", mirror=False), pipeline.MODEL_FIELDS) == pipeline.key(
         FULL, pipeline.MODEL_FIELDS)
     assert pipeline.key(kin.replace(patience=99), pipeline.MODEL_FIELDS) == base
-    assert pipeline.key(kin.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) == base
+    assert pipeline.key(kin.with_recipe("unet", lr=0.5), pipeline.MODEL_FIELDS) == base
     unet = FULL.replace(model_arch="unet")
-    assert pipeline.key(unet.replace(unet_lr=0.5), pipeline.MODEL_FIELDS) != pipeline.key(
+    assert pipeline.key(unet.with_recipe("unet", lr=0.5), pipeline.MODEL_FIELDS) != pipeline.key(
+        unet, pipeline.MODEL_FIELDS)
+    # a recipe field that is not keyed by name re-keys its architecture once it differs
+    assert pipeline.key(unet.with_recipe("unet", mirror=False), pipeline.MODEL_FIELDS) != pipeline.key(
+        unet, pipeline.MODEL_FIELDS)
+    assert pipeline.key(unet.with_recipe("unet", mirror=True), pipeline.MODEL_FIELDS) == pipeline.key(
         unet, pipeline.MODEL_FIELDS)
     # a per-architecture batch re-keys its own architecture's model once set, and only then
     for arch in ("kin", "unet", "frame"):
         s = FULL.replace(model_arch=arch)
-        assert f"{arch}_batch" in pipeline.MODEL_FIELDS
-        assert pipeline.key(s.replace(**{f"{arch}_batch": 7}), pipeline.MODEL_FIELDS) != pipeline.key(
+        assert pipeline.key(s.with_recipe(arch, batch=7), pipeline.MODEL_FIELDS) != pipeline.key(
             s, pipeline.MODEL_FIELDS)
-    assert FULL.kin_batch is None  # kin trains at batch_size
-    assert pipeline.key(FULL.replace(unet_batch=32), pipeline.MODEL_FIELDS) == pipeline.key(
+    assert models.recipe(FULL.replace(model_arch="kin")).batch is None  # kin trains at batch_size
+    assert pipeline.key(FULL.with_recipe("unet", batch=32), pipeline.MODEL_FIELDS) == pipeline.key(
         FULL, pipeline.MODEL_FIELDS)
-    # every architecture's current key names a committed checkpoint (kin's, with kin_batch
-    # unset, the one it had before the field existed)
+    # every architecture's current key names a committed checkpoint (kin's, with its batch
+    # unset, the key it has had all along)
     committed = {p.name.split("-")[2] for p in (paths.RESULTS).glob("model-full-*-*.pt")}
     for arch in ("paper", "kin", "unet", "frame"):
         k = pipeline.key(FULL.replace(model_arch=arch), pipeline.MODEL_FIELDS)
@@ -374,44 +384,44 @@ def test_architecture_choice_comes_out_each_way():
     def rows(*specs):
         return [{"variant": v, "val_mse": m, "decode_ms_per_200": ms} for v, m, ms in specs]
 
-    both = T.architecture_choice(rows(("paper", 0.009, 5), ("fast", 0.005, 20), ("slow", 0.004, 900)))
+    both = A.architecture_choice(rows(("paper", 0.009, 5), ("fast", 0.005, 20), ("slow", 0.004, 900)))
     assert both["met_both"] == ["fast"] and both["best_in_budget"] == "fast"
     assert both["most_accurate"] == "slow" and '"fast" meets both bars' in both["sentence"]
-    slow = T.architecture_choice(rows(("paper", 0.009, 5), ("slow", 0.005, 900)))
+    slow = A.architecture_choice(rows(("paper", 0.009, 5), ("slow", 0.005, 900)))
     assert slow["met_both"] == [] and slow["accurate"] == ["slow"]
     assert slow["best_in_budget"] == "paper" and '"slow" reaches' in slow["sentence"]
     assert "decodes too slowly" in slow["sentence"]
-    many = T.architecture_choice(rows(("paper", 0.009, 5), ("unet", 0.0062, 600),
+    many = A.architecture_choice(rows(("paper", 0.009, 5), ("unet", 0.0062, 600),
                                       ("unet, mirror-averaged", 0.0059, 1200),
                                       ("unet, ensemble of 2", 0.0058, 1300)))
     assert ('"unet, mirror-averaged" and "unet, ensemble of 2" reach the accuracy bar but decode '
             "too slowly") in many["sentence"]
-    two_fast = T.architecture_choice(rows(("a", 0.005, 5), ("b", 0.004, 20)))
+    two_fast = A.architecture_choice(rows(("a", 0.005, 5), ("b", 0.004, 20)))
     assert '"a" and "b" meet both bars' in two_fast["sentence"]
-    none = T.architecture_choice(rows(("paper", 0.0092, 5.8), ("unet", 0.0079, 979)))
+    none = A.architecture_choice(rows(("paper", 0.0092, 5.8), ("unet", 0.0079, 979)))
     assert none["accurate"] == [] and none["best_in_budget"] == "paper"
     assert "1.32 times the bar and 39 times the decode budget" in none["sentence"]
-    over = T.architecture_choice(rows(("kin", 0.008, 80)))
+    over = A.architecture_choice(rows(("kin", 0.008, 80)))
     assert over["best_in_budget"] is None and over["in_budget"] == []
     with pytest.raises(ValueError, match="at least one"):
-        T.architecture_choice([])
+        A.architecture_choice([])
 
 
 def test_pairs_to_reach_comes_out_each_way():
     # a power law MSE = 0.1 n^-0.25: the bar 0.006 is reached at (0.1 / 0.006)^4 pairs
     n = np.array([2500, 10000, 30000])
-    law = T.pairs_to_reach(n, 0.1 * n ** -0.25, target=0.006)
+    law = A.pairs_to_reach(n, 0.1 * n ** -0.25, target=0.006)
     assert law["slope"] == pytest.approx(-0.25)
     assert law["pairs"] == pytest.approx((0.1 / 0.006) ** 4, rel=1e-9)
     assert law["step_factor"] == pytest.approx(3.0)
     assert law["gain_last_pct"] == pytest.approx(100 * (1 - 3 ** -0.25))
     # the points may come in any order; only the last two (by pairs) decide
-    assert T.pairs_to_reach(n[::-1], (0.1 * n ** -0.25)[::-1], 0.006) == law
-    flat = T.pairs_to_reach([10000, 30000], [0.0090, 0.0091], target=0.006)
+    assert A.pairs_to_reach(n[::-1], (0.1 * n ** -0.25)[::-1], 0.006) == law
+    flat = A.pairs_to_reach([10000, 30000], [0.0090, 0.0091], target=0.006)
     assert flat["pairs"] == float("inf") and flat["slope"] > 0 and flat["gain_last_pct"] < 0
-    there = T.pairs_to_reach([10000, 30000], [0.0070, 0.0055], target=0.006)
+    there = A.pairs_to_reach([10000, 30000], [0.0070, 0.0055], target=0.006)
     assert there["pairs"] == 30000
     for bad in (([1], [0.1]), ([1, 2], [0.1]), ([0, 2], [0.1, 0.1]), ([1, 2], [0.1, np.nan]),
                 ([5, 5], [0.1, 0.2])):
         with pytest.raises(ValueError):
-            T.pairs_to_reach(*bad)
+            A.pairs_to_reach(*bad)

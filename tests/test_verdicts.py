@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 from test_verdicts_frames import frame, gradient_levels_for_width
 
-from cablerepro import paper, verdicts
+from cablerepro import notebook as nb
+from cablerepro import paper, stats, verdicts
 from cablerepro.verdicts import DOES_NOT, HOLDS, PARTLY, UNDECIDED
 
 # --------------------------------------------------------------------------- the rule
@@ -77,7 +78,7 @@ def test_sentence_reads_a_difference_with_a_miss_as_infinite():
     m = verdicts.MISS
     v = verdicts.make_verdict("c", "less", 10.0, 20.0, -m / 2, m / 2)
     assert "[−∞, +∞]" in v.sentence and "e+" not in v.sentence
-    assert "= -10" in v.sentence  # finite parts are printed as before
+    assert "= -10" in v.sentence  # the finite parts are printed as they are
     w = verdicts.make_verdict("c", "less", m, 5.0, m / 2, m)
     assert "= +∞" in w.sentence
 
@@ -95,55 +96,55 @@ def test_as_row_names_no_column_after_a_method():
 def test_compare_means_every_outcome():
     rng = np.random.default_rng(0)
     base = rng.normal(500, 50, 150)
-    v = verdicts.compare(base - 100 + rng.normal(0, 5, 150), base, verdicts.nanmean, "less")
+    v = verdicts.compare(base - 100 + rng.normal(0, 5, 150), base, stats.nanmean, "less")
     assert v.verdict == HOLDS and v.hi < 0
-    v = verdicts.compare(base + 100, base, verdicts.nanmean, "less")
+    v = verdicts.compare(base + 100, base, stats.nanmean, "less")
     assert v.verdict == DOES_NOT and v.reason == "reverse"
     # the same up to tiny noise, many episodes: the claimed 10 % (50) is excluded
-    v = verdicts.compare(base + rng.normal(0, 1, 150), base, verdicts.nanmean, "less")
+    v = verdicts.compare(base + rng.normal(0, 1, 150), base, stats.nanmean, "less")
     assert v.verdict == DOES_NOT and v.reason == "no effect" and v.effect == pytest.approx(
         0.1 * v.b)
     # few, noisy episodes: cannot tell
     small = rng.normal(500, 300, 8)
-    v = verdicts.compare(small + rng.normal(0, 300, 8), small, verdicts.nanmean, "less")
+    v = verdicts.compare(small + rng.normal(0, 300, 8), small, stats.nanmean, "less")
     assert v.verdict == UNDECIDED and v.lo < 0 < v.hi
 
 
 def test_compare_success_rates_and_nan_counts_as_miss():
     a = np.array([100.0] * 60 + [1000.0] * 40)  # 60 % within 125
     b = np.array([100.0] * 20 + [1000.0] * 80)  # 20 %
-    v = verdicts.compare(a, b, verdicts.within(125), "greater")
+    v = verdicts.compare(a, b, stats.within(125), "greater")
     assert v.a == pytest.approx(60) and v.b == pytest.approx(20)
     assert v.verdict == HOLDS
     with_nan = a.copy()
     with_nan[:30] = np.nan
-    assert verdicts.within(125)(with_nan, axis=0) == pytest.approx(30)
-    v = verdicts.compare(b, a, verdicts.within(125), "greater")
+    assert stats.within(125)(with_nan, axis=0) == pytest.approx(30)
+    v = verdicts.compare(b, a, stats.within(125), "greater")
     assert v.verdict == DOES_NOT
 
 
 def test_compare_unpaired_and_paired_length_check():
     rng = np.random.default_rng(2)
-    v = verdicts.compare(rng.normal(0, 10, (50, 3)), rng.normal(0, 1, (40, 3)), verdicts.spread,
+    v = verdicts.compare(rng.normal(0, 10, (50, 3)), rng.normal(0, 1, (40, 3)), stats.spread,
                          "greater", paired=False)
     assert v.verdict == HOLDS
     with pytest.raises(ValueError, match="same length"):
-        verdicts.compare(np.ones(3), np.ones(4), verdicts.nanmean, "less")
+        verdicts.compare(np.ones(3), np.ones(4), stats.nanmean, "less")
 
 
 def test_compare_to_reference_and_spearman():
     rng = np.random.default_rng(3)
     s2 = rng.uniform(0, 0.5, 300)
     g1 = s2 + rng.normal(0, 0.05, 300)
-    v = verdicts.compare_to(np.stack([s2, g1], 1), 0.0, verdicts.spearman, "greater")
+    v = verdicts.compare_to(np.stack([s2, g1], 1), 0.0, stats.spearman, "greater")
     assert v.a > 0.8 and v.verdict == HOLDS
-    v = verdicts.compare_to(np.stack([s2, rng.permutation(g1)], 1), 0.0, verdicts.spearman,
+    v = verdicts.compare_to(np.stack([s2, rng.permutation(g1)], 1), 0.0, stats.spearman,
                             "greater")
     assert v.verdict == UNDECIDED  # no effect size stated
-    v = verdicts.compare_to(np.stack([s2, rng.permutation(g1)], 1), 0.0, verdicts.spearman,
+    v = verdicts.compare_to(np.stack([s2, rng.permutation(g1)], 1), 0.0, stats.spearman,
                             "greater", effect=0.5)
     assert v.verdict == DOES_NOT and v.reason == "no effect"
-    v = verdicts.compare_to(np.stack([s2, -g1], 1), 0.0, verdicts.spearman, "greater")
+    v = verdicts.compare_to(np.stack([s2, -g1], 1), 0.0, stats.spearman, "greater")
     assert v.verdict == DOES_NOT and v.reason == "reverse"
 
 
@@ -432,22 +433,22 @@ def test_paper_own_claims_partly_when_only_some_parts_hold():
 
 
 def test_format_duration_never_rounds_to_zero():
-    assert verdicts.format_duration(36.2) == "36 s"
-    assert verdicts.format_duration(0.4) == "400 ms"
-    assert verdicts.format_duration(1e-5) == "< 1 ms"
-    assert verdicts.format_duration(3.21) == "3.2 s"
-    assert verdicts.format_duration(600) == "10.0 min"
-    assert verdicts.format_duration(3 * 3600) == "3.0 h"
-    assert verdicts.format_duration(0) == "0 s"
+    assert nb.format_duration(36.2) == "36 s"
+    assert nb.format_duration(0.4) == "400 ms"
+    assert nb.format_duration(1e-5) == "< 1 ms"
+    assert nb.format_duration(3.21) == "3.2 s"
+    assert nb.format_duration(600) == "10.0 min"
+    assert nb.format_duration(3 * 3600) == "3.0 h"
+    assert nb.format_duration(0) == "0 s"
     with pytest.raises(ValueError):
-        verdicts.format_duration(-1)
+        nb.format_duration(-1)
 
 
 def test_scale_note_says_quick_numbers_only_prove_the_code_runs():
     from cablerepro.config import FULL, QUICK
 
-    assert "only show that the code runs" in verdicts.scale_note(QUICK)
-    assert "paper's sizes" in verdicts.scale_note(FULL)
+    assert "only show that the code runs" in nb.scale_note(QUICK)
+    assert "paper's sizes" in nb.scale_note(FULL)
 
 
 # --- a second forward model beside the book's ---------------------------------------------
@@ -470,9 +471,9 @@ def test_model_comparison_comes_out_each_way(other_mm, n, noise, verdict):
     medians are those of the rows."""
     df = _two_models(other_mm, n=n, noise=noise)
     out = verdicts.model_comparison(df, "kin", n_boot=500)
-    assert list(out["key"]) == list(verdicts.TABLE1_METHODS) and (out["n_cells"] == n).all()
+    assert list(out["key"]) == list(paper.TABLE1_METHODS) and (out["n_cells"] == n).all()
     assert (out["verdict"] == verdict).all(), out[["key", "verdict", "lo", "hi"]]
-    for m in verdicts.TABLE1_METHODS:
+    for m in paper.TABLE1_METHODS:
         col = df[(df.method == m)]
         row = out.set_index("key").loc[m]
         assert row["base"] == pytest.approx(col[col.model == "main"]["emd_target_robot_w2"].median())

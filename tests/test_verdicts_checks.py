@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cablerepro import paper, stats
 from cablerepro import verdicts as V
 
 
@@ -77,19 +78,19 @@ def test_a_statistic_over_several_columns():
     """Fig. 5's spread of (runs, 3) joint solutions: the statistic reduces the runs only."""
     rng = np.random.default_rng(3)
     wide, tight = rng.normal(0, 10, (60, 3)), rng.normal(0, 2, (60, 3))
-    v = V.compare(wide, tight, V.spread, "greater", paired=False, n_boot=300)
-    assert v.a == pytest.approx(V.spread(wide)) and v.b == pytest.approx(V.spread(tight))
+    v = V.compare(wide, tight, stats.spread, "greater", paired=False, n_boot=300)
+    assert v.a == pytest.approx(stats.spread(wide)) and v.b == pytest.approx(stats.spread(tight))
     assert v.a == pytest.approx(np.sqrt(np.var(wide, axis=0).sum()))
     assert v.verdict == V.HOLDS
     r = np.stack([np.arange(30.0), np.arange(30.0) ** 2], axis=1)
-    assert V.spearman(r) == pytest.approx(1.0)
-    assert V.spearman(r * [1, -1]) == pytest.approx(-1.0)
-    assert V.spearman(np.stack([r, r * [1, -1]]), axis=1) == pytest.approx([1.0, -1.0])
+    assert stats.spearman(r) == pytest.approx(1.0)
+    assert stats.spearman(r * [1, -1]) == pytest.approx(-1.0)
+    assert stats.spearman(np.stack([r, r * [1, -1]]), axis=1) == pytest.approx([1.0, -1.0])
 
 
 def test_nan_statistics_and_edges_of_the_interval():
     x = np.full(10, np.nan)
-    v = V.compare_to(x, 0.0, V.nanmean, "greater", n_boot=50)
+    v = V.compare_to(x, 0.0, stats.nanmean, "greater", n_boot=50)
     assert np.isnan(v.lo) and np.isnan(v.hi) and (v.verdict, v.reason) == (V.UNDECIDED, "no data")
     one = V.compare_to(np.array([2.0, 2.0]), 1.0, np.mean, "greater", n_boot=1)
     assert one.lo == one.hi == pytest.approx(1.0) and one.verdict == V.HOLDS
@@ -100,19 +101,19 @@ def test_nan_statistics_and_edges_of_the_interval():
 
 
 def test_within_counts_ties_and_nan_and_reduces_one_axis():
-    w = V.within(125.0)
+    w = stats.within(125.0)
     assert w(np.array([125.0, 200.0, np.nan, 10.0])) == 50.0
     assert w(np.array([[125.0, 300.0], [1.0, 2.0]]), axis=1).tolist() == [50.0, 100.0]
     assert w.__name__ == "within_125"
-    assert V.nanmean(np.array([[1.0, np.nan], [np.nan, np.nan]]), axis=1)[0] == 1.0
+    assert stats.nanmean(np.array([[1.0, np.nan], [np.nan, np.nan]]), axis=1)[0] == 1.0
     assert V.as_misses([np.nan, 3]).tolist() == [V.MISS, 3.0]
 
 
 def test_table1_options_are_checked():
     """Table I's own options (its agreement with a plain recomputation is in test_table1)."""
     df = pd.DataFrame([{"episode": e, "method": m, "model": "main", "model_seed": 0,
-                        **{f"emd_{a}_{b}_w2": 1000.0 + e for a, b in V.TABLE1_PAIRS}}
-                       for e in range(5) for m in V.TABLE1_METHODS])
+                        **{f"emd_{a}_{b}_w2": 1000.0 + e for a, b in paper.TABLE1_PAIRS}}
+                       for e in range(5) for m in paper.TABLE1_METHODS])
     with pytest.raises(ValueError, match="width_px must be a positive number"):
         V.table1_ours(df, width_px=-1.0)
     with pytest.raises(ValueError, match="cost must be one of"):

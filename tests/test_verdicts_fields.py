@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cablerepro import notebook
 from cablerepro import verdicts as V
-from cablerepro.verdicts import nanmean
+from cablerepro.stats import nanmean
 
 
 def test_an_unpaired_comparison_is_reproducible_from_its_seed():
@@ -52,7 +53,7 @@ def test_the_fig4_test_records_its_effect_and_interval():
 def test_the_fields_and_durations_the_pages_show():
     v = V.compare(np.arange(10.0), np.arange(10.0) + 1, nanmean, "less", claim="c")
     assert list(v.as_row())[:3] == ["claim", "A", "B"] and v.as_row()["claim"] == "c"
-    assert V.format_duration(119.4) == "119 s" and V.format_duration(120) == "2.0 min"
+    assert notebook.format_duration(119.4) == "119 s" and notebook.format_duration(120) == "2.0 min"
 
 
 def test_the_unit_free_scores_seed_spread_is_the_sample_sd_of_the_per_seed_scores():

@@ -48,18 +48,14 @@ from .files import (
     SHARD_FRAMES,
     DatasetError,
     DatasetMismatchError,
-    _atomic_write,
-    _npz_bytes,
-    _read_shard,
-    _write_manifest,
     collection_config,
-    package_versions,
+    read_shard,
     shard_name,
+    write_manifest,
 )
 from .loading import Dataset, Pairs, load_dataset
 
 __all__ = ["COLLECTION_FIELDS", "FORMAT", "FORMAT_VERSION", "IDENTITY_FIELDS", "MANIFEST",
            "RGB_FRAMES", "SHARD_FRAMES", "Dataset", "DatasetError", "DatasetMismatchError",
-           "Pairs", "collect", "collection_config", "load_dataset", "package_versions",
-           "reset_seed", "shard_name", "target_rng", "_atomic_write", "_npz_bytes",
-           "_read_shard", "_write_manifest"]
+           "Pairs", "collect", "collection_config", "load_dataset", "read_shard", "reset_seed",
+           "shard_name", "target_rng", "write_manifest"]

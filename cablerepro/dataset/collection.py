@@ -23,6 +23,7 @@ from ..imaging import GRID_SHAPE
 from ..kinematics import N_JOINTS, random_target
 from ..rig import Observation, Rig, SnapshotRig
 from ..rigfactory import make_rig
+from ..store import atomic_write_bytes, npz_bytes, package_versions
 from .files import (
     _TAG_RESET,
     _TAG_TARGET,
@@ -35,20 +36,17 @@ from .files import (
     SNAP_PREFIX,
     DatasetError,
     DatasetMismatchError,
-    _atomic_write,
     _chain_frames,
     _check_shard,
     _DirLock,
     _identity_hash,
     _jsonable,
     _now,
-    _npz_bytes,
     _read_manifest,
-    _read_shard,
-    _write_manifest,
     collection_config,
-    package_versions,
+    read_shard,
     shard_name,
+    write_manifest,
 )
 
 # --- seeds ----------------------------------------------------------------------------------
@@ -74,7 +72,7 @@ def target_rng(seed: int, chain: int, frame: int) -> np.random.Generator:
 def _sim_config_record(rig: str, noise: str) -> dict | None:
     if rig != "sim":
         return None
-    from ..sim import sim_config
+    from ..simconfig import sim_config
 
     return _jsonable(sim_config(noise))
 
@@ -202,7 +200,7 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
             k = 1
         else:
             last = out / shard_name(task.chain, task.done_shards - 1)
-            z = _read_shard(last, task.last_sha256)
+            z = read_shard(last, task.last_sha256)
             snap = {n[len(SNAP_PREFIX):]: v for n, v in z.items() if n.startswith(SNAP_PREFIX)}
             if rig.supports_snapshot:
                 if not snap:
@@ -220,9 +218,9 @@ def _run_chain(task: _ChainTask, report: Report, rig: Rig | None = None) -> None
                 if rig.supports_snapshot:
                     snap_arrays = _snapshot_arrays(rig)
                     arrays.update({SNAP_PREFIX + n: v for n, v in snap_arrays.items()})
-                data = _npz_bytes(arrays)
+                data = npz_bytes(arrays)
                 index = buf.frames[0] // S
-                _atomic_write(out / shard_name(task.chain, index), data)
+                atomic_write_bytes(out / shard_name(task.chain, index), data)
                 report("shard", {"file": shard_name(task.chain, index),
                                  "first_frame": buf.frames[0], "n_frames": len(buf.frames),
                                  "sha256": hashlib.sha256(data).hexdigest()})
@@ -347,14 +345,14 @@ def _verify_and_adopt(path: Path, manifest: dict) -> bool:
             n = min(S, total - i * S)
             if s["file"] != shard_name(c, i) or s["first_frame"] != i * S or s["n_frames"] != n:
                 raise DatasetError(f"{path / MANIFEST} lists shard {s['file']} out of order")
-            _check_shard(path / s["file"], _read_shard(path / s["file"], s["sha256"]),
+            _check_shard(path / s["file"], read_shard(path / s["file"], s["sha256"]),
                          ident, c, i * S, n)
         i = len(entry["shards"])
         while i * S < total and (path / shard_name(c, i)).exists():
             f = path / shard_name(c, i)
             data = f.read_bytes()
             n = min(S, total - i * S)
-            _check_shard(f, _read_shard(f), ident, c, i * S, n)
+            _check_shard(f, read_shard(f), ident, c, i * S, n)
             entry["shards"].append({"file": f.name, "first_frame": i * S, "n_frames": n,
                                     "sha256": hashlib.sha256(data).hexdigest()})
             adopted = True
@@ -373,7 +371,7 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
     `random_target(target_rng(seed, c, k))`.  Simulated chains run in up to `workers`
     processes (default: all cores); the real rig runs its chains one after another in this
     process.  `rig` is 'sim', 'real' (`rig_options` holds 'calibration' and the options of
-    `cablerepro.real.make_rig`) or 'module:factory' for another `Rig`.  `shard_frames`
+    `cablerepro.real.open_rig`) or 'module:factory' for another `Rig`.  `shard_frames`
     (default `SHARD_FRAMES`) and `rgb_frames` (default `RGB_FRAMES`) default to the existing
     directory's when continuing.  Returns the path.
     """
@@ -418,14 +416,14 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             manifest = _read_manifest(path)
             _mismatch(path, manifest, identity)
             if _verify_and_adopt(path, manifest):
-                _write_manifest(path, manifest)
+                write_manifest(path, manifest)
         else:
             foreign = [p.name for p in path.iterdir() if not p.name.startswith(".")]
             if foreign:
                 raise DatasetError(f"{path} is not empty ({', '.join(sorted(foreign)[:5])}) "
                                    f"and has no {MANIFEST}; choose an empty or new directory")
             manifest = _new_manifest(identity, scale)
-            _write_manifest(path, manifest)
+            write_manifest(path, manifest)
         done = sum(_chain_frames(manifest, c) for c in range(scale.n_chains))
         if manifest["complete"] and done == scale.n_frames:
             say(f"{path}: complete ({done} frames), nothing to do")
@@ -458,7 +456,7 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
                 if record["file"] != expected:
                     raise DatasetError(f"chain {chain} wrote {record['file']}, expected {expected}")
                 shards.append(record)
-                _write_manifest(path, manifest)
+                write_manifest(path, manifest)
 
         try:
             n_workers = min(workers or os.cpu_count() or 1, len(tasks))
@@ -478,14 +476,14 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
         finally:
             bar.close()
         if _verify_and_adopt(path, manifest):  # a worker's last record may not have arrived
-            _write_manifest(path, manifest)
+            write_manifest(path, manifest)
         short = [c for c in range(scale.n_chains)
                  if _chain_frames(manifest, c) != scale.frames_per_chain]
         if short:
             raise DatasetError(f"{path}: chain(s) {short} are incomplete after collection")
         manifest["complete"] = True
         manifest["completed"] = _now()
-        _write_manifest(path, manifest)
+        write_manifest(path, manifest)
     say(f"{path}: complete ({scale.n_frames} frames)")
     return path
 

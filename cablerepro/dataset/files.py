@@ -67,7 +67,6 @@ def collection_config(scale: Scale) -> dict:
 
 
 #: Versions of everything the collected bytes depend on (one list for every artifact).
-package_versions = store.package_versions
 
 
 # --- files ----------------------------------------------------------------------------------
@@ -77,17 +76,11 @@ def _now() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-_atomic_write = store.atomic_write_bytes
-
-
-_npz_bytes = store.npz_bytes
-
-
 def shard_name(chain: int, index: int) -> str:
     return f"chain{chain:03d}-shard{index:04d}.npz"
 
 
-def _read_shard(path: Path, sha256: str | None = None) -> dict[str, np.ndarray]:
+def read_shard(path: Path, sha256: str | None = None) -> dict[str, np.ndarray]:
     """Every array of a shard, after checking its hash (when given) and its archive."""
     try:
         data = path.read_bytes()
@@ -147,9 +140,9 @@ def _read_manifest(path: Path) -> dict:
     return manifest
 
 
-def _write_manifest(path: Path, manifest: dict) -> None:
+def write_manifest(path: Path, manifest: dict) -> None:
     manifest["updated"] = _now()
-    _atomic_write(path / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode())
+    store.atomic_write_bytes(path / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode())
 
 
 def _identity_hash(manifest: dict) -> str:

@@ -18,8 +18,8 @@ from .files import (  # noqa: F401 - the format this module writes
     _identity_hash,
     _jsonable,
     _read_manifest,
-    _read_shard,
     collection_config,
+    read_shard,
     shard_name,
 )
 
@@ -128,7 +128,7 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
             n = min(S, n_chain - i * S)
             if s["n_frames"] != n or s["first_frame"] != i * S:
                 raise DatasetError(f"{path / MANIFEST}: shard {f.name} has the wrong frame count")
-            z = _read_shard(f, s["sha256"])
+            z = read_shard(f, s["sha256"])
             _check_shard(f, z, ident, c, i * S, n)
             for k in ("images", "joints", "targets", "link", "frame"):
                 parts[k].append(z[k])

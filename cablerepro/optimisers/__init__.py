@@ -18,6 +18,7 @@ Modules, one concept each:
 """
 
 from ..kinematics import JOINT_LIMIT_DEG, N_JOINTS
+from ..threads import torch_threads
 from .checks import PlanInputError, check_image, check_n_trials, check_plan_joints, check_sigma2_range
 from .gradient import DT_LOSS, distance_image, dt_loss_fn, gradient_descent, joint_gradient, make_loss
 from .model_ops import (
@@ -35,7 +36,6 @@ from .model_ops import (
     reparameterise,
     samples_deg,
     target_cost,
-    torch_threads,
 )
 from .planners import (
     METHODS,

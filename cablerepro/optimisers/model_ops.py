@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from ..kinematics import N_JOINTS, denormalise, normalise
-from ..model import is_forward_model
+from ..models import is_forward_model
 from .checks import PlanInputError, check_image, check_plan_joints
 
 #: What the search planners score an outcome with, per image against I_target: "mse", the
@@ -74,9 +76,9 @@ class Context:
                                   device=self.device).reshape(1, N_JOINTS)
         self.target = torch.as_tensor(image_target, device=self.device).reshape(
             1, 1, *image_target.shape)
-        # cablerepro.model.ForwardModel broadcasts a batch-1 code and J_t itself (its first
-        # layer then multiplies the code once, not B times) and validates its inputs on
-        # every call; the inputs here are already validated, so that check is skipped.
+        # the package's forward models broadcast a batch-1 code and J_t themselves (a first
+        # layer then multiplies the code once, not B times) and check their inputs on every
+        # call; the inputs here are checked already, so that check is skipped.
         fast = is_forward_model(model)
         self.broadcast = fast or bool(getattr(model, "decode_broadcasts", False))
         self.decode_kwargs = {"check": False} if fast else {}
@@ -131,19 +133,7 @@ def predict(model: torch.nn.Module, image_t, joints_t_deg, joints_next_deg) -> n
 
 
 @contextlib.contextmanager
-def torch_threads(n: int | None):
-    """Run with `n` intra-op torch threads (None: leave the setting alone)."""
-    prev = torch.get_num_threads()
-    if n is not None:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(prev)
-
-
-@contextlib.contextmanager
-def eval_mode(model: torch.nn.Module):
+def eval_mode(model: torch.nn.Module) -> Iterator[torch.nn.Module]:
     """Run with `model` in eval mode; its training flag is restored afterwards."""
     was_training = bool(getattr(model, "training", False))
     model.eval()
@@ -156,7 +146,7 @@ def eval_mode(model: torch.nn.Module):
 # ----------------------------------------------------------------------------- g1 (eq. 3)
 
 
-def reparameterise(mu01, sigma2: float, eps):
+def reparameterise(mu01, sigma2: float, eps) -> Any:
     """The m joint samples J_i = mu + sigma^2 eps_i of eq. 3 on normalised joints (the
     paper's reparameterisation; unclipped, as the planner feeds them to the model).  Takes
     and returns tensors or numpy arrays alike."""

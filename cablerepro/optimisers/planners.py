@@ -50,6 +50,7 @@ from optuna.trial import FrozenTrial, TrialState
 
 from ..config import Scale
 from ..kinematics import JOINT_LIMIT_DEG, N_JOINTS, denormalise, normalise
+from ..threads import torch_threads
 from .checks import PlanInputError, check_n_trials, check_plan_joints, check_sigma2_range
 from .gradient import DT_LOSS, LOSSES, gradient_descent, make_loss
 from .model_ops import (
@@ -60,7 +61,6 @@ from .model_ops import (
     eval_mode,
     g1_batch,
     make_context,
-    torch_threads,
 )
 from .study import (
     TPE_FIXED_DEFAULTS,
@@ -154,7 +154,7 @@ def _finish(method: str, ctx: Context, joints_deg: np.ndarray, trace: np.ndarray
                 seconds=time.perf_counter() - t0, mse=mse, meta=meta, study=study)
 
 
-def build(cls, **options):
+def build(cls, **options) -> Any:
     """A planner of dataclass `cls` from keyword options, an unknown one refused by name."""
     known = [f.name for f in fields(cls)]
     bad = sorted(set(options) - set(known))

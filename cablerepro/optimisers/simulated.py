@@ -94,7 +94,7 @@ class SimulatorModel(torch.nn.Module):
         self.rollouts += len(deg)
         return torch.as_tensor(np.stack(images)[:, None], dtype=torch.float32)
 
-    def forward(self, image_t, joints_t, joints_next):
+    def forward(self, image_t, joints_t, joints_next) -> torch.Tensor:
         return self.decode(self.encode(image_t), joints_t, joints_next)
 
 

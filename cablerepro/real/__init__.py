@@ -1,8 +1,8 @@
 """The real rig: three Dynamixel XM430-W350-R servos and a RealSense D415 (paper IV-A).
 
-`make_rig(calibration_path, port=..., baud=..., ids=...)` returns an opened `RealRig`
+`open_rig(calibration_path, port=..., baud=..., ids=...)` returns an opened `RealRig`
 (a `cablerepro.rig.Rig`); `cablerepro collect --rig real` and `cablerepro evaluate
---rig real` call it.  `make_rig(..., arm_only=True)` opens the arm without a camera (the
+--rig real` call it.  `open_rig(..., arm_only=True)` opens the arm without a camera (the
 calibration steps: `cablerepro arm check-direction`, `cablerepro arm reboot`).
 See book/real_rig.md for wiring, calibration and the safety checks.
 """
@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 from .calibration import Calibration, CalibrationError
 from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
-from .dynamixel import (
-    ArmDriver,
+from .dynamixel import ArmDriver
+from .faults import (
     DynamixelError,
     EepromLockedError,
     LatchedHardwareError,
@@ -26,7 +26,7 @@ from .rig import RealRig, RigFaultError
 __all__ = [
     "ArmDriver", "Calibration", "CalibrationError", "Camera", "CameraError", "DynamixelError",
     "EepromLockedError", "FrameSource", "LatchedHardwareError", "PortError", "RealRig",
-    "RealSenseSource", "RigFaultError", "SensorSource", "TorqueOffError", "make_arm", "make_rig",
+    "RealSenseSource", "RigFaultError", "SensorSource", "TorqueOffError", "make_arm", "open_rig",
     "parse_ids",
 ]
 
@@ -42,7 +42,7 @@ def parse_ids(ids: str | Sequence[int]) -> tuple[int, ...]:
     return tuple(int(i) for i in ids)
 
 
-def make_rig(calibration_path, *, port: str | None = None, baud: int | str | None = None,
+def open_rig(calibration_path, *, port: str | None = None, baud: int | str | None = None,
              ids: str | Sequence[int] | None = None, camera: FrameSource | None = None,
              serial: str | None = None, width: int = 1280, height: int = 720, fps: int = 30,
              warmup_frames: int = 30, camera_timeout_ms: int = 1000, camera_retries: int = 3,

@@ -20,7 +20,7 @@ import numpy as np
 from ..kinematics import N_JOINTS, JointTargetError
 from . import tables as T
 from .calibration import CalibrationError
-from .dynamixel import DynamixelError
+from .faults import DynamixelError
 from .rig import RigFaultError
 
 ERRORS = (CalibrationError, DynamixelError, JointTargetError, RigFaultError, OSError)
@@ -33,12 +33,12 @@ def _bus(args: Any) -> dict:
 
 def check_direction(args: Any) -> int:
     """Command +deg on each chosen joint in turn from home; print what was measured."""
-    from . import make_rig
+    from . import open_rig
 
     joints = [args.joint] if args.joint else list(range(1, N_JOINTS + 1))
     if any(not 1 <= j <= N_JOINTS for j in joints):
         raise JointTargetError(f"--joint must be 1..{N_JOINTS}, got {args.joint}")
-    with make_rig(args.calibration, arm_only=True, settle_s=0.0, cadence_s=0.0,
+    with open_rig(args.calibration, arm_only=True, settle_s=0.0, cadence_s=0.0,
                   **_bus(args)) as rig:
         rig.rearm()
         home = rig.move_joints(rig.home_deg, unit="deg")

@@ -26,7 +26,8 @@ from .calibration import (
     otsu_threshold,
 )
 from .camera import CameraError, RealSenseSource
-from .dynamixel import ArmDriver, DynamixelError
+from .dynamixel import ArmDriver
+from .faults import DynamixelError
 
 
 def parse_corners(text: str) -> tuple[tuple[float, float], ...]:

@@ -98,7 +98,7 @@ class ArmCalibration:
 
 @dataclass(frozen=True)
 class BusSettings:
-    """Where the servos are: serial port, baud rate, IDs from base to tip.  `make_rig` uses
+    """Where the servos are: serial port, baud rate, IDs from base to tip.  `open_rig` uses
     these unless it is given others."""
 
     port: str = "/dev/ttyUSB0"

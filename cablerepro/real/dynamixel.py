@@ -1,4 +1,4 @@
-"""The arm's bus: three XM430-W350 servos through `dynamixel_sdk` (protocol 2.0).
+"""The arm: three XM430-W350 servos in position mode, on a `bus.ServoBus`.
 
 `ArmDriver` puts every servo in position mode with a fast profile, sends goal positions by
 one sync write and reads them back with present positions by one sync read.  Degrees are
@@ -13,136 +13,35 @@ and an I/O error of the port itself (`PortError`, an unplugged adapter).  Before
 its goals, one sync read of every servo's Hardware Error Status refuses the move
 (`LatchedHardwareError`) while any servo holds an error, so no healthy servo starts moving;
 a torque-off that fails at `close()` raises `TorqueOffError` naming the servos that may
-still hold torque.  The driver is safe
-on its own: after any fault in one of its public operations it switches torque off on every
-servo it can reach and reports, in the error and in the log, the servos it could not reach
-(which may still hold torque).  Goals are validated (`kinematics.check_joints`) before any
-packet, and EEPROM writes with torque on are refused (`EepromLockedError`) without a packet.
+still hold torque.  The driver is safe on its own (the bus's fail-safe): after any fault in
+one of its public operations it switches torque off on every servo it can reach and reports,
+in the error and in the log, the servos it could not reach (which may still hold torque).
+Goals are validated (`kinematics.check_joints`) before any packet, and EEPROM writes with
+torque on are refused (`EepromLockedError`) without a packet.  The faults are those of
+`cablerepro.real.faults`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import logging
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from dynamixel_sdk import (
-    COMM_SUCCESS,
-    GroupSyncRead,
-    GroupSyncWrite,
-    PacketHandler,
-    PortHandler,
-)
+from dynamixel_sdk import COMM_SUCCESS, GroupSyncWrite, PortHandler
 
 from ..kinematics import JOINT_LIMIT_DEG, JointTargetError, check_joints
 from . import tables as T
-
-log = logging.getLogger("cablerepro.real")
-
-try:  # pyserial's POSIX backend lets termios.error (not an OSError) out of a flush
-    import termios
-
-    _PORT_ERRORS: tuple[type[BaseException], ...] = (OSError, termios.error)
-except ImportError:  # not POSIX
-    _PORT_ERRORS = (OSError,)
-
-DEFAULT_PORT = "/dev/ttyUSB0"
-DEFAULT_BAUD = 57600
-DEFAULT_IDS = (1, 2, 3)
-
-
-REBOOT_ADVICE = ("the servo keeps torque off until it is rebooted: remove the cause (load, "
-                 "heat, supply), then run `cablerepro arm reboot --calibration FILE` (or call "
-                 "ArmDriver.reboot() / RealRig.reboot()) and reset the rig")
-
-# Status error numbers a retry cannot change: the servo refused the instruction.
-_FINAL_ERRORS = {2, 4, 5, 6, 7}
-
-
-class DynamixelError(RuntimeError):
-    """A servo that keeps failing: `dxl_id` and `fault` say which and how.
-
-    After the driver's torque-off that follows a fault, `torque_faults` lists the servos
-    whose torque-off failed and `holding` their IDs (they may still hold torque); both are
-    also in the message."""
-
-    def __init__(self, dxl_id: int | None, fault: str) -> None:
-        self.dxl_id = dxl_id
-        self.fault = fault
-        self.torque_faults: list[str] | None = None  # None: no torque-off was attempted yet
-        self.holding: tuple[int, ...] = ()
-        who = f"servo ID {dxl_id}" if dxl_id is not None else "Dynamixel bus"
-        super().__init__(f"{who}: {fault}")
-
-    def add_torque_report(self, faults: list[str], holding: tuple[int, ...]) -> None:
-        """Record the torque-off that followed this fault (and say so in the message)."""
-        self.torque_faults, self.holding = list(faults), tuple(holding)
-        self.args = (f"{self.args[0]}; {torque_report(faults, holding)}",)
-
-
-class PortError(DynamixelError):
-    """An I/O error of the serial port itself (the adapter was unplugged, ...)."""
-
-    def __init__(self, port: str, what: str, error: BaseException) -> None:
-        self.port_name = port
-        super().__init__(None, f"I/O error on port {port} during {what}: {error!r}; is the "
-                               "USB adapter still plugged in?")
-
-
-class EepromLockedError(DynamixelError):
-    """An EEPROM write refused before sending: the servo locks EEPROM while torque is on."""
-
-
-class LatchedHardwareError(DynamixelError):
-    """A move refused before any goal was sent: a servo holds a latched hardware error
-    (Hardware Error Status not 0: overload, overheating, ...).  `errors`: servo ID -> its
-    error bits, for every servo that holds one."""
-
-    def __init__(self, errors: dict[int, int]) -> None:
-        self.errors = dict(sorted(errors.items()))
-        held = "; ".join(f"servo ID {i}: {T.describe_hardware_error(b)} (0x{b:02x})"
-                         for i, b in self.errors.items())
-        super().__init__(next(iter(self.errors)), f"hardware error latched before the move "
-                         f"({held}); no goal position was sent; {REBOOT_ADVICE}")
-
-
-class TorqueOffError(DynamixelError):
-    """`close()` could not switch torque off on every servo: `holding` names the servos that
-    may still hold torque, `torque_faults` why.  The port is closed all the same."""
-
-    def __init__(self, port: str, faults: list[str], holding: tuple[int, ...]) -> None:
-        super().__init__(None, f"closing {port}: {torque_report(faults, holding)}")
-        self.torque_faults, self.holding = list(faults), tuple(holding)
-
-
-def torque_report(faults: list[str], holding: tuple[int, ...]) -> str:
-    """One sentence on the torque-off after a fault."""
-    if not holding:
-        return "torque is off on every servo"
-    who = ", ".join(f"servo ID {i}" for i in holding)
-    return (f"torque off FAILED for {who}, which may still hold torque "
-            f"({'; '.join(faults)}): remove power from the arm if it does")
-
-
-class UnsafeTargetError(JointTargetError):
-    """A goal in ticks outside the joint's range of motion; refused before sending."""
-
-
-class LatencyPort(PortHandler):
-    """A PortHandler whose status-packet timeout uses `latency_ms` for the USB adapter's
-    latency timer (the SDK assumes the FTDI default of 16 ms)."""
-
-    def __init__(self, port_name: str, latency_ms: float = 16.0) -> None:
-        super().__init__(port_name)
-        self.latency_ms = float(latency_ms)
-
-    def setPacketTimeout(self, packet_length):  # noqa: N802 - the SDK's name
-        self.packet_start_time = self.getCurrentTime()
-        self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_ms * 2.0 + 2.0
+from .bus import DEFAULT_BAUD, DEFAULT_IDS, DEFAULT_PORT, ServoBus, from_le, le_bytes, log
+from .faults import (
+    PORT_ERRORS,
+    DynamixelError,
+    LatchedHardwareError,
+    TorqueOffError,
+    UnsafeTargetError,
+    torque_report,
+)
 
 
 @dataclass(frozen=True)
@@ -154,15 +53,7 @@ class ServoState:
     present: int
 
 
-def _le(value: int, size: int) -> list[int]:
-    return list(int(value).to_bytes(size, "little", signed=value < 0))
-
-
-def _from_le(data: Sequence[int], signed: bool) -> int:
-    return int.from_bytes(bytes(data), "little", signed=signed)
-
-
-class ArmDriver:
+class ArmDriver(ServoBus):
     """Position control of the arm's servos.
 
     zero_ticks/direction: per joint, the tick value at 0 deg and +1/-1 for the sense of
@@ -180,18 +71,12 @@ class ArmDriver:
                  tolerance_ticks: int = 12, retries: int = 3, poll_s: float = 0.005,
                  write_limits: bool = True, latency_ms: float = 16.0,
                  port_factory: Callable[[str], PortHandler] | None = None) -> None:
-        self.ids = tuple(int(i) for i in ids)
-        if len(self.ids) != len(set(self.ids)) or not all(0 <= i <= 252 for i in self.ids):
-            raise ValueError(f"servo IDs must be distinct integers in 0..252, got {ids!r}")
+        super().__init__(port, baud, ids, retries=retries, latency_ms=latency_ms,
+                         port_factory=port_factory)
         if not (len(zero_ticks) == len(direction) == len(self.ids)):
             raise ValueError("zero_ticks, direction and ids must have the same length")
         if any(d not in (1, -1) for d in direction):
             raise ValueError(f"direction must be +1 or -1 per joint, got {direction!r}")
-        self.port_name = port
-        self.baud = int(baud)
-        if self.baud not in T.BAUD_CODES:
-            raise ValueError(f"baud rate {baud} is not one the XM430 supports: "
-                             f"{sorted(T.BAUD_CODES)}")
         self.zero = np.asarray(zero_ticks, dtype=np.int64)
         self.direction = np.asarray(direction, dtype=np.int64)
         self.limit_deg = float(limit_deg)
@@ -204,18 +89,12 @@ class ArmDriver:
         self.profile_velocity = int(profile_velocity)
         self.profile_acceleration = int(profile_acceleration)
         self.tolerance_ticks = int(tolerance_ticks)
-        self.retries = int(retries)
         self.poll_s = float(poll_s)
         self.write_limits = write_limits
-        self._port_factory = port_factory or (lambda name: LatencyPort(name, latency_ms))
-        self.port: PortHandler | None = None
-        self.ph = PacketHandler(2.0)
         self._goal: np.ndarray | None = None
-        self.torque_on = False
-        self.holding: tuple[int, ...] = ()  # servos whose last torque-off failed
-        self._depth = 0  # nesting of public operations (only the outermost one cleans up)
 
     # --- units ----------------------------------------------------------------
+
     def deg_to_ticks(self, joints_deg, unit: str = "deg") -> np.ndarray:
         """Joint angles (`unit` "deg" or "normalised") to goal ticks, refusing anything that
         is not real numbers of the right shape, non-finite or outside the range of motion
@@ -241,46 +120,8 @@ class ArmDriver:
                 f"goal {int(t[i])} ticks for servo ID {self.ids[i]} is outside its range "
                 f"{int(self.min_ticks[i])}..{int(self.max_ticks[i])}; nothing was sent")
 
-    # --- fail-safe ----------------------------------------------------------------
-    @contextlib.contextmanager
-    def _failsafe(self) -> Iterator[None]:
-        """Around every public operation: on a fault (Ctrl-C included) switch torque off on
-        every servo, log and report which could not be reached, and re-raise.  A refusal
-        before any packet (a bad target, a locked EEPROM) changes nothing."""
-        self._depth += 1
-        try:
-            yield
-        except (JointTargetError, EepromLockedError):
-            raise
-        except BaseException as e:
-            if self._depth == 1 and self.port is not None:
-                self._after_fault(e)
-            raise
-        finally:
-            self._depth -= 1
-
-    def _after_fault(self, e: BaseException) -> None:
-        if isinstance(e, DynamixelError) and e.torque_faults is not None:
-            return
-        faults = self.torque_off_best_effort()
-        report = torque_report(faults, self.holding)
-        (log.error if self.holding else log.warning)("%s: %s; %s", self.port_name, e, report)
-        if isinstance(e, DynamixelError):
-            e.add_torque_report(faults, self.holding)
-        else:
-            e.torque_faults, e.holding = faults, self.holding  # type: ignore[attr-defined]
-            e.add_note(report)
-
-    def _io(self, what: str, fn: Callable, *args):
-        """One SDK call; an I/O error of the port becomes a `PortError` naming the port."""
-        try:
-            return fn(*args)
-        except DynamixelError:
-            raise
-        except _PORT_ERRORS as e:  # pyserial's SerialException is an OSError
-            raise PortError(self.port_name, what, e) from e
-
     # --- connection -------------------------------------------------------------
+
     def open(self) -> None:
         """Open the port, check every servo answers as an XM430, and configure it:
         torque off, position mode, position limits, profile, torque on."""
@@ -297,7 +138,7 @@ class ArmDriver:
         try:
             if not self.port.openPort():
                 raise DynamixelError(None, f"cannot open port {self.port_name}")
-        except _PORT_ERRORS as e:  # pyserial's SerialException is an OSError
+        except PORT_ERRORS as e:  # pyserial's SerialException is an OSError
             self.port = None
             raise DynamixelError(None, f"cannot open port {self.port_name}: {e}") from e
         except DynamixelError:
@@ -363,135 +204,6 @@ class ArmDriver:
         except TorqueOffError as t:
             error.add_note(str(t))
 
-    def torque_off_best_effort(self) -> list[str]:
-        """Switch torque off on every servo, trying each a few times (not at all once the
-        port itself has failed); returns the faults of servos that could not be reached
-        (never raises) and keeps their IDs in `holding`."""
-        faults: list[str] = []
-        holding: list[int] = []
-        if self.port is None:
-            return faults
-        port_dead = False
-        for i in self.ids:
-            self.port.is_using = False
-            if port_dead:
-                faults.append(f"servo ID {i}: not tried, the port is gone")
-                holding.append(i)
-                continue
-            try:
-                self._write_field(i, "torque_enable", 0, ignore_alert=True)
-            except Exception as e:  # noqa: BLE001 - best effort, reported to the caller
-                faults.append(f"servo ID {i}: {e.fault}" if isinstance(e, DynamixelError)
-                              else f"servo ID {i}: {e}")
-                holding.append(i)
-                port_dead = isinstance(e, PortError)
-        self.torque_on = False
-        self.holding = tuple(holding)
-        return faults
-
-    # --- single-servo transfers ---------------------------------------------------
-    def _require_port(self) -> PortHandler:
-        if self.port is None:
-            raise DynamixelError(None, "port is not open")
-        return self.port
-
-    def _fault(self, dxl_id: int, result: int, error: int) -> tuple[str, bool]:
-        """Describe a failed transfer and whether retrying is pointless; for an alert, read
-        which hardware error it is (a latched one needs a reboot)."""
-        if result != COMM_SUCCESS:
-            return self.ph.getTxRxResult(result).strip(), False
-        text = T.describe_status_error(error)
-        final = (error & 0x7F) in _FINAL_ERRORS
-        if error & T.STATUS_ALERT:
-            bits = self._hardware_error(dxl_id)
-            if bits:
-                return f"{text}: {T.describe_hardware_error(bits)}; {REBOOT_ADVICE}", True
-            if bits is not None:
-                text += ": hardware error status 0x00 (transient)"
-        return text, final
-
-    def _hardware_error(self, dxl_id: int) -> int | None:
-        port = self._require_port()
-        f = T.XM430["hardware_error_status"]
-        for _ in range(2):
-            port.is_using = False
-            value, result, _ = self._io("read hardware error status", self.ph.read1ByteTxRx,
-                                        port, dxl_id, f.address)
-            if result == COMM_SUCCESS:
-                return int(value)
-        return None
-
-    def _retry(self, dxl_id: int, what: str, attempt: Callable[[], tuple[object, int, int]],
-               ignore_alert: bool = False):
-        faults = []
-        for _ in range(self.retries + 1):
-            value, result, error = self._io(what, attempt)
-            if ignore_alert:
-                error &= ~T.STATUS_ALERT
-            if result == COMM_SUCCESS and error == 0:
-                return value
-            text, final = self._fault(dxl_id, result, error)
-            faults.append(text)
-            if final:
-                raise DynamixelError(dxl_id, f"{what} refused: {text}")
-            self._recover()
-        raise DynamixelError(dxl_id, f"{what} failed {len(faults)} times: {faults[-1]}")
-
-    def _recover(self) -> None:
-        time.sleep(0.002)
-        port = self._require_port()
-        port.is_using = False
-        self._io("clear port", port.clearPort)
-
-    def ping(self, dxl_id: int) -> int:
-        """Model number of `dxl_id` (an alert bit does not fail a ping)."""
-        with self._failsafe():
-            port = self._require_port()
-            return int(self._retry(dxl_id, "ping", lambda: self.ph.ping(port, dxl_id),
-                                   ignore_alert=True))
-
-    def read(self, dxl_id: int, name: str, ignore_alert: bool = False) -> int:
-        """Read one control-table field."""
-        f = T.XM430[name]
-        with self._failsafe():
-            port = self._require_port()
-
-            def attempt():
-                data, result, error = self.ph.readTxRx(port, dxl_id, f.address, f.size)
-                value = _from_le(data, f.signed) if result == COMM_SUCCESS else None
-                return value, result, error
-
-            return int(self._retry(dxl_id, f"read {name}", attempt, ignore_alert=ignore_alert))
-
-    def write(self, dxl_id: int, name: str, value: int, ignore_alert: bool = False) -> None:
-        """Write one control-table field (goal positions go through `move_to` only).  An
-        EEPROM field (address < 64) is refused with `EepromLockedError`, before any write,
-        while torque is on: the servo would refuse it."""
-        if name == "goal_position":
-            raise ValueError("goal positions are sent by move_to, which range-checks them")
-        f = T.XM430[name]
-        if "W" not in f.access:
-            raise ValueError(f"{name} is read-only")
-        with self._failsafe():
-            if f.address < T.EEPROM_END:
-                on = self.torque_on or self.read(dxl_id, "torque_enable", ignore_alert=True)
-                if on:
-                    raise EepromLockedError(dxl_id, f"{name} is in EEPROM, which the servo "
-                                            "locks while torque is on; nothing was sent: "
-                                            "switch torque off first (set_torque(False))")
-            self._write_field(dxl_id, name, value, ignore_alert=ignore_alert)
-
-    def _write_field(self, dxl_id: int, name: str, value: int, ignore_alert: bool = False) -> None:
-        port = self._require_port()
-        f = T.XM430[name]
-        data = _le(value, f.size)
-
-        def attempt():
-            result, error = self.ph.writeTxRx(port, dxl_id, f.address, f.size, data)
-            return None, result, error
-
-        self._retry(dxl_id, f"write {name}={value}", attempt, ignore_alert=ignore_alert)
-
     def set_torque(self, on: bool) -> None:
         with self._failsafe():
             if on:
@@ -536,13 +248,14 @@ class ArmDriver:
             self._goal = None
 
     # --- group transfers ------------------------------------------------------------
+
     def _sync_write_goal(self, ticks: np.ndarray) -> None:
         self.check_ticks(ticks)  # nothing unchecked is ever put on the bus
         port = self._require_port()
         f = T.XM430["goal_position"]
         group = GroupSyncWrite(port, self.ph, f.address, f.size)
         for i, t in zip(self.ids, ticks, strict=True):
-            group.addParam(i, _le(int(t), f.size))
+            group.addParam(i, le_bytes(int(t), f.size))
         for _ in range(self.retries + 1):
             if self._io("sync write of goal positions", group.txPacket) == COMM_SUCCESS:
                 return
@@ -554,51 +267,12 @@ class ArmDriver:
         with self._failsafe():
             return self._poll()
 
-    def _sync_read(self, address: int, length: int, what: str = "sync read",
-                   ignore_alert: bool = False) -> dict[int, bytes]:
-        """One sync read of `length` bytes at `address` from every servo: {id: data}.
-        Timeouts and corrupt packets are retried; a refusal, or (unless `ignore_alert`) a
-        latched hardware error, is raised at once."""
-        port = self._require_port()
-        group = GroupSyncRead(port, self.ph, address, length)
-        for i in self.ids:
-            group.addParam(i)
-        last: tuple[int, str] = (self.ids[0], "")
-        for _ in range(self.retries + 1):
-            out: dict[int, bytes] = {}
-            port.is_using = False
-            if self._io(what, group.txPacket) != COMM_SUCCESS:
-                last = (self.ids[0], f"cannot send the {what}")
-                self._recover()
-                continue
-            for i in self.ids:
-                # readRx, not GroupSyncRead.rxPacket, so that the error byte is kept
-                data, result, error = self._io(what, self.ph.readRx, port, i, length)
-                if ignore_alert:
-                    error &= ~T.STATUS_ALERT
-                if result != COMM_SUCCESS or error != 0 or len(data) != length:
-                    if result != COMM_SUCCESS or error:
-                        text, final = self._fault(i, result, error)
-                        if final:
-                            port.is_using = False
-                            raise DynamixelError(i, f"{what} refused: {text}")
-                    else:
-                        text = "short status packet"
-                    last = (i, text)
-                    break
-                out[i] = bytes(data)
-            port.is_using = False
-            if len(out) == len(self.ids):
-                return out
-            self._recover()
-        raise DynamixelError(last[0], f"{what} failed {self.retries + 1} times: {last[1]}")
-
     def _poll(self) -> dict[int, ServoState]:
         g = T.XM430["goal_position"].address - T.POLL_START
         m = T.XM430["moving"].address - T.POLL_START
         p = T.XM430["present_position"].address - T.POLL_START
-        return {i: ServoState(goal=_from_le(d[g:g + 4], True), moving=bool(d[m]),
-                              present=_from_le(d[p:p + 4], True))
+        return {i: ServoState(goal=from_le(d[g:g + 4], True), moving=bool(d[m]),
+                              present=from_le(d[p:p + 4], True))
                 for i, d in self._sync_read(T.POLL_START, T.POLL_LENGTH).items()}
 
     def latched_errors(self) -> dict[int, int]:
@@ -619,6 +293,7 @@ class ArmDriver:
         return self.ticks_to_deg(self.present_ticks())
 
     # --- motion ---------------------------------------------------------------------
+
     def move_to(self, joints, *, unit: str | None = None, timeout_s: float = 5.0) -> np.ndarray:
         """Send the goal (sync write), then wait until every servo has stopped within
         `tolerance_ticks` of it.  `unit` ("deg" or "normalised") must be given: the numbers

@@ -23,8 +23,10 @@ import numpy as np
 
 from ..kinematics import JOINT_LIMIT_DEG
 from ..rig import Observation, Rig
+from .bus import log
 from .camera import Camera
-from .dynamixel import ArmDriver, DynamixelError, TorqueOffError, log, torque_report
+from .dynamixel import ArmDriver
+from .faults import DynamixelError, TorqueOffError, torque_report
 
 
 class RigFaultError(RuntimeError):
@@ -149,7 +151,7 @@ class RealRig(Rig):
 
     def _need_camera(self) -> Camera:
         if self.camera is None:
-            raise RigFaultError("this rig was opened arm-only (make_rig(..., arm_only=True)): "
+            raise RigFaultError("this rig was opened arm-only (open_rig(..., arm_only=True)): "
                                 "it has no camera to observe with; use move_joints()")
         return self.camera
 

@@ -2,7 +2,7 @@
 
 `SoftwareCamera` owns an `rs.software_device` with one colour sensor and a thread that
 renders a frame with `frame_fn()` and hands it to the sensor at `fps`; `.source` is a
-`SensorSource` that `Camera` (and so `make_rig(camera=...)`) reads like the real camera.
+`SensorSource` that `Camera` (and so `open_rig(camera=...)`) reads like the real camera.
 `raw_view` puts a rectified workspace image into a camera frame seen in perspective, the
 inverse of the calibration's homography, so the whole camera path is exercised.
 """
@@ -55,7 +55,7 @@ def cable_points(joints_deg, n: int = 26) -> np.ndarray:
 
 def render_workspace(joints_deg) -> np.ndarray:
     """The rectified view for a pose, by the simulator's renderer."""
-    from ..sim import render_rgb
+    from ..simmotion import render_rgb
 
     return render_rgb(joints_deg, cable_points(joints_deg))
 
@@ -189,7 +189,7 @@ class EmulatedSetup:
         return raw_view(render_workspace(self.joints_deg()), self.calibration.camera)
 
     def rig_options(self, **overrides) -> dict:
-        """Options for `make_rig` that point it at the software camera and make it quick
+        """Options for `open_rig` that point it at the software camera and make it quick
         (the emulator's port is in the calibration file)."""
         opts = dict(camera=self.camera.source, settle_s=0.01,
                     cadence_s=0.0, warmup_frames=2, motion_timeout_s=2.0, camera_timeout_ms=300)

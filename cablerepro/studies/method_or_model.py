@@ -35,14 +35,20 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import experiment, stats, store, verdicts
-from .config import Scale
-from .kinematics import JOINT_LIMIT_DEG
-from .optimisers.planners import get_planner
-from .optimisers.simulated import sim_options
+from .. import experiment, paper, stats, store, verdicts
+from ..config import Scale
+from ..kinematics import JOINT_LIMIT_DEG
+from ..optimisers.planners import get_planner
+from ..optimisers.references import REFERENCE_METHODS
+from ..optimisers.simulated import sim_options
+from .floors import equivalent_joint_spread
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The methods of the run.
 RUN_METHODS = ("bbo_sim", "ours_sim", "bbo_sim_w2", "ours_sim_w2", "ours_sim_w2_matched",
@@ -78,9 +84,6 @@ def budget(key: str, scale: Scale) -> str:
     return ""
 
 
-#: Joint spreads (deg) at which the command noise is matched against the simulator's noise.
-SPREADS_DEG = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
-SPREAD_REPEATS = 6
 SPREAD_FILE = "spread.json"
 #: The power at which the smallest detectable difference is given.
 POWER = 0.8
@@ -94,50 +97,6 @@ def band_deg(band) -> tuple[float, float]:
     by 180 deg, so each joint's standard deviation is 180 sigma^2 deg."""
     lo, hi = (float(v) for v in band)
     return 2 * JOINT_LIMIT_DEG * lo, 2 * JOINT_LIMIT_DEG * hi
-
-
-def equivalent_joint_spread(noise: str = "default", n_states: int = 24,
-                            repeats: int = SPREAD_REPEATS, spreads_deg=SPREADS_DEG,
-                            seed: int = 0) -> dict:
-    """The simulator's noise at level `noise` expressed as a spread of the command in joint
-    degrees.  On the floors' (state, command) pairs (`experiment.random_states`), the
-    command is executed `repeats` times with the level's fresh noise, and the outcomes'
-    per-pixel variance (`experiment.outcome_variance`, the noise floor) is noted; then the
-    noiseless simulator executes the command plus N(0, s^2) per joint (the same standard
-    normal draws scaled by each s of `spreads_deg`, clipped to the range of motion) `repeats`
-    times.  The equivalent spread is the s at which the two variances agree (interpolated on
-    log-log axes; `bracketed` False when the noise lies outside the spreads tried, and the
-    nearest end is given).  Returns the noise's variance, the variance at each spread and
-    the equivalent spread (deg), with the sizes."""
-    spreads = np.asarray(sorted(float(s) for s in spreads_deg), np.float64)
-    if n_states < 1 or repeats < 2 or spreads.size < 2 or spreads[0] <= 0:
-        raise ValueError("equivalent_joint_spread needs n_states >= 1, repeats >= 2 and at "
-                         "least two positive spreads")
-    rig, still = experiment._sim_rig(noise), experiment._sim_rig("zero")
-    z = np.random.default_rng(experiment.episode_seed(seed, 0, 13)).standard_normal(
-        (n_states, repeats, 3))
-    noisy, spread = [], np.zeros((n_states, spreads.size))
-    for k, (snap, _image, command) in enumerate(experiment.random_states(rig, n_states, seed)):
-        outcomes = []
-        for _ in range(repeats):
-            rig.restore(snap, stream=False)
-            outcomes.append(rig.move(command).image)
-        noisy.append(experiment.outcome_variance(outcomes))
-        for i, s in enumerate(spreads):
-            outcomes = []
-            for r in range(repeats):
-                still.restore(snap)
-                j = np.clip(command + s * z[k, r], -JOINT_LIMIT_DEG, JOINT_LIMIT_DEG)
-                outcomes.append(still.move(j).image)
-            spread[k, i] = experiment.outcome_variance(outcomes)
-    v_noise, v = float(np.mean(noisy)), spread.mean(axis=0)
-    lv = np.log(np.maximum(v, 1e-12))
-    order = np.argsort(lv)
-    eq = float(np.exp(np.interp(np.log(max(v_noise, 1e-12)), lv[order], np.log(spreads)[order])))
-    return {"noise": noise, "noise_mse": v_noise, "spreads_deg": spreads.tolist(),
-            "spread_mse": v.tolist(), "equivalent_deg": eq,
-            "bracketed": bool(v.min() <= v_noise <= v.max()), "n_states": int(n_states),
-            "repeats": int(repeats), "seed": int(seed)}
 
 
 def matched_band(equivalent_deg: float, band) -> tuple[float, float]:
@@ -202,7 +161,7 @@ def run(scale: Scale, model_path: str | Path, out: str | Path, *, workers: int |
     return out
 
 
-def load(folder: str | Path):
+def load(folder: str | Path) -> tuple[pd.DataFrame, dict]:
     """(the run's rows as a DataFrame, its noise measurement `SPREAD_FILE`)."""
     df, _, _ = experiment.load_evaluation(folder)
     return df, json.loads((Path(folder) / SPREAD_FILE).read_text())
@@ -211,7 +170,7 @@ def load(folder: str | Path):
 # ------------------------------------------------------------------ the 2 x 2 and its verdicts
 
 
-def paired_frame(main, run_rows, seed: int):
+def paired_frame(main, run_rows, seed: int) -> pd.DataFrame:
     """The run's rows beside the main run's BBO, Ours, floors and oracle on the run's
     episodes, every planner under model "main" and training seed `seed` (the main run's),
     so `stats.evaluation_cells` pairs them episode by episode.  `main`: the rows of the
@@ -232,10 +191,10 @@ def paired_frame(main, run_rows, seed: int):
 
 def _score_methods(frame) -> list[str]:
     present = set(frame["method"])
-    return [m for m in TABLE_ROWS if m in present and m not in stats.FLOORS]
+    return [m for m in TABLE_ROWS if m in present and m not in REFERENCE_METHODS]
 
 
-def cells(frame, fit, n_boot: int = 2000, seed: int = 0, level: float = 0.95):
+def cells(frame, fit, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> pd.DataFrame:
     """One row per method of `TABLE_ROWS` on Target-Robot (W2^2): the share within 125 and
     175 paper units at the fitted unit `fit` (with its `level` interval, a bootstrap over the
     paired episodes), the median and mean W2^2 (mm^2) and the unit-free score (random
@@ -256,10 +215,10 @@ def cells(frame, fit, n_boot: int = 2000, seed: int = 0, level: float = 0.95):
         row = {"key": m, "method": verdicts.METHOD_LABELS[m], "planner": planner,
                "model": model, "objective": objective, "budget": budget, "n": int(x.size),
                "no_cable": float(100 * np.mean(~np.isfinite(x)))}
-        for t in verdicts.TABLE1_THRESHOLDS:
+        for t in paper.TABLE1_THRESHOLDS:
             key = f"w{t:g}"
-            lo, hi = verdicts._interval(verdicts._stat(key, x, counts, fit.width_px, "w2"), level)
-            row.update({key: float(verdicts._stat(key, x, ones, fit.width_px, "w2")[0]),
+            lo, hi = stats.interval(verdicts.stat_of(key, x, counts, fit.width_px, "w2"), level)
+            row.update({key: float(verdicts.stat_of(key, x, ones, fit.width_px, "w2")[0]),
                         f"{key}_lo": lo, f"{key}_hi": hi})
         fin = x[np.isfinite(x)]
         row["median_w2"] = float(stats.weighted_median(x, ones)[0])  # a miss counts as +inf
@@ -275,7 +234,7 @@ def detectable(v: verdicts.Verdict, power: float = POWER) -> float:
     """The smallest difference this comparison detects with probability `power` at its
     level (two-sided): (z_{1-alpha/2} + z_power) times the bootstrap spread of the paired
     difference."""
-    return float((verdicts._z(v.level) + verdicts._z(2 * power - 1)) * v.boot_sd)
+    return float((verdicts.z_value(v.level) + verdicts.z_value(2 * power - 1)) * v.boot_sd)
 
 
 @dataclass(frozen=True)
@@ -337,7 +296,7 @@ def method_or_model_verdicts(frame, fit, n_boot: int = 2000, seed: int = 0,
         ones = np.ones((1, eps_seeds.size))
         parts = []
         for stat in verdicts.STATS:
-            sb = float(verdicts._stat(stat, vals[b], ones, fit.width_px, "w2")[0])
+            sb = float(verdicts.stat_of(stat, vals[b], ones, fit.width_px, "w2")[0])
             eff = (verdicts.paper_effect("target_robot", stat, "ours", "bbo", sb)
                    if effect == "paper" else None)
             parts.append(verdicts.compare_cells(
@@ -372,7 +331,7 @@ def _signed(x: float, fmt: str) -> str:
     return "0" if x == 0 else format(x, "+" + fmt).replace("-", "−")
 
 
-def verdict_rows(comparisons: dict[str, Comparison]):
+def verdict_rows(comparisons: dict[str, Comparison]) -> pd.DataFrame:
     """One row per comparison, for reading: what is compared, the verdict, and per statistic
     A - B with its 95 % interval; beside the share within 125, the smallest difference these
     episodes detect (`detectable`)."""
@@ -402,8 +361,8 @@ def _pct(x: float) -> str:
 
 
 def _points(v: verdicts.Verdict) -> str:
-    return (f"{verdicts._g(v.difference)} points (95 % interval {verdicts._g(v.lo)} to "
-            f"{verdicts._g(v.hi)})")
+    return (f"{verdicts.signed(v.difference)} points (95 % interval {verdicts.signed(v.lo)} to "
+            f"{verdicts.signed(v.hi)})")
 
 
 @dataclass(frozen=True)

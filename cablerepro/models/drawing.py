@@ -1,0 +1,101 @@
+"""The arm drawn on the model grid, in torch: forward kinematics to grid cells (section
+IV-A), the distance from pixels to segments, the maps of the arm at J_t and J_t+1 and its
+path between them that "kin" and "unet" draw, and the end-effector's frame that "frame"
+samples in.  Everything is differentiable in the joints."""
+
+from __future__ import annotations
+
+import torch
+
+from ..imaging import GRID_W
+from ..kinematics import BASE_MM, JOINT_LIMIT_DEG, LINK_LENGTHS_MM, WORKSPACE_MM
+
+MM_TO_CELLS = GRID_W / WORKSPACE_MM[0]  # grid cells per mm (64 cells across 785 mm)
+CABLE_CELLS = 250.0 * GRID_W / WORKSPACE_MM[0]  # the cable's length (250 mm) in grid cells
+N_KIN_MAPS = 11  # channels `kinematic_maps` draws
+
+
+def joints_to_cells(joints01: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Forward kinematics in torch (section IV-A): normalised joints (..., 3) -> columns and
+    rows (..., 4) on the model grid of base, joint 2, joint 3 and end-effector; differentiable."""
+    rad = torch.deg2rad(joints01 * (2 * JOINT_LIMIT_DEG) - JOINT_LIMIT_DEG)
+    heading = torch.pi / 2 + torch.cumsum(rad, dim=-1)
+    links = torch.as_tensor(LINK_LENGTHS_MM, dtype=joints01.dtype, device=joints01.device)
+    zero = torch.zeros_like(heading[..., :1])
+    x = torch.cat([zero, torch.cumsum(torch.cos(heading) * links, dim=-1)], dim=-1) + BASE_MM[0]
+    y = torch.cat([zero, torch.cumsum(torch.sin(heading) * links, dim=-1)], dim=-1) + BASE_MM[1]
+    return x * MM_TO_CELLS, (WORKSPACE_MM[1] - y) * MM_TO_CELLS
+
+
+def segment_dist2(px: torch.Tensor, py: torch.Tensor, ax: torch.Tensor, ay: torch.Tensor,
+                  bx: torch.Tensor, by: torch.Tensor) -> torch.Tensor:
+    """Squared distance from pixels (P,) to segments a-b (B, S) -> (B, P, S)."""
+    ax, ay, bx, by = (t.unsqueeze(1) for t in (ax, ay, bx, by))  # (B, 1, S)
+    dx, dy = bx - ax, by - ay
+    qx, qy = px.view(1, -1, 1) - ax, py.view(1, -1, 1) - ay  # (B, P, S)
+    t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp_(0, 1)
+    return (qx - t * dx).square() + (qy - t * dy).square()
+
+
+def kinematic_maps(joints_t: torch.Tensor, joints_next: torch.Tensor, px: torch.Tensor,
+                   py: torch.Tensor, sigma: float, sweep_steps: int) -> torch.Tensor:
+    """The arm drawn on a grid, channels last: (B, P, 11) for pixel centres (px, py) (P,)
+    in grid cells.  J_t may have batch 1 (drawn once) against B candidates J_t+1.
+
+    Channels: the three links at J_t+1, its end-effector, the links (as one) and the
+    end-effector at J_t, the end-effector's path from J_t to J_t+1 (joints interpolated in
+    `sweep_steps` steps, as the servos move them together) as Gaussians of width `sigma`;
+    and the offsets (column, row) of every pixel from the end-effector at J_t+1 and from the
+    path's midpoint, over the cable's length (about 20 cells).  Differentiable in both joint
+    vectors."""
+    b = joints_next.shape[0]
+    inv = -0.5 / (sigma * sigma)
+
+    def gauss(d2: torch.Tensor) -> torch.Tensor:
+        return d2.mul_(inv).clamp_(min=-30.0).exp_()  # clamped: no denormals
+
+    nx, ny = joints_to_cells(joints_next)  # (B, 4)
+    tx, ty = joints_to_cells(joints_t)  # (1 or B, 4)
+    at_t = gauss(torch.cat([
+        segment_dist2(px, py, tx[:, :3], ty[:, :3], tx[:, 1:], ty[:, 1:]).amin(-1, keepdim=True),
+        segment_dist2(px, py, tx[:, 3:], ty[:, 3:], tx[:, 3:], ty[:, 3:])], dim=-1))
+    s = torch.linspace(0, 1, sweep_steps + 1, dtype=joints_next.dtype, device=joints_next.device)
+    inner = s[1:-1].view(1, -1, 1)
+    path_j = joints_t.unsqueeze(1) + inner * (joints_next - joints_t).unsqueeze(1)
+    mx, my = joints_to_cells(path_j)  # (B, steps - 1, 4)
+    ex = torch.cat([tx[:, 3:].expand(b, 1), mx[:, :, 3], nx[:, 3:]], dim=1)  # (B, steps + 1)
+    ey = torch.cat([ty[:, 3:].expand(b, 1), my[:, :, 3], ny[:, 3:]], dim=1)
+    at_n = gauss(torch.cat([
+        segment_dist2(px, py, nx[:, :3], ny[:, :3], nx[:, 1:], ny[:, 1:]),
+        segment_dist2(px, py, nx[:, 3:], ny[:, 3:], nx[:, 3:], ny[:, 3:]),
+        segment_dist2(px, py, ex[:, :-1], ey[:, :-1], ex[:, 1:], ey[:, 1:]).amin(-1, keepdim=True),
+    ], dim=-1))
+    mid = ex.shape[1] // 2
+    off = torch.stack([px.view(1, -1) - nx[:, 3:], py.view(1, -1) - ny[:, 3:],
+                       px.view(1, -1) - ex[:, mid:mid + 1], py.view(1, -1) - ey[:, mid:mid + 1]],
+                      dim=-1) / 20.0
+    return torch.cat([at_n[..., :4], at_t.expand(b, -1, -1), at_n[..., 4:], off], dim=-1)
+
+
+def end_effector_frame(joints01: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The end-effector's position (..., 2) (column, row in grid cells) and the unit vector
+    (..., 2) of the last link, pointing out of the end-effector; differentiable."""
+    x, y = joints_to_cells(joints01)
+    pos = torch.stack([x[..., 3], y[..., 3]], dim=-1)
+    axis = torch.stack([x[..., 3] - x[..., 2], y[..., 3] - y[..., 2]], dim=-1)
+    return pos, axis / axis.norm(dim=-1, keepdim=True)
+
+
+def to_world(pos: torch.Tensor, axis: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Points (u along the link, v across it) of a frame (pos, axis) (B, 2) -> world (B, P, 2)."""
+    normal = torch.stack([-axis[:, 1], axis[:, 0]], dim=-1)
+    return (pos.unsqueeze(1) + u.view(1, -1, 1) * axis.unsqueeze(1)
+            + v.view(1, -1, 1) * normal.unsqueeze(1))
+
+
+def to_frame(pos: torch.Tensor, axis: torch.Tensor, pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """World points (B, P, 2) -> their (u, v) (B, P) in the frame (pos, axis) (B, 2)."""
+    d = pts - pos.unsqueeze(1)
+    u = d[..., 0] * axis[:, None, 0] + d[..., 1] * axis[:, None, 1]
+    v = -d[..., 0] * axis[:, None, 1] + d[..., 1] * axis[:, None, 0]
+    return u, v
