@@ -55,7 +55,7 @@ $(QUICK_BOOK): $(QUICK_SOURCES) $(BIN)/.installed
 # tests that are about it (not in CI: hours for every mutant on two cores).  MUTATE names the
 # modules; tests/mutate.py maps each to its tests and prints the score and the surviving mutants
 # per module; MUTATE_ARGS="--sample N" scores a seeded sample of N mutants per module.
-MUTATE ?= emd stats verdicts optimisers experiment dataset store
+MUTATE ?= emd stats verdicts optimisers episodes experiment dataset store
 MUTATE_ARGS ?=
 mutate: setup
 	$(BIN)/python tests/mutate.py $(MUTATE) $(MUTATE_ARGS)

@@ -18,7 +18,7 @@ import numpy as np
 import optuna
 import torch
 
-from . import dataset, experiment, kinematics, optimisers, paper, pipeline, train
+from . import dataset, episodes, experiment, kinematics, optimisers, paper, pipeline, train
 from .config import Scale, get_scale
 from .imaging import CAMERA_H, CAMERA_W, GRID_SHAPE, dilate, mm_to_px, to_grid
 from .kinematics import joint_positions
@@ -316,7 +316,7 @@ def bench_simplan(args) -> int:
     scale = get_scale(getattr(args, "scale", None) or "full", getattr(args, "seed", None))
     workers = getattr(args, "workers", None) or os.cpu_count() or 1
     rig = make_rig(f"sim:{scale.sim_noise}")
-    ep = experiment.make_episode(rig, scale, 0)
+    ep = episodes.make_episode(rig, scale, 0)
     problem = PlanProblem(ep.image_t, ep.joints_t, ep.image_target, rig=rig, snapshot=ep.snapshot)
     print(f"one episode, {scale.sim_trials} trials x {scale.m_sim} rollouts per plan "
           f"(scale {scale.name}), {scale.sim_noise} noise, 1 process")
@@ -327,7 +327,7 @@ def bench_simplan(args) -> int:
         for name in optimisers.SIM_METHODS:
             t0 = time.perf_counter()
             p = get_planner(name, scale, objective=objective).plan(
-                problem, seed=experiment.episode_seed(scale.seed, 0, 11))
+                problem, seed=episodes.episode_seed(scale.seed, 0, 11))
             dt = time.perf_counter() - t0
             n = p.meta["rollouts"]
             per_rollout.append(dt / n)

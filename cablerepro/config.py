@@ -63,6 +63,9 @@ class Scale:
     m_sim: int = 4  # rollouts per trial: g1's samples for ours_sim, repeats at mu for bbo_sim
     sim_episodes: int = 40  # the first episodes of the robot experiment they plan on
     spread_states: int = 24  # (state, command) pairs that measure the noise in joint degrees
+    # --- the paper's protocol on the simulator: each method its own six random steps
+    # (`experiment.evaluate(..., protocol="paper")`; book/specification.md, Protocols) ---
+    protocol_episodes: int = 40  # episodes (each method one per episode)
     model_seeds: tuple[int, ...] = (0, 1, 2)  # forward-model training seeds of the headline
     seed_episodes: int = 20  # episodes evaluated with each further training seed (the first ones)
     # --- figures ---
@@ -116,6 +119,7 @@ QUICK = Scale(
     m_sim=2,
     sim_episodes=2,
     spread_states=3,
+    protocol_episodes=2,
     model_seeds=(0, 1),
     seed_episodes=2,
     mirror_average=True,

@@ -141,6 +141,21 @@ def in_workspace(joints_deg, margin_mm: float = 0.0) -> np.ndarray | bool:
     return bool(ok) if ok.ndim == 0 else ok
 
 
+def toward_workspace(target_deg, start_deg, steps: int = 200) -> np.ndarray:
+    """`target_deg` if its end-effector lies inside the workspace, else the point nearest to
+    it on the straight way (in joint space) from `start_deg`, which must lie inside, whose
+    end-effector does: the last of `steps` equal steps from the target back to the start."""
+    target = np.asarray(target_deg, np.float64)
+    start = np.asarray(start_deg, np.float64)
+    if in_workspace(target):
+        return target
+    if not in_workspace(start):
+        raise ValueError(f"start {start.tolist()} deg is itself outside the workspace")
+    t = np.linspace(1.0, 0.0, int(steps) + 1)[:, None]
+    inside = in_workspace(start + t * (target - start))
+    return start + t[int(np.argmax(inside))] * (target - start)
+
+
 def normalise(joints_deg) -> np.ndarray:
     """Degrees in [-90, 90] to [0, 1], as the model sees them: (deg + 90) / 180."""
     return (np.asarray(joints_deg, dtype=np.float64) + JOINT_LIMIT_DEG) / (2 * JOINT_LIMIT_DEG)

@@ -117,7 +117,7 @@ def evaluation(scale: Scale, into: Path | None = None, workers: int | None = Non
     """The robot experiment of section V-D with the book's forward model: every method on
     every episode, with the floors, the oracle and the ablation (one file per episode,
     resumable).  `journals` keeps the Optuna studies of the episodes computed now in
-    `<evaluation>/journals/` (`experiment.journal_file`); results and key are the same."""
+    `<evaluation>/journals/` (`optimisers.study.journal_file`); results and key are the same."""
     from .experiment import evaluate
 
     ckpt = model(scale, into=into, progress=progress)
@@ -225,6 +225,28 @@ def method_or_model(scale: Scale, into: Path | None = None, workers: int | None 
     return store.artifact("methodmodel", scale, key(scale, METHOD_FIELDS), compute, into=into)
 
 
+#: The robot experiment under the paper's protocol on the simulator: what the main
+#: evaluation reads, and how many episodes.
+PROTOCOL_FIELDS = EVAL_FIELDS + ("protocol_episodes",)
+
+
+def paper_protocol(scale: Scale, into: Path | None = None, workers: int | None = None, *,
+                   progress: bool = True) -> Path:
+    """The robot experiment as the paper ran it on hardware, here on the simulator: each
+    method (the planners and the floors a rig can give) its own six random steps on each of
+    the first `scale.protocol_episodes` episodes, the methods taking turns; no oracle and
+    no ablation, as on a rig (`protocols.paper_episode`).  One file per episode, resumable."""
+    from .experiment import evaluate
+
+    ckpt = model(scale, into=into, progress=progress)
+
+    def compute(work: Path) -> None:
+        evaluate(scale, ckpt, work, workers=workers, progress=progress, protocol="paper",
+                 n_episodes=min(scale.protocol_episodes, scale.n_episodes))
+
+    return store.artifact("protocol", scale, key(scale, PROTOCOL_FIELDS), compute, into=into)
+
+
 def evaluations(scale: Scale, into: Path | None = None, workers: int | None = None) -> list[Path]:
     """Every evaluation folder of the headline: the main one, then one per further seed of
     `scale.model_seeds`."""
@@ -270,7 +292,7 @@ FIG_EPISODE_OFFSET = 100_000  # figure episodes are drawn apart from the robot e
 
 
 def _figure_episode(scale: Scale, index: int):
-    from .experiment import make_episode
+    from .episodes import make_episode
     from .rigfactory import make_rig
 
     return make_episode(make_rig(f"sim:{scale.sim_noise}"), scale, FIG_EPISODE_OFFSET + index)
@@ -313,7 +335,7 @@ def fig4_starts(scale: Scale, index: int = 0) -> tuple[np.ndarray, np.ndarray, l
     """One target and `scale.fig4_starts` different (I_t, J_t) that lead on from it: after the
     target is taken (step 3), each start continues with its own random steps."""
     from . import kinematics
-    from .experiment import episode_seed, make_episode
+    from .episodes import episode_seed, make_episode
     from .rigfactory import make_rig
 
     rig = make_rig(f"sim:{scale.sim_noise}")
@@ -402,7 +424,7 @@ def reproduce(scale: Scale, into: Path | None = paths.RESULTS,
     steps = [lambda: model(scale, into=into)]
     steps += [lambda s=s: model(scale, into=into, train_seed=s) for s in further_seeds(scale)]
     steps += evaluation_steps(scale, into=into)
-    steps += [lambda: method_or_model(scale, into=into)]
+    steps += [lambda: method_or_model(scale, into=into), lambda: paper_protocol(scale, into=into)]
     steps += [lambda: fig3(scale, into=into), lambda: fig4(scale, into=into),
               lambda: fig5(scale, into=into)]
     produced = []

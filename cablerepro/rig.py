@@ -51,6 +51,15 @@ class Rig(abc.ABC):
     #: whether the rig can save and restore its whole state (`SnapshotRig`)
     supports_snapshot: ClassVar[bool] = False
 
+    #: what a results folder records of the rig (`describe`); `open_rig` fills it for the
+    #: real rig with its calibration file, that file's SHA-256 and its options
+    description: dict | None = None
+
+    def describe(self) -> dict:
+        """The rig as a results folder's config.json records it: its class and, where set,
+        `description` (for the real rig: calibration file, its hash, the options)."""
+        return {"class": type(self).__name__, **(self.description or {})}
+
     @abc.abstractmethod
     def reset(self, seed: int | None = None) -> Observation:
         """Bring the rig to a start state (seeded where the rig can be) and observe it."""

@@ -85,7 +85,7 @@ def episode_journal(scale: Scale, episode: int, method: str,
     default the evaluation of `scale`: the finished one (committed or cached), else one still
     running (`.partial`).  An evaluation keeps journals only when run with them (`cablerepro
     evaluate --keep-journals`), for the episodes computed in that run."""
-    from .experiment import journal_file
+    from .optimisers.study import journal_file
 
     if method not in STUDY_METHODS:
         raise ValueError(f"only {' and '.join(STUDY_METHODS)} plan with an Optuna study, "

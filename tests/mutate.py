@@ -41,8 +41,10 @@ MODULES: dict[str, list[str]] = {
     "optimisers": ["tests/test_model_ops.py", "tests/test_optimisers.py", "tests/test_planners.py",
                    "tests/test_mutants.py"],
     "experiment": ["tests/test_experiment.py", "tests/test_repeat_spread.py",
-                   "tests/test_real_e2e.py::test_evaluate_on_emulated_rig_replays_each_episode",
-                   "tests/test_mutants.py", "tests/test_atomic.py"],
+                   "tests/test_real_e2e.py::test_evaluate_on_emulated_rig_follows_the_paper_protocol",
+                   "tests/test_mutants.py", "tests/test_atomic.py", "tests/test_protocols.py"],
+    "episodes": ["tests/test_experiment.py", "tests/test_protocols.py", "tests/test_mutants.py",
+                 "tests/test_planners.py"],
     "dataset": ["tests/test_dataset.py", "tests/test_atomic.py",
                 "tests/test_real_e2e.py::test_collect_resume_on_emulated_rig"],
     # the writers every artifact goes through (atomic files, npz, the results manifest)

@@ -10,14 +10,8 @@ import torch
 from cablerepro import paths, store
 from cablerepro.config import QUICK
 from cablerepro.emd import emd_table
-from cablerepro.experiment import (
-    ABLATION_LEVELS,
-    EMD_FLOOR,
-    evaluate,
-    load_evaluation,
-    make_episode,
-    run_episode,
-)
+from cablerepro.episodes import EMD_FLOOR, make_episode
+from cablerepro.experiment import ABLATION_LEVELS, evaluate, load_evaluation, run_episode
 from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
 from cablerepro.optimisers import REFERENCE_METHODS
 from cablerepro.paper import TABLE1_METHODS
@@ -158,7 +152,8 @@ def test_evaluate_resumes_at_the_next_episode_with_identical_results(checkpoint,
 
 def test_evaluate_refuses_a_folder_of_another_configuration(checkpoint, tmp_path):
     evaluate(TINY.replace(n_episodes=1), checkpoint, tmp_path, workers=1, progress=False)
-    with pytest.raises(ValueError, match="another configuration; use another folder or remove it$"):
+    with pytest.raises(ValueError, match=r"another configuration \(scale differs\); use "
+                                         r"another folder or remove it$"):
         evaluate(TINY.replace(n_episodes=1, n_trials=9), checkpoint, tmp_path, workers=1,
                  progress=False)
     with pytest.raises(ValueError, match="another configuration"):  # another model seed
@@ -321,7 +316,7 @@ def test_a_saved_journal_is_the_study_under_its_own_name(tmp_path):
     from optuna.storages import JournalStorage
     from optuna.storages.journal import JournalFileBackend
 
-    from cablerepro.experiment import save_journal
+    from cablerepro.optimisers.study import save_journal
 
     study = optuna.create_study(study_name="bbo-abc", directions=["minimize", "maximize"])
     study.set_user_attr("method", "ours")
@@ -346,7 +341,7 @@ def test_journals_keep_the_studies_without_changing_the_results(checkpoint, tmp_
     """`evaluate(journals=True)` keeps the studies of BBO and Ours as journal files under the
     results folder: the same rows and configuration as without; a journal an interrupted run
     left for an episode not yet written is replaced by the complete one."""
-    from cablerepro.experiment import journal_file
+    from cablerepro.optimisers.study import journal_file
 
     one = TINY.replace(n_episodes=1)
     opts = {"workers": 1, "progress": False, "references": False, "ablation": False}
@@ -415,7 +410,8 @@ def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_re
 
 def test_reproduce_times_every_step_in_the_order_made(monkeypatch, tmp_path):
     """`reproduce(timings=...)` names each result once, in the order made, with the seconds
-    its own step took: the models (one per training seed), the evaluations, Figs. 3-5."""
+    its own step took: the models (one per training seed), the evaluations, the studies,
+    Figs. 3-5."""
     import time
 
     from cablerepro import pipeline
@@ -434,14 +430,14 @@ def test_reproduce_times_every_step_in_the_order_made(monkeypatch, tmp_path):
     monkeypatch.setattr(pipeline, "model", step("model"))
     monkeypatch.setattr(pipeline, "evaluation", step("evaluation", 0.05))
     monkeypatch.setattr(pipeline, "seed_evaluation", step("seed"))
-    for fig in ("fig3", "fig4", "fig5", "method_or_model"):
+    for fig in ("fig3", "fig4", "fig5", "method_or_model", "paper_protocol"):
         monkeypatch.setattr(pipeline, fig, step(fig))
     scale = QUICK.replace(model_seeds=(0, 1, 2))
     timings = {}
     produced = pipeline.reproduce(scale, into=None, timings=timings)
     assert [p.name for p in produced] == calls == list(timings)
     assert calls == ["model-", "model-1", "model-2", "evaluation-", "seed-1", "seed-2",
-                     "method_or_model-", "fig3-", "fig4-", "fig5-"]
+                     "method_or_model-", "paper_protocol-", "fig3-", "fig4-", "fig5-"]
     assert timings["evaluation-"] >= 0.05 > max(v for k, v in timings.items() if k != "evaluation-")
     # without `timings` the same results are made
     calls.clear()
@@ -481,7 +477,7 @@ def test_arch_evaluation_runs_the_planners_with_the_other_model_on_the_seed_epis
     assert pipeline.existing_arch_evaluation(scale, "unet") is None
     with pytest.raises(ValueError, match="own architecture"):
         pipeline.arch_evaluation(scale, "paper")
-    with pytest.raises(ValueError, match="unknown architecture"):
+    with pytest.raises(ValueError, match="unknown forward-model architecture"):
         pipeline.arch_evaluation(scale, "nope")
 
 
@@ -501,12 +497,11 @@ def test_extra_data_comes_from_the_next_seed_and_its_own_key(monkeypatch):
 
 
 def test_unseen_floor_is_written_beside_the_other_sections(monkeypatch, tmp_path):
-    from cablerepro import experiment
     from cablerepro.studies import ablation as T
 
     out = tmp_path / "a.json"
     out.write_text(json.dumps({"rows": [1], "full": {"rows": [2]}}))
-    monkeypatch.setattr(experiment, "unseen_state_floor",
+    monkeypatch.setattr(T, "unseen_state_floor",
                         lambda sigmas, **kw: [{"sigma_deg": s, **kw} for s in sigmas])
     T.record_unseen_floor(out, sigmas_deg=(0.0, 1.0), n_states=3, repeats=2)
     whole = json.loads(out.read_text())

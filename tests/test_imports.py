@@ -189,7 +189,8 @@ def test_one_checker_per_kind_of_image_and_one_prediction_helper():
 #: here (imaging, kinematics, emd, stats, verdicts, ...) are shared helpers.
 FLOORS = {"rig": ("rig", "sim", "simconfig", "simmotion", "real", "rigfactory"),
           "dataset": ("dataset",), "models": ("models",), "train": ("train",),
-          "planners": ("optimisers",), "experiment": ("experiment",), "studies": ("studies",),
+          "planners": ("optimisers",), "experiment": ("episodes", "experiment", "protocols"),
+          "studies": ("studies",),
           "pipeline": ("pipeline",), "pages": ("notebook", "pages")}
 
 

@@ -18,7 +18,7 @@ import pytest
 import torch
 from torch import nn
 
-from cablerepro import experiment, imaging, stats, verdicts
+from cablerepro import episodes, imaging, stats, verdicts
 from cablerepro import kinematics as K
 from cablerepro import optimisers as O
 from cablerepro.config import FULL, QUICK
@@ -240,7 +240,7 @@ class StepRig(Rig):
 def test_target_is_the_image_after_target_step(target_step):
     rig = StepRig()
     scale = QUICK.replace(target_step=target_step)
-    ep = experiment.make_episode(rig, scale, index=0)
+    ep = episodes.make_episode(rig, scale, index=0)
     assert rig.seen == list(range(1, scale.episode_steps + 1))
     assert np.all(ep.image_target == np.float32(target_step / 10))
     assert np.all(ep.joints_target == target_step)

@@ -14,7 +14,7 @@ from test_optimisers import SCALE, BlobModel, blob_image
 from cablerepro import kinematics as K
 from cablerepro import optimisers as O
 from cablerepro.config import QUICK
-from cablerepro.experiment import make_episode
+from cablerepro.episodes import make_episode
 from cablerepro.imaging import GRID_H, GRID_W
 from cablerepro.sim import SimRig
 from cablerepro.simconfig import sim_config

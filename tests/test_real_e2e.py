@@ -58,13 +58,15 @@ def test_collect_resume_on_emulated_rig(tmp_path):
         assert int((image != expected_grid(joints)).sum()) <= 10
 
 
-def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
-    """`evaluate` with a rig that has no snapshot: every method gets the episode's six steps
-    again before its plan is executed; nothing outside the range of motion reaches a servo."""
+def test_evaluate_on_emulated_rig_follows_the_paper_protocol(tmp_path):
+    """`evaluate` with a rig that has no snapshot follows the paper's protocol: every method
+    gets its own six random steps before its plan is executed; nothing outside the range of
+    motion reaches a servo."""
     import torch
 
     from cablerepro.experiment import evaluate, load_evaluation
     from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
+    from cablerepro.optimisers.references import FLOOR_METHODS
     from cablerepro.paper import TABLE1_METHODS
     from cablerepro.real import open_rig
 
@@ -77,14 +79,16 @@ def test_evaluate_on_emulated_rig_replays_each_episode(tmp_path):
             evaluate(scale, ckpt, tmp_path / "eval", rig=rig, progress=False)
         assert setup.emulator.violations == []
         n_goals = len(setup.emulator.goal_log)
-    df, images, _ = load_evaluation(tmp_path / "eval", 1)
+    df, images, arrays = load_evaluation(tmp_path / "eval", 1)
     # the planners, then the floors; the oracle needs a rig that restores its state
-    assert df.method.tolist() == [*TABLE1_METHODS, "nothing", "random", "target_joints"]
-    # each method replayed the 6 steps and then executed its plan: 3 x 7 moves at least, and
-    # the random and target-joints floors replayed and executed theirs
-    assert n_goals >= (3 * len(TABLE1_METHODS) + 2 * 3) * (scale.episode_steps + 1)
-    for m in TABLE1_METHODS:
+    methods = [*TABLE1_METHODS, *FLOOR_METHODS]
+    assert df.method.tolist() == methods and df.draw.tolist() == list(range(len(methods)))
+    # each method made its own 6 steps, then all but `nothing` executed theirs
+    assert n_goals >= len(methods) * scale.episode_steps + len(methods) - 1
+    assert len({tuple(np.round(j)) for j in arrays["draw_joints_t"][0]}) == len(methods)
+    for m in methods:
         assert images[f"{m}_target"].shape == (1, 42, 64)
     assert np.isfinite(df["emd_target_robot_w2"]).all() and np.isfinite(df["emd_target_robot_w1"]).all()
+    assert df["into_workspace"].notna().sum() == len(TABLE1_METHODS)
     config = json.loads((tmp_path / "eval" / "config.json").read_text())
-    assert config["rig"] == type(rig).__name__ != "sim"
+    assert config["rig"] == type(rig).__name__ != "sim" and config["protocol"] == "paper"

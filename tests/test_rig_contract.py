@@ -134,7 +134,7 @@ def test_import_spec_builds_any_rig():
     rig = make_rig("import:cablerepro.sim:SimRig", seed=2)
     assert isinstance(rig, SimRig) and rig.seed == 2
     with pytest.raises(TypeError, match="not a cablerepro.rig.Rig"):
-        make_rig("import:cablerepro.sim:sim_config")
+        make_rig("import:cablerepro.simconfig:sim_config")
 
 
 @pytest.mark.parametrize("spec", ["sim", "sim:loud", "sim:", "gym:CartPole", "import:os",

@@ -19,8 +19,9 @@ import torch
 
 from cablerepro import cli, pages, paths, pipeline, servers
 from cablerepro.config import QUICK
-from cablerepro.experiment import evaluate, journal_file
+from cablerepro.experiment import evaluate
 from cablerepro.models import ForwardModel, ModelConfig, save_checkpoint
+from cablerepro.optimisers.study import journal_file
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = QUICK.replace(n_trials=4, grad_steps=2, n_episodes=1, m_samples=4)

@@ -5,7 +5,7 @@ import pytest
 
 from cablerepro import paths, pipeline, store
 from cablerepro.config import FULL
-from cablerepro.experiment import make_episode
+from cablerepro.episodes import make_episode
 from cablerepro.models import load_checkpoint
 from cablerepro.optimisers import g1, plan
 from cablerepro.rigfactory import make_rig

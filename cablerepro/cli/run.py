@@ -122,7 +122,7 @@ def _run_evaluate(args) -> int:
 
         with make_rig(spec) as rig:
             experiment.evaluate(scale, args.model, args.out, rig=rig, progress=not args.quiet,
-                                journals=args.keep_journals)
+                                journals=args.keep_journals, protocol=args.protocol)
         print(args.out)
         return 0
     if args.method_or_model:
@@ -150,11 +150,15 @@ def _run_evaluate(args) -> int:
     if args.out:
         model_path = args.model or pipeline.model(scale, progress=not args.quiet)
         out = experiment.evaluate(scale, model_path, args.out, workers=args.workers,
-                                  progress=not args.quiet, journals=args.keep_journals)
+                                  progress=not args.quiet, journals=args.keep_journals,
+                                  protocol=args.protocol)
     elif args.model:
         print("error: --model needs --out (the default results are those of the scale's own "
               "model)", file=sys.stderr)
         return 2
+    elif args.protocol == "paper":  # the pipeline's run of the paper's protocol
+        out = pipeline.paper_protocol(scale, into=paths.RESULTS if args.commit else None,
+                                      workers=args.workers, progress=not args.quiet)
     else:  # the pipeline's evaluation of the pipeline's model (each made if missing)
         out = pipeline.evaluation(scale, workers=args.workers, progress=not args.quiet,
                                   journals=args.keep_journals)
@@ -179,9 +183,15 @@ def add_evaluate(sub) -> None:
                    help="BBO and Ours with the simulator as their forward model beside the "
                    "model at their budget, on the first sim_episodes episodes "
                    "(pipeline.method_or_model; resumable)")
+    p.add_argument("--protocol", default=None, choices=("paired", "paper"),
+                   help="paired: every method executed from the episode's restored state (the "
+                   "simulator's default); paper: each method its own six random steps, the "
+                   "methods taking turns, as the paper ran it (the real rig's default and "
+                   "only protocol).  Alone, --protocol paper runs the pipeline's study of it "
+                   "on the simulator (the first protocol_episodes episodes)")
     p.add_argument("--commit", action="store_true",
-                   help="with --compare-arch or --method-or-model: compute into data/results/ "
-                   "and list it in the manifest")
+                   help="with --compare-arch, --method-or-model or --protocol paper: compute "
+                   "into data/results/ and list it in the manifest")
     options.add_rig(p)
     p.add_argument("--keep-journals", action="store_true",
                    help="keep each episode's BBO and Ours study as an Optuna journal in the "

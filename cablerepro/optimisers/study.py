@@ -17,6 +17,7 @@ from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend
 from optuna.trial import FrozenTrial, TrialState
 
+from .. import store
 from .checks import PlanInputError
 from .model_ops import PLAN_TORCH_THREADS
 
@@ -145,3 +146,24 @@ def pareto_front(study: optuna.Study) -> list[FrozenTrial]:
     dominated = np.any(le & lt, axis=0)  # some i dominates j
     front = [t for t, d in zip(trials, dominated, strict=True) if not d]
     return sorted(front, key=lambda t: (t.values[0], t.number))
+
+
+def journal_file(folder: str | Path, index: int, method: str) -> Path:
+    """The Optuna journal of `method`'s study on episode `index` in journals folder `folder`
+    (`experiment.evaluate(..., journals=True)` keeps them in `<results>/journals/`)."""
+    return Path(folder) / f"episode-{index:04d}-{method}.log"
+
+
+def save_journal(study, path: str | Path) -> Path:
+    """A finished Optuna study (directions, user attributes, every trial) as the journal file
+    `path`, written atomically: the file is complete or absent, never a study in progress."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = Path(tmp) / "journal.log"
+        copy = optuna.create_study(study_name=study.study_name, directions=study.directions,
+                                   storage=JournalStorage(JournalFileBackend(str(log))))
+        for k, v in study.user_attrs.items():
+            copy.set_user_attr(k, v)
+        copy.add_trials(study.get_trials(deepcopy=False))
+        return store.atomic_write_bytes(path, log.read_bytes())

@@ -9,7 +9,9 @@ See book/real_rig.md for wiring, calibration and the safety checks.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Sequence
+from pathlib import Path
 
 from .calibration import Calibration, CalibrationError
 from .camera import Camera, CameraError, FrameSource, RealSenseSource, SensorSource
@@ -65,6 +67,16 @@ def open_rig(calibration_path, *, port: str | None = None, baud: int | str | Non
     `move_joints` works, `move`/`observe` refuse.
     """
     cal = Calibration.load(calibration_path)
+    description = {
+        "calibration": str(calibration_path),
+        "calibration_sha256": hashlib.sha256(Path(calibration_path).read_bytes()).hexdigest(),
+        "options": {"port": port, "baud": baud, "ids": None if ids is None else list(parse_ids(ids)),
+                    "camera": "RealSense" if camera is None else type(camera).__name__,
+                    "serial": serial, "settle_s": settle_s, "cadence_s": cadence_s,
+                    "motion_timeout_s": motion_timeout_s, "tolerance_deg": tolerance_deg,
+                    "profile_velocity": profile_velocity,
+                    "profile_acceleration": profile_acceleration, "retries": retries,
+                    "home_deg": [float(h) for h in home_deg], "arm_only": arm_only}}
     arm = make_arm(cal, port=port, baud=baud, ids=ids, profile_velocity=profile_velocity,
                    profile_acceleration=profile_acceleration, tolerance_deg=tolerance_deg,
                    retries=retries, write_limits=write_limits, latency_ms=latency_ms)
@@ -72,6 +84,7 @@ def open_rig(calibration_path, *, port: str | None = None, baud: int | str | Non
         rig = RealRig(arm, None, settle_s=float(settle_s), cadence_s=float(cadence_s),
                       motion_timeout_s=float(motion_timeout_s), home_deg=home_deg,
                       handle_signals=handle_signals)
+        rig.description = description
         return rig.open()
     if camera is None:
         w, h = cal.camera.frame_size
@@ -83,6 +96,7 @@ def open_rig(calibration_path, *, port: str | None = None, baud: int | str | Non
     rig = RealRig(arm, cam, settle_s=float(settle_s), cadence_s=float(cadence_s),
                   motion_timeout_s=float(motion_timeout_s), home_deg=home_deg,
                   handle_signals=handle_signals)
+    rig.description = description
     return rig.open()
 
 

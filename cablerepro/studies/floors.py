@@ -15,7 +15,8 @@ import numpy as np
 
 from .. import emd as emd_mod
 from .. import kinematics
-from ..experiment import ABLATION_LEVELS, emd_mask, episode_seed, sim_rig
+from ..episodes import emd_mask, episode_seed, sim_rig
+from ..experiment import ABLATION_LEVELS
 from ..kinematics import JOINT_LIMIT_DEG
 
 #: Joint spreads (deg) at which the command noise is matched against the simulator's noise.

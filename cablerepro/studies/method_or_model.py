@@ -12,7 +12,7 @@ planner's difference between the simulator and the learned model is the model's 
 The run (`run`, one file per episode, resumable) plans on the first ``scale.sim_episodes``
 episodes of the robot experiment, each executed from the episode's snapshot with its own
 random stream like every method of Table I, with the planners' seeds of the main run
-(`experiment.PLAN_STREAMS`), so every row pairs with the main run's BBO and Ours:
+(`episodes.PLAN_STREAMS`), so every row pairs with the main run's BBO and Ours:
 
 - ``bbo_sim``, ``ours_sim``: the planners on the simulator with the paper's objective, the
   MSE to I_target (``scale.sim_trials`` trials of ``scale.m_sim`` rollouts; Ours with the
@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .. import experiment, paper, stats, store, verdicts
+from .. import episodes, experiment, paper, stats, store, verdicts
 from ..config import Scale
 from ..kinematics import JOINT_LIMIT_DEG
 from ..optimisers.planners import get_planner
@@ -114,25 +114,25 @@ def matched_band(equivalent_deg: float, band) -> tuple[float, float]:
 # ------------------------------------------------------------------ the run
 
 
-def run_entries(scale: Scale, band: tuple[float, float]) -> list[experiment.Entry]:
+def run_entries(scale: Scale, band: tuple[float, float]) -> list[episodes.Entry]:
     """The planners of the run (`RUN_METHODS`), each seeded like the main run's planner it
-    is (`experiment.PLAN_STREAMS`).  The budgets are passed here, where the run's cache key
+    is (`episodes.PLAN_STREAMS`).  The budgets are passed here, where the run's cache key
     can see them (tests/test_keys.py follows calls, not the registry)."""
-    streams = experiment.PLAN_STREAMS
+    streams = episodes.PLAN_STREAMS
     sim = {"model_label": "simulator", "model_seed": -1}
 
-    def on_sim(name: str, base: str, **options) -> experiment.Entry:
+    def on_sim(name: str, base: str, **options) -> episodes.Entry:
         planner = f"{base}_sim"
-        return experiment.Entry(name, get_planner(planner, scale, **{
+        return episodes.Entry(name, get_planner(planner, scale, **{
             **sim_options(planner, scale), **options}), streams[base], **sim)
 
     return [
         on_sim("bbo_sim", "bbo"), on_sim("ours_sim", "ours"),
         on_sim("bbo_sim_w2", "bbo", objective="w2"), on_sim("ours_sim_w2", "ours", objective="w2"),
         on_sim("ours_sim_w2_matched", "ours", objective="w2", sigma2_range=band),
-        experiment.Entry("bbo_short", get_planner("bbo", scale, n_trials=scale.sim_trials),
+        episodes.Entry("bbo_short", get_planner("bbo", scale, n_trials=scale.sim_trials),
                          streams["bbo"]),
-        experiment.Entry("ours_short", get_planner("ours", scale, n_trials=scale.sim_trials,
+        episodes.Entry("ours_short", get_planner("ours", scale, n_trials=scale.sim_trials,
                                                    m_samples=scale.m_sim), streams["ours"]),
     ]
 

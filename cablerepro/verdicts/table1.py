@@ -196,6 +196,10 @@ def part_label(pair: str, stat: str, a: str, b: str) -> str:
             f"{'>' if d == 'greater' else '<'} {METHOD_LABELS[b]}")
 
 
+#: Added to the bootstrap seed of B's resamples in an unpaired comparison.
+UNPAIRED_SEED = 7919
+
+
 def main_seed_counts(seeds, n_boot: int, seed: int) -> np.ndarray:
     """Bootstrap counts (n_boot, N) over the episodes of the seed with most cells only (the
     others weigh 0): the episode spread of one model."""
@@ -210,24 +214,34 @@ def main_seed_counts(seeds, n_boot: int, seed: int) -> np.ndarray:
 def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float = 640.0,
                   cost: str = "w2", counts=None, n_boot: int = 2000, seed: int = 0,
                   level: float = 0.95, effect: float | None = None, claim: str = "",
-                  a_label: str = "A", b_label: str = "B", episode_counts=None) -> Verdict:
-    """Compare A and B measured on the same (model seed, episode) cells: `stat` 'emd_mean',
-    'median' or 'w<t>' (share within paper threshold t at `width_px`, `cost`).  The interval is
-    a two-level bootstrap (seeds, then episodes within seed; `counts` from
+                  a_label: str = "A", b_label: str = "B", episode_counts=None,
+                  paired: bool = True, counts_b=None, episode_counts_b=None) -> Verdict:
+    """Compare A and B measured on (model seed, episode) cells: `stat` 'emd_mean', 'median'
+    or 'w<t>' (share within paper threshold t at `width_px`, `cost`).  The interval is a
+    two-level bootstrap (seeds, then episodes within seed; `counts` from
     `stats.hierarchical_counts(seeds, ...)` to share resamples between calls); the seed spread
     is the std over seeds of the per-seed difference, the episode spread that of an episode
-    bootstrap on the seed with most cells.  `effect` default: 10 % of B's statistic."""
+    bootstrap on the seed with most cells.  `effect` default: 10 % of B's statistic.
+
+    `paired`: A and B were measured on the same episodes (the paired protocol), so one
+    resample serves both; unpaired (the paper's protocol: each method its own episodes),
+    B is resampled independently of A (`counts_b`, `episode_counts_b`; drawn here when not
+    given), the independent form of the comparison."""
     xa, xb = np.asarray(xa, np.float64), np.asarray(xb, np.float64)
     seeds = np.asarray(seeds)
     if not (xa.shape == xb.shape == seeds.shape) or xa.ndim != 1:
         raise ValueError("xa, xb and seeds must be 1-D arrays of the same length")
     if counts is None:
         counts = stats.hierarchical_counts(seeds, n_boot, seed)
+    if paired:
+        counts_b = counts
+    elif counts_b is None:
+        counts_b = stats.hierarchical_counts(seeds, counts.shape[0], seed + UNPAIRED_SEED)
     ones = np.ones((1, xa.size))
     sa = float(stat_of(stat, xa, ones, width_px, cost)[0])
     sb = float(stat_of(stat, xb, ones, width_px, cost)[0])
     with np.errstate(invalid="ignore"):
-        boot = stat_of(stat, xa, counts, width_px, cost) - stat_of(stat, xb, counts, width_px, cost)
+        boot = stat_of(stat, xa, counts, width_px, cost) - stat_of(stat, xb, counts_b, width_px, cost)
     lo, hi = stats.interval(boot, level)
     useeds = np.unique(seeds)
     per_seed = []
@@ -237,9 +251,13 @@ def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float =
                               - stat_of(stat, xb, w, width_px, cost)[0]))
     if episode_counts is None:
         episode_counts = main_seed_counts(seeds, counts.shape[0], seed + 1)
-    full = episode_counts
+    if paired:
+        episode_counts_b = episode_counts
+    elif episode_counts_b is None:
+        episode_counts_b = main_seed_counts(seeds, counts.shape[0], seed + 1 + UNPAIRED_SEED)
     with np.errstate(invalid="ignore"):
-        eboot = stat_of(stat, xa, full, width_px, cost) - stat_of(stat, xb, full, width_px, cost)
+        eboot = (stat_of(stat, xa, episode_counts, width_px, cost)
+                 - stat_of(stat, xb, episode_counts_b, width_px, cost))
     eff = default_effect(sb, effect, DEFAULT_REL_EFFECT)
     return make_verdict(claim, direction, sa, sb, lo, hi, level=level, n_boot=counts.shape[0],
                         effect=eff, a_label=a_label, b_label=b_label,
@@ -248,16 +266,26 @@ def compare_cells(xa, xb, seeds, stat: str, direction: str, *, width_px: float =
                         boot_sd=stats.boot_sd(eboot), n_seeds=int(useeds.size))
 
 
+def is_paired(df) -> bool:
+    """Whether an evaluation's rows were measured under the paired protocol (every method on
+    the same episode); rows of the paper's protocol carry each method's own `draw`."""
+    return "draw" not in df.columns or bool(df["draw"].isna().all())
+
+
 def _claim_parts(df, parts, cost: str, width_px: float, n_boot: int, seed: int, level: float,
                  model: str, cache: dict) -> list[Verdict]:
     out = []
+    paired = is_paired(df)
     for pair, stat, a, b in parts:
         key = (pair, a, b)
         if key not in cache:
             vals, seeds, _ = stats.evaluation_cells(df, pair, cost, [a, b], model)
             cache[key] = (vals, seeds, stats.hierarchical_counts(seeds, n_boot, seed),
                           main_seed_counts(seeds, n_boot, seed + 1))
-        vals, seeds, counts, ep_counts = cache[key]
+            if not paired:
+                cache[key] += (stats.hierarchical_counts(seeds, n_boot, seed + UNPAIRED_SEED),
+                               main_seed_counts(seeds, n_boot, seed + 1 + UNPAIRED_SEED))
+        vals, seeds, counts, ep_counts, *unpaired = cache[key]
         ones = np.ones((1, seeds.size))
         ours_b = float(stat_of(stat, vals[b], ones, width_px, cost)[0])
         out.append(compare_cells(vals[a], vals[b], seeds, stat, stat_direction(stat),
@@ -265,7 +293,9 @@ def _claim_parts(df, parts, cost: str, width_px: float, n_boot: int, seed: int, 
                                  level=level, effect=paper_effect(pair, stat, a, b, ours_b),
                                  claim=part_label(pair, stat, a, b),
                                  a_label=METHOD_LABELS[a], b_label=METHOD_LABELS[b],
-                                 episode_counts=ep_counts))
+                                 episode_counts=ep_counts, paired=paired,
+                                 counts_b=unpaired[0] if unpaired else None,
+                                 episode_counts_b=unpaired[1] if unpaired else None))
     return out
 
 
