@@ -30,8 +30,11 @@ setup: $(BIN)/.installed
 
 # Execute every notebook of the table of contents with papermill (scale $(SCALE), reading
 # the committed results in data/), then build the site into _build/html with warnings as errors.
+# RIG=real:rig.json builds every page from that rig's run instead (data/rigs/<name>/; a step
+# that is missing runs on the rig: book/real_rig.md, section The book from a rig).
+RIG ?= sim
 book: setup
-	$(BIN)/python -m cablerepro.bookbuild --scale $(SCALE) --timeout $(NB_TIMEOUT)
+	$(BIN)/python -m cablerepro.bookbuild --scale $(SCALE) --timeout $(NB_TIMEOUT) --rig $(RIG)
 
 # The suite, book checks included: tests/test_book.py checks the notebooks executed at quick
 # scale in _build/quick/src, so `make test` first executes them when they are missing or older

@@ -4,7 +4,9 @@
 `_build/<scale>/`, turns every notebook (stored as MyST Markdown, `cablerepro.pages`) into an
 .ipynb there and executes it with papermill (kernel `python3`, the `scale` parameter, an
 execution timeout), checks that each one ran cleanly, and builds the HTML with Jupyter Book,
-warnings as errors, into `_build/html`.
+warnings as errors, into `_build/html`.  `--rig real:rig.json` builds every page from that
+rig's run instead (the `rig` parameter; `cablerepro.rigrun`): each page keeps its cells for a
+rig run and drops those only a simulator can make (`pages.select_cells`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import yaml
 
 from . import pages
 from .paths import ROOT
+from .rigrun import SIMULATOR, RigRun
 
 
 class NotebookCheckError(RuntimeError):
@@ -104,23 +107,31 @@ def stage(scale: str, root: Path = ROOT) -> Path:
     return dest
 
 
-def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None = None) -> list[Path]:
-    """Execute every notebook of the table of contents with papermill into the staged tree."""
+def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None = None,
+            rig: str = SIMULATOR) -> list[Path]:
+    """Execute every notebook of the table of contents with papermill into the staged tree,
+    with the parameters `scale` and `rig` (the simulator, or a rig run's spec: then each page
+    has its rig-run cells, `pages.select_cells`)."""
     import papermill as pm
 
+    on_rig = rig != SIMULATOR
+    if on_rig:
+        RigRun(rig)  # a bad spec or a missing calibration file fails here, before any page
     dest = stage(scale, root)
     done = []
     for rel in toc_notebooks(root):
         out = dest / rel.with_suffix(".ipynb")
-        source = pages.to_notebook(root / rel, dest / rel.with_suffix(".source.ipynb"))
+        source = pages.to_notebook(root / rel, dest / rel.with_suffix(".source.ipynb"),
+                                   on_rig=on_rig)
         if only and rel.stem not in only:
             shutil.move(source, out)
             continue
         t0 = time.perf_counter()
-        print(f"[book] executing {rel} (scale={scale})", flush=True)
+        print(f"[book] executing {rel} (scale={scale}, rig={rig})", flush=True)
         try:
             pm.execute_notebook(
-                str(source), str(out), parameters={"scale": scale}, kernel_name="python3",
+                str(source), str(out), parameters={"scale": scale, "rig": rig},
+                kernel_name="python3",
                 execution_timeout=timeout, cwd=str(root / rel.parent), progress_bar=False,
             )
         finally:
@@ -154,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fresh-cache", action="store_true",
                    help="compute everything into an empty cache folder (CI's quick run)")
     p.add_argument("--only", nargs="*", help="execute only these notebooks (by name)")
+    p.add_argument("--rig", default=SIMULATOR,
+                   help="build the pages from a rig run: 'real:<rig.json>' (or "
+                        "'import:<module>:<callable>'); default: the simulator")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     if args.fresh_cache:
@@ -162,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
             shutil.rmtree(cache)
         os.environ["CABLEREPRO_CACHE"] = str(cache)
     try:
-        execute(args.scale, args.timeout, only=args.only)
+        execute(args.scale, args.timeout, only=args.only, rig=args.rig)
     except NotebookCheckError as e:
         print(f"[book] {e}", file=sys.stderr)
         return 1

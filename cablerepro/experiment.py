@@ -271,7 +271,8 @@ def time_left(seconds: list[float], plan_seconds: list[float], remaining: int) -
     left = mean * remaining
     when = f"{left / 3600:.1f} h" if left >= 3600 else f"{left / 60:.0f} min"
     return (f"{mean:.0f} s an episode ({plans:.0f} s planning, {mean - plans:.0f} s moving "
-            f"and observing); {remaining} episodes left, about {when}")
+            f"and observing); {remaining} episode{'s' if remaining != 1 else ''} left, "
+            f"about {when}")
 
 
 def _run_on_rig(rig, scale: Scale, methods, options: dict, todo: list[int], out: Path,

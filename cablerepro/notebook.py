@@ -37,10 +37,23 @@ def _figure_artifacts() -> dict[int, Callable[[Scale], Path]]:
     return {3: pipeline.fig3, 4: pipeline.fig4, 5: pipeline.fig5}
 
 
-def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> Scale:
+def rig_note(rig: str) -> str:
+    """What a page built from a rig run says of it first: which run, with which calibration
+    (`rigrun.RigRun.calibrations`); empty for the simulator."""
+    from .rigrun import SIMULATOR, RigRun
+
+    if rig == SIMULATOR:
+        return ""
+    run = RigRun(rig)
+    return (f"**Built from the rig run `{run.name}`** ({rig!r}, folder `{run.folder}`), not "
+            "from the simulator.")
+
+
+def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
+          glue: bool = True) -> Scale:
     """The page's Scale (from its papermill parameter), the book's plot style and table
-    width, and the "scale_note" glued for the page's prose (`glue=False` outside a book
-    build)."""
+    width, and the "scale_note" and "rig_note" (`rig_note`: the page's `rig` parameter)
+    glued for the page's prose (`glue=False` outside a book build)."""
     import matplotlib.pyplot as plt
 
 
@@ -57,6 +70,7 @@ def setup(scale: str | Scale, seed: int | None = None, *, glue: bool = True) -> 
         from myst_nb import glue as _glue
 
         _glue("scale_note", Markdown(scale_note(scale_obj)), display=False)
+        _glue("rig_note", Markdown(rig_note(rig)), display=False)
     return scale_obj
 
 
@@ -72,14 +86,16 @@ class FigureArrays(dict):
         raise KeyError(f"{name!r} is not in the {self.figure} results (they hold {sorted(self)})")
 
 
-def figure_arrays(number: int, scale: Scale) -> tuple[FigureArrays, dict]:
-    """(arrays, meta) of the paper's Fig. `number` (3, 4 or 5), computed if missing."""
+def figure_arrays(number: int, scale: Scale, run: Any = None) -> tuple[FigureArrays, dict]:
+    """(arrays, meta) of the paper's Fig. `number` (3, 4 or 5), computed if missing; from
+    the rig run `run` (`rigrun.RigRun`) when given, else from the simulator."""
     from . import store
 
     artifacts = _figure_artifacts()
     if number not in artifacts:
         raise ValueError(f"no figure artifact for Fig. {number}; there are Figs. {sorted(artifacts)}")
-    arrays, meta = store.load_npz(artifacts[number](scale))
+    make = artifacts[number] if run is None else getattr(run, f"fig{number}")
+    arrays, meta = store.load_npz(make(scale))
     return FigureArrays(arrays, f"Fig. {number}"), meta
 
 

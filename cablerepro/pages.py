@@ -11,9 +11,12 @@ text diff, and no executed output can be committed with it.  `bookbuild` turns e
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .paths import ROOT
+
+if TYPE_CHECKING:
+    import nbformat
 
 NOTEBOOK_DIR = ROOT / "book" / "notebooks"
 #: The jupytext format of the stored notebooks.
@@ -44,11 +47,26 @@ def read_notebook(path: str | Path) -> Any:
     return jupytext.read(path, fmt=TEXT_FORMAT)
 
 
-def to_notebook(src: str | Path, dest: str | Path) -> Path:
-    """Write the text notebook `src` as an .ipynb at `dest` (for papermill)."""
+#: Cell tags that choose what a page shows: a "sim-only" cell (what only a simulator gives:
+#: the oracle, paired execution, the ablation, the noise floor, the simulator's studies) is
+#: left out of a page built from a rig run, and a "rig-only" cell (what such a page says
+#: instead, first of all what it leaves out) out of the simulator's.
+SIM_ONLY, RIG_ONLY = "sim-only", "rig-only"
+
+
+def select_cells(nb: nbformat.NotebookNode, on_rig: bool) -> nbformat.NotebookNode:
+    """`nb` with the cells of the other kind of build removed (`SIM_ONLY`, `RIG_ONLY`)."""
+    drop = SIM_ONLY if on_rig else RIG_ONLY
+    nb.cells = [c for c in nb.cells if drop not in c.get("metadata", {}).get("tags", [])]
+    return nb
+
+
+def to_notebook(src: str | Path, dest: str | Path, *, on_rig: bool = False) -> Path:
+    """Write the text notebook `src` as an .ipynb at `dest` (for papermill), with the cells
+    of a simulator build, or of a rig run's with `on_rig` (`select_cells`)."""
     import nbformat
 
-    nb = read_notebook(src)
+    nb = select_cells(read_notebook(src), on_rig)
     nb.metadata.pop("jupytext", None)
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)

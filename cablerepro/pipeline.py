@@ -298,14 +298,20 @@ def _figure_episode(scale: Scale, index: int):
     return make_episode(make_rig(f"sim:{scale.sim_noise}"), scale, FIG_EPISODE_OFFSET + index)
 
 
-def fig3_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
+def fig3_arrays(net, scale: Scale, n_cases: int, cases: list | None = None) -> tuple[dict, dict]:
     """Fig. 3 for `n_cases` episodes, stacked: target, image_t and, per method, the images,
-    MSEs and loss histories of `figure_data.fig3_rows`."""
+    MSEs and loss histories of `figure_data.fig3_rows`.  `cases` gives the (I_t, J_t,
+    I_target) of each instead of the simulator's figure episodes (a rig run's episodes)."""
     from . import figure_data
 
-    eps = [_figure_episode(scale, k) for k in range(n_cases)]
-    rows = figure_data.fig3_rows(net, [(e.image_t, e.joints_t, e.image_target) for e in eps], scale,
-                             seed=scale.seed)
+    if cases is None:
+        eps = [_figure_episode(scale, k) for k in range(n_cases)]
+        cases = [(e.image_t, e.joints_t, e.image_target) for e in eps]
+        meta = {"episodes": [FIG_EPISODE_OFFSET + k for k in range(n_cases)]}
+    else:
+        cases = list(cases)[:n_cases]
+        meta = {"episodes": list(range(len(cases)))}
+    rows = figure_data.fig3_rows(net, cases, scale, seed=scale.seed)
     out = {"target": np.stack([r["target"] for r in rows]),
            "image_t": np.stack([r["image_t"] for r in rows]),
            "joints_t": np.stack([r["joints_t"] for r in rows])}
@@ -315,7 +321,7 @@ def fig3_arrays(net, scale: Scale, n_cases: int) -> tuple[dict, dict]:
             out[f"{m}_{k}"] = np.stack([np.asarray(r[m][k]) for r in rows])
     for k in ("image", "mse", "best_value_history", "joints_deg"):
         out[f"bbo_{k}"] = np.stack([np.asarray(r["bbo"][k]) for r in rows])
-    return out, {"episodes": [FIG_EPISODE_OFFSET + k for k in range(n_cases)]}
+    return out, meta
 
 
 def fig3(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> Path:
@@ -353,10 +359,14 @@ def fig4_starts(scale: Scale, index: int = 0) -> tuple[np.ndarray, np.ndarray, l
 def _fig4_one_start(job) -> dict:
     import torch
 
-    scale, si = job
+    scale, si, run = job
     torch.set_num_threads(1)
-    net, _ = load_model(scale)
-    target, target_joints, starts = fig4_starts(scale)
+    if run is None:
+        net, _ = load_model(scale)
+        target, target_joints, starts = fig4_starts(scale)
+    else:
+        net, _ = run.load_model(scale)
+        target, target_joints, starts = run.fig4_starts(scale)
     from . import figure_data
 
     d = figure_data.fig4_data(net, target, target_joints, [starts[si]], scale, seed=scale.seed + 1000 * si)
@@ -364,10 +374,12 @@ def _fig4_one_start(job) -> dict:
             "target_joints": d["target_joints"], "delta_mm": d["delta_mm"]}
 
 
-def fig4_arrays(scale: Scale, workers: int | None = None) -> tuple[dict, dict]:
+def fig4_arrays(scale: Scale, workers: int | None = None, run=None) -> tuple[dict, dict]:
+    """Fig. 4's arrays, one start per worker; `run` (a `rigrun.RigRun`) takes the target and
+    the starts from that rig run (`RigRun.fig4_starts`) and plans with its model."""
     import multiprocessing as mp
 
-    jobs = [(scale, s) for s in range(scale.fig4_starts)]
+    jobs = [(scale, s, run) for s in range(scale.fig4_starts)]
     workers = max(1, min(workers or os.cpu_count() or 1, len(jobs)))
     if workers == 1:
         parts = [_fig4_one_start(j) for j in jobs]
@@ -395,19 +407,26 @@ def fig4(scale: Scale, into: Path | None = None) -> Path:
                             into=into)
 
 
+def fig5_arrays(net, scale: Scale, case: tuple) -> tuple[dict, dict]:
+    """Fig. 5's arrays and meta for one (I_t, J_t, I_target)."""
+    from . import figure_data
+
+    image_t, joints_t, target = case
+    d = figure_data.fig5_data(net, image_t, joints_t, target, scale, seed=scale.seed)
+    study = d.pop("plan").study
+    arrays = {k: np.asarray(v) for k, v in d.items()}
+    arrays.update(image_t=image_t, joints_t=joints_t, target=target)
+    return arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
+                    "n_trials": len(study.trials)}
+
+
 def fig5(scale: Scale, into: Path | None = None) -> Path:
     """Fig. 5: one MOBBO study with sigma^2 in [0, 0.5], its Pareto front and inferred images."""
-    from . import figure_data
 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)
         ep = _figure_episode(scale, 99)
-        d = figure_data.fig5_data(net, ep.image_t, ep.joints_t, ep.image_target, scale, seed=scale.seed)
-        study = d.pop("plan").study
-        arrays = {k: np.asarray(v) for k, v in d.items()}
-        arrays.update(image_t=ep.image_t, joints_t=ep.joints_t, target=ep.image_target)
-        store.save_npz(work, arrays, {"scale": scale.to_dict(), "optuna": study.user_attrs,
-                                 "n_trials": len(study.trials)})
+        store.save_npz(work, *fig5_arrays(net, scale, (ep.image_t, ep.joints_t, ep.image_target)))
 
     return store.artifact("fig5", scale, key(scale, FIG5_FIELDS), compute, suffix=".npz",
                             into=into)

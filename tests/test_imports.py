@@ -191,7 +191,7 @@ FLOORS = {"rig": ("rig", "sim", "simconfig", "simmotion", "real", "rigfactory"),
           "dataset": ("dataset",), "models": ("models",), "train": ("train",),
           "planners": ("optimisers",), "experiment": ("episodes", "experiment", "protocols"),
           "studies": ("studies",),
-          "pipeline": ("pipeline",), "pages": ("notebook", "pages")}
+          "pipeline": ("pipeline", "rigrun"), "pages": ("notebook", "pages")}
 
 
 def upward_imports(edges: dict[str, set[str]], package: str = PACKAGE) -> list[str]:

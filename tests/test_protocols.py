@@ -165,7 +165,7 @@ def test_a_run_on_the_emulated_rig_resumes_to_the_rows_of_an_uninterrupted_one(c
     assert described["options"]["cadence_s"] == 0.0
     assert described["options"]["tolerance_deg"] == 0.1
     printed = "".join(capsys.readouterr())
-    assert "episode 0:" in printed and "1 episodes left" in printed
+    assert "episode 0:" in printed and "1 episode left," in printed
 
     with EmulatedSetup(part) as setup:
         # about 8 camera reads a method: Ctrl-C in the middle of episode 1

@@ -12,6 +12,7 @@ set-up and `tools` the benchmarks and servers.
     cablerepro bench      benchmarks that print figures
     cablerepro calibrate  the real rig's calibration file
     cablerepro arm        arm-only steps of the real rig (direction check, reboot)
+    cablerepro check-rig  the rig contract on a rig, before a first collection
     cablerepro sweep      a grid of configurations computed by Dask, each cell in the store
     cablerepro lab        JupyterLab on the book's notebooks (what `make lab` runs)
     cablerepro dashboard  optuna-dashboard on the Optuna journal of one plan
@@ -26,7 +27,7 @@ from ..kinematics import JointTargetError
 from ..real.camera import CameraError
 from ..real.faults import DynamixelError
 from ..real.rig import RigFaultError
-from .rig import add_arm, add_calibrate
+from .rig import add_arm, add_calibrate, add_check_rig
 from .run import add_collect, add_evaluate, add_reproduce, add_train
 from .studies import add_ablation, add_sweep
 from .tools import add_bench, add_dashboard, add_lab
@@ -34,6 +35,7 @@ from .tools import add_bench, add_dashboard, add_lab
 COMMANDS = {"collect": add_collect, "train": add_train, "ablation": add_ablation,
             "evaluate": add_evaluate,
             "bench": add_bench, "calibrate": add_calibrate, "arm": add_arm,
+            "check-rig": add_check_rig,
             "reproduce": add_reproduce, "sweep": add_sweep, "lab": add_lab,
             "dashboard": add_dashboard}
 

@@ -1,4 +1,4 @@
-"""`cablerepro calibrate` and `arm`: the real rig's set-up steps."""
+"""`cablerepro calibrate`, `arm` and `check-rig`: the real rig's set-up steps."""
 
 from __future__ import annotations
 
@@ -105,3 +105,29 @@ def add_arm(sub) -> None:
     common(r)
     r.add_argument("--only", help="servo IDs to reboot, e.g. '3' (default: all)")
     r.set_defaults(action=armcli.reboot)
+
+
+# --- check-rig ---------------------------------------------------------------------------
+
+
+def _run_check_rig(args: argparse.Namespace) -> int:
+    from ..rigcheck import RigCheckError, check_rig
+    from ..rigfactory import make_rig
+
+    rig = make_rig(args.rig)
+    try:
+        check_rig(rig)
+    except RigCheckError as e:
+        print(f"error: {args.rig} does not keep the rig contract: {e}", file=sys.stderr)
+        return 1
+    print(f"{args.rig}: the rig contract holds (observations, moves, refused targets, close)")
+    return 0
+
+
+def add_check_rig(sub) -> None:
+    """Register `cablerepro check-rig`."""
+    p = sub.add_parser("check-rig", help="run the rig contract on a rig before a first "
+                       "collection (small moves near home; refused targets move nothing)")
+    p.add_argument("--rig", required=True, metavar="SPEC",
+                   help="the rig: 'real:rig.json', 'sim:<level>' or 'import:<module>:<callable>'")
+    p.set_defaults(func=_run_check_rig)

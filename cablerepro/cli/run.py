@@ -207,6 +207,15 @@ def add_evaluate(sub) -> None:
 
 def _run_reproduce(args) -> int:
     scale = options.scale_of(args)
+    if args.rig is not None:
+        from ..rigrun import RigRun
+
+        run = RigRun(args.rig)
+        print(f"the rig run {run.name} in {run.folder}: collect, train, the robot experiment "
+              "(the paper's protocol), then Figs. 3-5; each step continues where it stopped")
+        for p in run.reproduce(scale, progress=not args.quiet):
+            print(p)
+        return 0
     if args.commit and scale.seed != options.get_scale(args.scale).seed:
         print(f"error: the committed results are those of the default seed "
               f"{options.get_scale(args.scale).seed}; add --no-commit to compute seed "
@@ -228,4 +237,9 @@ def add_reproduce(sub) -> None:
     options.add_seed(p)
     p.add_argument("--no-commit", dest="commit", action="store_false",
                    help="compute into the cache instead of data/results/")
+    p.add_argument("--rig", default=None, metavar="SPEC",
+                   help="run the study on this rig instead ('real:rig.json'): its dataset, "
+                        "model and robot experiment into data/rigs/<name>/, which "
+                        "`make book RIG=SPEC` builds the book from")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (with --rig)")
     p.set_defaults(func=_run_reproduce)
