@@ -25,7 +25,7 @@ import yaml
 
 from . import pages
 from .paths import ROOT
-from .rigrun import SIMULATOR, RigRun
+from .rigrun import SIMULATOR, RigRun, resolved
 
 
 class NotebookCheckError(RuntimeError):
@@ -116,6 +116,7 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
 
     on_rig = rig != SIMULATOR
     if on_rig:
+        rig = resolved(rig)  # each page runs in its own folder
         RigRun(rig)  # a bad spec or a missing calibration file fails here, before any page
     dest = stage(scale, root)
     done = []

@@ -37,16 +37,24 @@ def _figure_artifacts() -> dict[int, Callable[[Scale], Path]]:
     return {3: pipeline.fig3, 4: pipeline.fig4, 5: pipeline.fig5}
 
 
-def rig_note(rig: str) -> str:
-    """What a page built from a rig run says of it first: which run, with which calibration
-    (`rigrun.RigRun.calibrations`); empty for the simulator."""
+def rig_note(rig: str, scale: Scale | None = None) -> str:
+    """What a page built from a rig run says of it first: which run and, for `scale`'s
+    finished steps, with which calibration (`rigrun.RigRun.calibrations`); empty for the
+    simulator."""
     from .rigrun import SIMULATOR, RigRun
 
     if rig == SIMULATOR:
         return ""
     run = RigRun(rig)
-    return (f"**Built from the rig run `{run.name}`** ({rig!r}, folder `{run.folder}`), not "
-            "from the simulator.")
+    note = f"**Built from the rig run `{run.name}`** ({rig!r}, folder `{run.folder}`), not from the simulator"
+    if scale is not None:
+        sha = {k: v for k, v in run.calibrations(scale).items() if v}
+        if len(set(sha.values())) == 1:
+            note += f"; calibration SHA-256 {next(iter(sha.values()))[:12]}"
+        elif sha:
+            note += ("; the steps were taken with different calibrations: "
+                     + ", ".join(f"{k} {v[:12]}" for k, v in sha.items()))
+    return note + "."
 
 
 def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
@@ -70,7 +78,7 @@ def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
         from myst_nb import glue as _glue
 
         _glue("scale_note", Markdown(scale_note(scale_obj)), display=False)
-        _glue("rig_note", Markdown(rig_note(rig)), display=False)
+        _glue("rig_note", Markdown(rig_note(rig, scale_obj)), display=False)
     return scale_obj
 
 

@@ -7,8 +7,9 @@ an artifact of `cablerepro.store`, keyed by the scale as the simulator's are, in
 own folder `data/rigs/<name>/` (`CABLEREPRO_RIGS` overrides the parent): git-ignored, and
 no cleaning target removes it, since hours of hardware time are not a cache.  `<name>` is
 the calibration file's name without its suffix, so a recalibration of the same rig (new
-zeros, a new threshold) continues the same run; each step records the calibration's SHA-256
-it ran with (`RigRun.calibrations`), and the book states them.
+zeros, a new threshold) keeps the run's finished steps; each step records the calibration
+it ran with (`RigRun.calibrations`), and an experiment in progress refuses to continue with
+another (`experiment.check_config`), so its episodes never mix two set-ups.
 
 The book built with `rig=<spec>` (`make book RIG=real:rig.json`) reads these artifacts; a
 page that needs one that is missing runs that step on the rig, as the simulator's pages
@@ -259,6 +260,13 @@ class RigRun:
                      if config.is_file() else {})
         out["experiment"] = described.get("calibration_sha256")
         return out
+
+
+def resolved(spec: str) -> str:
+    """`spec` with a real rig's calibration path made absolute, so that a page executed in
+    another folder (papermill runs each in its own) finds the same file."""
+    kind, _, rest = spec.partition(":")
+    return f"real:{Path(rest).resolve()}" if kind == "real" and rest else spec
 
 
 def for_page(rig: str) -> RigRun | None:

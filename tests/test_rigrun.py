@@ -14,7 +14,7 @@ import pytest
 from cablerepro import bookbuild, pages
 from cablerepro.config import QUICK
 from cablerepro.paths import ROOT
-from cablerepro.rigrun import RigRun, for_page
+from cablerepro.rigrun import RigRun, for_page, resolved
 
 
 def _cell(kind: str, source: str, tags=()):
@@ -71,6 +71,9 @@ def test_a_rig_run_needs_a_rig_spec_and_its_calibration(tmp_path, monkeypatch):
     assert run.name == "lab-arm" and run.folder == tmp_path / "rigs" / "lab-arm"
     assert run.calibration == tmp_path / "lab-arm.json"
     assert RigRun("import:mylab.rigs:open_arm").name == "mylab.rigs-open_arm"
+    monkeypatch.chdir(tmp_path)  # a relative calibration path is made absolute for the pages
+    assert resolved("real:lab-arm.json") == f"real:{tmp_path / 'lab-arm.json'}"
+    assert resolved("import:mylab.rigs:open_arm") == "import:mylab.rigs:open_arm"
     with pytest.raises(ValueError, match="is the simulator"):
         bookbuild.execute("quick", 60, root=tmp_path, rig="sim:default")
 
@@ -143,6 +146,7 @@ def test_the_table_i_and_fig_2_pages_build_from_the_rig_run(rig_run, tmp_path):
         assert pages.SIM_ONLY not in tags and pages.RIG_ONLY in tags
         text = json.dumps(nb)
         assert f"the rig run `{run.name}`" in text and "Left out here" in text
+        assert f"calibration SHA-256 {run.calibrations(QUICK)['experiment'][:12]}" in text
     table = json.dumps(json.loads(Path(done[[p.stem for p in done].index(pages_[0])]).read_text()))
     assert "Target-Robot" in table and "Do nothing" in table and "Oracle" not in table
     assert "unpaired" in table
