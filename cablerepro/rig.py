@@ -32,6 +32,10 @@ class Observation:
     # the dilated camera-resolution mask, (CAMERA_H, CAMERA_W) uint8 in {0, 255}, when the
     # rig's threshold differs from the default
     mask: np.ndarray | None = None
+    # the cable's state where the rig knows it (the simulator): the polyline through the
+    # chain, (n_points, 2) float32 in mm, its first point at the end-effector; None on the
+    # real rig, which sees the cable only through the camera
+    state: np.ndarray | None = None
 
 
 class Rig(abc.ABC):

@@ -117,7 +117,8 @@ class SimRig(SnapshotRig):
         if self._obs is None:
             rgb = render_rgb(self.joints, self.cable_points())
             self._obs = Observation(rgb=rgb, image=imaging.rgb_to_grid(rgb),
-                                    joints=self.joints.copy())
+                                    joints=self.joints.copy(),
+                                    state=self.cable_points().astype(np.float32))
         return self._obs
 
     def snapshot(self) -> dict[str, np.ndarray]:

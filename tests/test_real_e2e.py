@@ -46,6 +46,7 @@ def test_collect_resume_on_emulated_rig(tmp_path):
 
     ds = load_dataset(out)
     assert len(ds) == N_FRAMES
+    assert ds.states is None  # the real rig sees the cable only through the camera
     # the resumed chain continues from where the arm is, with no pair across the gap
     assert ds.link.tolist() == [False] + [True] * 9 + [False] + [True] * 9
     assert len(ds.pairs()) == N_FRAMES - 2

@@ -139,6 +139,7 @@ class _ShardBuffer:
         self.frames: list[int] = []
         self.rgb: list[np.ndarray] = []
         self.rgb_frame: list[int] = []
+        self.states: list[np.ndarray | None] = []
 
     def add(self, frame: int, obs: Observation, target: np.ndarray | None, rgb: bool) -> None:
         image = np.asarray(obs.image)
@@ -156,6 +157,7 @@ class _ShardBuffer:
                             else np.asarray(target, np.float64))
         self.link.append(target is not None)
         self.frames.append(frame)
+        self.states.append(None if obs.state is None else np.asarray(obs.state, np.float32))
         if rgb:
             self.rgb.append(np.asarray(obs.rgb, np.uint8))
             self.rgb_frame.append(frame)
@@ -164,11 +166,17 @@ class _ShardBuffer:
         from ..imaging import CAMERA_H, CAMERA_W
 
         rgb = (np.stack(self.rgb) if self.rgb else np.zeros((0, CAMERA_H, CAMERA_W, 3), np.uint8))
-        return {"images": np.stack(self.images), "joints": np.stack(self.joints),
-                "targets": np.stack(self.targets), "link": np.array(self.link, np.bool_),
-                "frame": np.array(self.frames, np.int64), "chain": np.array(task.chain, np.int64),
-                "identity": np.array(task.identity), "rgb": rgb,
-                "rgb_frame": np.array(self.rgb_frame, np.int64)}
+        out = {"images": np.stack(self.images), "joints": np.stack(self.joints),
+               "targets": np.stack(self.targets), "link": np.array(self.link, np.bool_),
+               "frame": np.array(self.frames, np.int64), "chain": np.array(task.chain, np.int64),
+               "identity": np.array(task.identity), "rgb": rgb,
+               "rgb_frame": np.array(self.rgb_frame, np.int64)}
+        known = [s is not None for s in self.states]
+        if any(known) and not all(known):
+            raise DatasetError("the rig gave the cable's state for some frames of a shard only")
+        if all(known) and self.states:
+            out["states"] = np.stack(self.states)  # (n, n_points, 2) float32, mm
+        return out
 
 
 def _snapshot_arrays(rig: SnapshotRig) -> dict[str, np.ndarray]:

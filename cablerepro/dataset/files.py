@@ -117,6 +117,12 @@ def _check_shard(path: Path, z: dict[str, np.ndarray], identity: str, chain: int
             problems.append(f"{k} is {z[k].dtype}{z[k].shape}, expected {np.dtype(dtype)}{shape}")
     if not problems and z["images"].max(initial=0) > 1:
         problems.append("images hold values other than 0 and 1")
+    if "states" in z:  # the cable's state, where the rig knew it (the simulator)
+        st = z["states"]
+        if st.ndim != 3 or st.shape[0] != n or st.shape[2] != 2 or st.dtype != np.float32:
+            problems.append(f"states is {st.dtype}{st.shape}, expected float32({n}, points, 2)")
+        elif not np.isfinite(st).all():
+            problems.append("states hold values that are not finite")
     if problems:
         raise DatasetError(f"shard {path} does not match the manifest: " + "; ".join(problems))
 

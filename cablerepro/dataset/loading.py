@@ -33,7 +33,9 @@ class Pairs:
     Joints are normalised to [0, 1] by `kinematics.normalise`; `joints_next` are the joints
     measured at t+1 (the paper's J_t+1; a measured joint may pass +-90 deg by the servo's
     error, so by a little [0, 1]) and `target_next` the target commanded to get there.
-    `index` holds the (t, t+1) frame indices into the dataset."""
+    `index` holds the (t, t+1) frame indices into the dataset; `state_t` and `state_next` the
+    cable's polylines (mm) at t and t+1 where the dataset holds them (`Dataset.states`), for a
+    model that learns the cable's state (it still plans from images and joints alone)."""
 
     image_t: np.ndarray  # (n, 42, 64) float32 in {0, 1}
     joints_t: np.ndarray  # (n, 3) float32, normalised
@@ -41,6 +43,8 @@ class Pairs:
     image_next: np.ndarray  # (n, 42, 64) float32 in {0, 1}
     target_next: np.ndarray  # (n, 3) float32, normalised
     index: np.ndarray  # (n, 2) int64
+    state_t: np.ndarray | None = None  # (n, n_points, 2) float32, mm
+    state_next: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -59,6 +63,9 @@ class Dataset:
     link: np.ndarray  # (N,) bool, frame follows the previous one by a move
     meta: dict  # the manifest
     rgb: dict[int, np.ndarray] = field(default_factory=dict)  # frame index -> camera frame
+    # (N, n_points, 2) float32, mm: the cable's polyline at every frame where the rig knew it
+    # (the simulator); None for the real rig and for datasets collected before it was kept
+    states: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.images)
@@ -77,7 +84,9 @@ class Dataset:
                      joints_next=normalise(self.joints[u]).astype(np.float32),
                      image_next=self.images[u].astype(np.float32),
                      target_next=normalise(self.targets[u]).astype(np.float32),
-                     index=index)
+                     index=index,
+                     state_t=None if self.states is None else self.states[t],
+                     state_next=None if self.states is None else self.states[u])
 
     def split(self, n_val: int, drop_boundary: bool = True) -> tuple[Pairs, Pairs]:
         """Train and validation pairs: validation = the last `n_val` pairs.  With
@@ -114,6 +123,7 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("images", "joints", "targets",
                                                           "link", "frame", "chain")}
     rgb: dict[int, np.ndarray] = {}
+    states: list[np.ndarray | None] = []
     offset = 0
     for entry in manifest["chains"]:
         c, n_chain = entry["chain"], entry["n_frames"]
@@ -133,6 +143,7 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
             for k in ("images", "joints", "targets", "link", "frame"):
                 parts[k].append(z[k])
             parts["chain"].append(np.full(n, c, np.int64))
+            states.append(z["states"] if "states" in z else None)
             for fr, img in zip(z["rgb_frame"], z["rgb"], strict=True):
                 rgb[offset + int(fr)] = img
         offset += n_chain
@@ -140,5 +151,10 @@ def load_dataset(path: str | Path, scale: Scale | None = None) -> Dataset:
     if len(arrays["images"]) != total:
         raise DatasetError(f"{path} holds {len(arrays['images'])} frames, "
                            f"the manifest says {total}")
-    return Dataset(path=path, meta=manifest, rgb=rgb, **arrays)
+    # the states only where every shard has them, of one size (a collection continued from
+    # shards written before states were kept has none)
+    whole = (states and all(s is not None for s in states)
+             and len({s.shape[1] for s in states}) == 1)
+    return Dataset(path=path, meta=manifest, rgb=rgb,
+                   states=np.concatenate(states) if whole else None, **arrays)
 

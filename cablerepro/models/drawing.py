@@ -99,3 +99,37 @@ def to_frame(pos: torch.Tensor, axis: torch.Tensor, pts: torch.Tensor) -> tuple[
     u = d[..., 0] * axis[:, None, 0] + d[..., 1] * axis[:, None, 1]
     v = -d[..., 0] * axis[:, None, 1] + d[..., 1] * axis[:, None, 0]
     return u, v
+
+
+def mm_to_cells(points_mm: torch.Tensor) -> torch.Tensor:
+    """Table points (..., 2) in mm (x right, y away from the camera's bottom edge) -> grid
+    coordinates (..., 2) (column, row) in cells, as `joints_to_cells` places the arm."""
+    return torch.stack([points_mm[..., 0] * MM_TO_CELLS,
+                        (WORKSPACE_MM[1] - points_mm[..., 1]) * MM_TO_CELLS], dim=-1)
+
+
+#: The soft drawing's defaults (`draw_cable`), fitted by grid search to the simulator's grid
+#: images of 300 known states (MSE 0.00053 per cell, a fifth of the simulator's noise floor):
+#: a cell is lit where the cable's centre line passes within 0.75 of a cell of its centre
+#: (the dilated 5 mm cable then covers a tenth of it, `imaging.GRID_COVERAGE`).
+DRAW_REACH_CELLS = 0.75
+DRAW_SOFTNESS_CELLS = 0.04
+
+
+def draw_cable(points: torch.Tensor, grid_shape: tuple[int, int], *,
+               reach: float | torch.Tensor = DRAW_REACH_CELLS,
+               softness: float | torch.Tensor = DRAW_SOFTNESS_CELLS) -> torch.Tensor:
+    """The cable drawn on the model grid: polylines (B, P, 2) in grid cells (column, row) ->
+    images (B, H, W) in [0, 1], each cell sigmoid((reach - d) / softness) of the distance d
+    from its centre to the nearest segment.  Differentiable in the points, the reach and
+    the softness (a model may learn them)."""
+    if points.ndim != 3 or points.shape[-1] != 2 or points.shape[1] < 2:
+        raise ValueError(f"points must have shape (B, P >= 2, 2), got {tuple(points.shape)}")
+    h, w = grid_shape
+    ys, xs = torch.meshgrid(torch.arange(h, dtype=points.dtype, device=points.device) + 0.5,
+                            torch.arange(w, dtype=points.dtype, device=points.device) + 0.5,
+                            indexing="ij")
+    a, b = points[:, :-1], points[:, 1:]
+    d2 = segment_dist2(xs.reshape(-1), ys.reshape(-1), a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+    d = d2.amin(-1).clamp_min(1e-12).sqrt()  # (B, H*W)
+    return torch.sigmoid((reach - d) / softness).view(-1, h, w)
