@@ -23,6 +23,20 @@ html:
 
 sphinx:
   config:
+    # MathJax ships with the site (bookbuild.stage_mathjax copies it to _mathjax/mathjax/,
+    # which the build puts at the site's root): nothing loads from outside the site
+    html_extra_path: ["_mathjax"]
+    mathjax_path: "../mathjax/MathJax.js?config=TeX-AMS-MML_HTMLorMML-full"
+    # MathJax 2: the pages mark notebook content tex2jax_ignore; typeset Sphinx's maths
+    mathjax2_config:
+      tex2jax:
+        processClass: "math|tex2jax_process|mathjax_process|output_area"
+        inlineMath: [["\\(", "\\)"]]
+        displayMath: [["\\[", "\\]"]]
+        processEscapes: true
+      # the STIX web fonts are the ones the package ships
+      HTML-CSS: {availableFonts: [], preferredFont: null, webFont: "STIX-Web", imageFont: null}
+      SVG: {font: "STIX-Web"}
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
     nb_merge_streams: true

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -104,7 +105,48 @@ def stage(scale: str, root: Path = ROOT) -> Path:
                 or pages.is_text_notebook(Path(folder) / n)}
 
     shutil.copytree(root / "book", dest / "book", ignore=ignore)
+    stage_mathjax(dest)
     return dest
+
+
+#: Where the staged site keeps MathJax (`_config.yml`: html_extra_path and mathjax_path);
+#: not under _static, whose every script the book's theme would load on every page.
+MATHJAX_DIR = Path("_mathjax") / "mathjax"
+
+
+def stage_mathjax(src: Path) -> Path:
+    """Copy MathJax (2.7, as the `jupyter-server-mathjax` package ships it) into the staged
+    site, so that the built pages typeset their maths without loading anything from outside
+    the site."""
+    import jupyter_server_mathjax
+
+    origin = Path(jupyter_server_mathjax.__file__).parent / "static"
+    dest = src / MATHJAX_DIR
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(origin, dest)
+    return dest
+
+
+#: Attributes that make a browser fetch something as the page loads (links to other sites
+#: that a reader may follow, `<a href>`, are not among them).
+_FETCHING = re.compile(r"<(script|link|img|iframe|source|video|audio)\b[^>]*?\b(src|href)\s*=\s*"
+                       r"[\"']?((?:https?:)?//[^\"'\s>]+)", re.IGNORECASE)
+_CSS_URL = re.compile(r"url\(\s*[\"']?((?:https?:)?//[^\"')\s]+)", re.IGNORECASE)
+
+
+def outside_requests(html_dir: Path) -> list[str]:
+    """Every script, style sheet, font, image or frame a built page (or its CSS) would load
+    from outside the site: "<file>: <url>"; empty when the site works offline."""
+    found = []
+    for path in sorted(Path(html_dir).rglob("*")):
+        if path.suffix not in (".html", ".css") or not path.is_file():
+            continue
+        text = path.read_text(errors="replace")
+        urls = ([m.group(3) for m in _FETCHING.finditer(text)] if path.suffix == ".html"
+                else []) + [m.group(1) for m in _CSS_URL.finditer(text)]
+        found += [f"{path.relative_to(html_dir)}: {u}" for u in urls]
+    return found
 
 
 def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None = None,
@@ -183,6 +225,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if not args.no_html:
         html = build_html(ROOT / "_build" / args.scale / "src")
+        outside = outside_requests(html)
+        if outside:
+            print("[book] the built site loads from outside itself (it must work offline):\n  "
+                  + "\n  ".join(outside[:20]), file=sys.stderr)
+            return 1
         print(f"[book] site in {html.relative_to(ROOT)}")
     print(f"[book] done in {time.perf_counter() - t0:.0f} s")
     return 0
