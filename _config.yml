@@ -40,3 +40,6 @@ sphinx:
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
     nb_merge_streams: true
+    # the pages show figures, tables and prose; the code stays in the page's source (the
+    # download button, or `make lab`)
+    nb_remove_code_source: true

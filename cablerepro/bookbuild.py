@@ -200,6 +200,13 @@ def build_html(src: Path, root: Path = ROOT) -> Path:
     return html
 
 
+def code_on_pages(html_dir: Path) -> list[str]:
+    """The built pages that show a code cell's source (`_config.yml`: nb_remove_code_source
+    keeps the code in the page's source only): their paths, relative to `html_dir`."""
+    return [str(p.relative_to(html_dir)) for p in sorted(Path(html_dir).rglob("*.html"))
+            if 'class="cell_input' in p.read_text(errors="replace")]
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m cablerepro.bookbuild", description=__doc__)
     p.add_argument("--scale", default="full", choices=["quick", "full"])
@@ -229,6 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         if outside:
             print("[book] the built site loads from outside itself (it must work offline):\n  "
                   + "\n  ".join(outside[:20]), file=sys.stderr)
+            return 1
+        code = code_on_pages(html)
+        if code:
+            print(f"[book] pages show code cells: {', '.join(code)}", file=sys.stderr)
             return 1
         print(f"[book] site in {html.relative_to(ROOT)}")
     print(f"[book] done in {time.perf_counter() - t0:.0f} s")

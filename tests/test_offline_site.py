@@ -1,6 +1,7 @@
 """The built site works offline: MathJax ships with it (`bookbuild.stage_mathjax`, the
 mathjax_path of `_config.yml`), and the build fails on anything a page would load from
-outside the site (`bookbuild.outside_requests`)."""
+outside the site (`bookbuild.outside_requests`) and on a page that shows code
+(`bookbuild.code_on_pages`)."""
 
 from __future__ import annotations
 
@@ -52,3 +53,16 @@ def test_the_site_ships_the_mathjax_its_configuration_loads(tmp_path):
     assert (dest / "config" / f"{combined}.js").is_file()
     webfont = config["mathjax2_config"]["HTML-CSS"]["webFont"]
     assert (dest / "fonts" / "HTML-CSS" / webfont / "woff").is_dir()
+
+
+def test_code_on_pages_finds_the_pages_that_show_a_code_cell(tmp_path):
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "page.html").write_text(
+        '<div class="cell docutils container"><div class="cell_input docutils container">'
+        "<pre>x = 1</pre></div></div>")
+    (tmp_path / "clean.html").write_text(
+        '<div class="cell docutils container"><div class="cell_output docutils container">'
+        "<img src='x.png'></div></div>")
+    assert bookbuild.code_on_pages(tmp_path) == ["a/page.html"]
+    config = yaml.safe_load((ROOT / "_config.yml").read_text())["sphinx"]["config"]
+    assert config["nb_remove_code_source"] is True
