@@ -105,7 +105,6 @@ def stage(scale: str, root: Path = ROOT) -> Path:
                 or pages.is_text_notebook(Path(folder) / n)}
 
     shutil.copytree(root / "book", dest / "book", ignore=ignore)
-    stage_mathjax(dest)
     return dest
 
 
@@ -187,7 +186,9 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
 
 
 def build_html(src: Path, root: Path = ROOT) -> Path:
-    """Jupyter Book 1.x, warnings as errors, into `_build/html`."""
+    """Jupyter Book 1.x, warnings as errors, into `_build/html`, with MathJax staged beside
+    the pages (`stage_mathjax`)."""
+    stage_mathjax(src)
     with tempfile.TemporaryDirectory(dir=root / "_build") as tmp:
         jb = Path(sys.executable).with_name("jupyter-book")
         cmd = [str(jb), "build", str(src), "-W", "-n",

@@ -324,9 +324,14 @@ def fig3_arrays(net, scale: Scale, n_cases: int, cases: list | None = None) -> t
     return out, meta
 
 
+def fig3_n_cases(scale: Scale) -> int:
+    """How many episodes Fig. 3 shows by default: 6 at full scale, 2 at quick."""
+    return 6 if scale.name == "full" else 2
+
+
 def fig3(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> Path:
     """Fig. 3: gradient vs gradient + distance transform vs BBO on a few episodes."""
-    n_cases = n_cases or (6 if scale.name == "full" else 2)
+    n_cases = n_cases or fig3_n_cases(scale)
 
     def compute(work: Path) -> None:
         net, _ = load_model(scale)

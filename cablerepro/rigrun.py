@@ -13,7 +13,8 @@ another (`experiment.check_config`), so its episodes never mix two set-ups.
 
 The book built with `rig=<spec>` (`make book RIG=real:rig.json`) reads these artifacts; a
 page that needs one that is missing runs that step on the rig, as the simulator's pages
-compute theirs.  `cablerepro reproduce --rig <spec>` runs all three steps without the book.
+compute theirs.  `cablerepro reproduce --rig <spec>` runs the three steps and Figs. 3-5
+without the book.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from . import paths, store
 from .config import DATA_FIELDS, MODEL_FIELDS, Scale
+from .pipeline import PLAN_FIELDS
 from .rig import Rig
 
 if TYPE_CHECKING:
@@ -36,20 +38,9 @@ if TYPE_CHECKING:
 SIMULATOR = "sim"
 #: The fields of `Scale` a rig run's robot experiment depends on (the planners' and the
 #: protocol's; no oracle, no ablation).
-EXPERIMENT_FIELDS = MODEL_FIELDS + ("n_trials", "m_samples", "sigma2_robot", "bbo_range",
-                                    "grad_steps", "grad_lr", "mirror_average", "n_episodes",
-                                    "episode_steps", "target_step")
+EXPERIMENT_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step")
 #: The copy of the calibration file a rig's dataset keeps (the one its last frames used).
 CALIBRATION_COPY = "calibration.json"
-#: What only a simulator gives, and so what every page built from a rig run leaves out.
-SIMULATOR_ONLY = {
-    "oracle": "the oracle (it plans on the simulator itself, from a restored state)",
-    "paired": "paired execution of every method from one restored state",
-    "ablation": "the noise-level ablation (the same J* under other simulated noise levels)",
-    "noise_floor": "the simulator's noise floor (repeated outcomes of one state)",
-    "studies": "the studies made on the simulator (architectures, data scaling, method or "
-               "model, the paired design beside the paper's)",
-}
 
 
 def rigs_dir() -> Path:
@@ -196,7 +187,7 @@ class RigRun:
         """Fig. 3 (`pipeline.fig3_arrays`) on the first episodes of the rig's experiment."""
         from . import pipeline
 
-        n_cases = n_cases or (6 if scale.name == "full" else 2)
+        n_cases = n_cases or pipeline.fig3_n_cases(scale)
 
         def compute(work: Path) -> None:
             net, _ = self.load_model(scale)
@@ -211,6 +202,7 @@ class RigRun:
         from . import pipeline
 
         def compute(work: Path) -> None:
+            # the workers read the run's results only: no rig options (a camera) to send them
             arrays, meta = pipeline.fig4_arrays(scale, run=RigRun(self.spec))
             store.save_npz(work, arrays, {"scale": scale.to_dict(), "rig": self.spec, **meta})
 

@@ -115,10 +115,10 @@ class SimRig(SnapshotRig):
     def observe(self) -> Observation:
         """The current frame (rendered), its model-grid image and the joints; nothing moves."""
         if self._obs is None:
-            rgb = render_rgb(self.joints, self.cable_points())
+            points = self.cable_points()
+            rgb = render_rgb(self.joints, points)
             self._obs = Observation(rgb=rgb, image=imaging.rgb_to_grid(rgb),
-                                    joints=self.joints.copy(),
-                                    state=self.cable_points().astype(np.float32))
+                                    joints=self.joints.copy(), state=points.astype(np.float32))
         return self._obs
 
     def snapshot(self) -> dict[str, np.ndarray]:
