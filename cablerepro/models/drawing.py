@@ -133,3 +133,43 @@ def draw_cable(points: torch.Tensor, grid_shape: tuple[int, int], *,
     d2 = segment_dist2(xs.reshape(-1), ys.reshape(-1), a[..., 0], a[..., 1], b[..., 0], b[..., 1])
     d = d2.amin(-1).clamp_min(1e-12).sqrt()  # (B, H*W)
     return torch.sigmoid((reach - d) / softness).view(-1, h, w)
+
+
+#: Cells per side of the window around each segment's midpoint that `draw_cable_local`
+#: draws: a segment of the chain (10 mm, 0.82 cell) and the drawing's reach fit in it.
+LOCAL_WINDOW = 5
+
+
+def draw_cable_local(points: torch.Tensor, grid_shape: tuple[int, int], *,
+                     reach: float | torch.Tensor = DRAW_REACH_CELLS,
+                     softness: float | torch.Tensor = DRAW_SOFTNESS_CELLS,
+                     window: int = LOCAL_WINDOW) -> torch.Tensor:
+    """`draw_cable` for chains of short segments, at a fraction of its cost: each segment is
+    drawn only in the `window` x `window` cells around its midpoint and the image keeps the
+    brightest segment per cell (the same value, since the sigmoid falls with the distance).
+    Equal to `draw_cable` wherever every segment is shorter than ``window - 2 * (reach + 8 *
+    softness)`` cells (the cell beyond lies where the sigmoid is below 3e-4).
+    Differentiable in the points, the reach and the softness."""
+    if points.ndim != 3 or points.shape[-1] != 2 or points.shape[1] < 2:
+        raise ValueError(f"points must have shape (B, P >= 2, 2), got {tuple(points.shape)}")
+    if not isinstance(window, int) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    h, w = grid_shape
+    b = points.shape[0]
+    a, e = points[:, :-1], points[:, 1:]  # (B, S, 2)
+    half = (window - 1) // 2
+    k = torch.arange(window, device=points.device) - half
+    base = torch.floor(0.5 * (a + e)).detach().long()  # the cell of each midpoint
+    col = (base[..., 0, None, None] + k.view(1, 1, 1, -1)).expand(-1, -1, window, window)
+    row = (base[..., 1, None, None] + k.view(1, 1, -1, 1)).expand(-1, -1, window, window)
+    cx, cy = col.to(points.dtype) + 0.5, row.to(points.dtype) + 0.5  # (B, S, win, win)
+    ax, ay = a[..., 0, None, None], a[..., 1, None, None]
+    dx, dy = e[..., 0, None, None] - ax, e[..., 1, None, None] - ay
+    qx, qy = cx - ax, cy - ay
+    t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp(0, 1)
+    d = ((qx - t * dx).square() + (qy - t * dy).square()).clamp_min(1e-12).sqrt()
+    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    value = torch.sigmoid((reach - d) / softness) * inside
+    index = (row.clamp(0, h - 1) * w + col.clamp(0, w - 1)).reshape(b, -1)
+    image = points.new_zeros(b, h * w).scatter_reduce(1, index, value.reshape(b, -1), "amax")
+    return image.view(b, h, w)
