@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -31,6 +30,7 @@ import torch.nn.functional as F
 
 from .config import Scale
 from .models import ModelConfig, build_model, get, recipe, save_checkpoint, train_batch
+from .models.registry import lr_factor
 from .threads import torch_threads
 
 MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
@@ -154,16 +154,6 @@ def mirror_batch(img_t: torch.Tensor, jt: torch.Tensor, jn: torch.Tensor,
     return img_t.flip(-1), 1 - jt, 1 - jn, img_n.flip(-1)
 
 
-def _lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
-    """Learning-rate multiplier at optimiser step `step` of `steps`."""
-    if schedule == "constant":
-        return 1.0
-    if step < warmup:
-        return (step + 1) / warmup
-    t = (step - warmup) / max(1, steps - warmup)
-    return 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
-
-
 def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
         model_config=None, device: str | torch.device | None = None,
         progress: bool = True, seed: int = 0,
@@ -188,6 +178,11 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
     n_train = check_pairs(train_pairs, cfg, "train")
     check_pairs(val_pairs, cfg, "val")
     dev = resolve_device(device)
+    if rec.image_epochs is not None:  # a model of the cable's state: two stages
+        from . import train_state
+
+        return train_state.fit(train_pairs, val_pairs, scale, cfg=cfg, device=dev,
+                               progress=progress, seed=seed, threads=threads)
     torch.set_flush_denormal(True)  # denormal floats make CPU arithmetic many times slower
     with torch_threads((threads or os.cpu_count() or 1) if dev.type == "cpu" else None):
         torch.manual_seed(seed)
@@ -217,7 +212,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
                     img_t, jt, jn, img_n = (torch.where(flip.view(-1, *([1] * (a.dim() - 1))), b, a)
                                             for a, b in zip((img_t, jt, jn, img_n), m, strict=True))
                 for group in opt.param_groups:
-                    group["lr"] = lr * _lr_factor(schedule, step, steps, per_epoch)
+                    group["lr"] = lr * lr_factor(schedule, step, steps, per_epoch)
                 loss = F.mse_loss(model(img_t, jt, jn, check=False), img_n)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()

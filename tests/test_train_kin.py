@@ -13,6 +13,7 @@ from cablerepro import kinematics, models, paths
 from cablerepro import train as T
 from cablerepro.config import FULL, QUICK
 from cablerepro.models import KinConfig, KinematicForwardModel
+from cablerepro.models.registry import lr_factor
 from cablerepro.rigfactory import make_rig
 from cablerepro.studies import ablation as A
 
@@ -74,11 +75,11 @@ def test_the_simulator_is_mirror_symmetric(runs):
 
 
 def test_lr_schedule():
-    assert T._lr_factor("constant", 57, 100, 10) == 1.0
-    warm = [T._lr_factor("cosine", s, 100, 10) for s in range(10)]
+    assert lr_factor("constant", 57, 100, 10) == 1.0
+    warm = [lr_factor("cosine", s, 100, 10) for s in range(10)]
     assert warm[0] == pytest.approx(0.1) and warm[-1] == pytest.approx(1.0)
     assert np.all(np.diff(warm) > 0)
-    decay = [T._lr_factor("cosine", s, 100, 10) for s in range(10, 100)]
+    decay = [lr_factor("cosine", s, 100, 10) for s in range(10, 100)]
     assert decay[0] == pytest.approx(1.0) and decay[-1] < 0.01 and np.all(np.diff(decay) < 0)
 
 

@@ -12,6 +12,7 @@ trains.  The paper's architecture registers none: it trains with the scale's own
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,7 +32,9 @@ class Recipe:
     `schedule` (`SCHEDULES`), stopped after `patience` epochs without improvement (None:
     never; the best validation epoch's weights are kept either way), a random half of every
     batch mirrored about the base's axis when `mirror`, in minibatches of `batch` (None: the
-    scale's `batch_size`)."""
+    scale's `batch_size`).  `image_epochs` (None: one stage): a model of the cable's state
+    trains in two stages, the chain's points for the first ``epochs - image_epochs`` epochs,
+    then the image through its drawing for the last `image_epochs` (`train_state`)."""
 
     epochs: int
     lr: float
@@ -39,6 +42,7 @@ class Recipe:
     patience: int | None = None
     mirror: bool = True
     batch: int | None = None
+    image_epochs: int | None = None
 
     def __post_init__(self) -> None:
         def positive(name: str, v, optional: bool = False) -> None:
@@ -50,6 +54,10 @@ class Recipe:
         positive("epochs", self.epochs)
         positive("patience", self.patience, optional=True)
         positive("batch", self.batch, optional=True)
+        positive("image_epochs", self.image_epochs, optional=True)
+        if self.image_epochs is not None and self.image_epochs >= self.epochs:
+            raise ValueError(f"a recipe's image_epochs ({self.image_epochs}) must leave epochs "
+                             f"({self.epochs}) for the points' stage")
         if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not self.lr > 0:
             raise ValueError(f"a recipe's lr must be a positive number, got {self.lr!r}")
         if self.schedule not in SCHEDULES:
@@ -57,6 +65,17 @@ class Recipe:
                              f"{self.schedule!r}")
         if not isinstance(self.mirror, bool):
             raise ValueError(f"a recipe's mirror must be True or False, got {self.mirror!r}")
+
+
+def lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
+    """The learning-rate multiplier of `schedule` at optimiser step `step` of `steps`, after
+    `warmup` steps of linear warm-up ("cosine")."""
+    if schedule == "constant":
+        return 1.0
+    if step < warmup:
+        return (step + 1) / warmup
+    t = (step - warmup) / max(1, steps - warmup)
+    return 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
 
 
 RECIPE_FIELDS = tuple(f.name for f in dataclasses.fields(Recipe))
