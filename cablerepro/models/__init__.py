@@ -6,7 +6,9 @@ one module per architecture, each registered once (`registry`):
   kinematics;
 - `unet`: a FiLM U-Net over I_t and the drawn arm, all of it per candidate;
 - `frame`: I_t's features sampled per candidate in a window that turns with the
-  end-effector at J_t+1.
+  end-effector at J_t+1;
+- `state`: the cable as a chain of points, estimated from I_t, moved by an MLP of the
+  command and drawn on the grid.
 
 They share one interface (`base.ForwardModelBase`: ``encode`` once per plan, ``decode`` of
 many candidates against that code, the checks of `checks`); `drawing` draws the arm on the
@@ -15,7 +17,7 @@ grid for the last three; `averages` makes models of models (mirror averaging, en
 artefacts).  A planner that decodes in a loop should call `keep_freed_memory()` once.
 """
 
-from . import frame, kin, paper, unet  # noqa: F401 - each registers its architecture
+from . import frame, kin, paper, state, unet  # noqa: F401 - each registers its architecture
 from .averages import Ensemble, MirrorAveraged, for_planning, is_forward_model
 from .base import DECODE_CHUNK, ForwardModelBase
 from .checkpoint import (
@@ -51,13 +53,15 @@ from .registry import (
     train_batch,
     unused_fields,
 )
+from .state import StateConfig, StateForwardModel
 from .unet import UNetConfig, UNetForwardModel
 
 __all__ = [
     "ARCHITECTURES", "Architecture", "CHECKPOINT_FORMAT", "CheckpointError",
     "CheckpointNotFoundError", "DECODE_CHUNK", "Ensemble", "ForwardModel", "ForwardModelBase",
     "FrameConfig", "FrameForwardModel", "KinConfig", "KinematicForwardModel", "MirrorAveraged",
-    "ModelConfig", "ModelInputError", "Recipe", "UNetConfig", "UNetForwardModel",
+    "ModelConfig", "ModelInputError", "Recipe", "StateConfig", "StateForwardModel", "UNetConfig",
+    "UNetForwardModel",
     "block_artefact_ratio", "build_model", "count_parameters", "decode_repeats", "for_planning",
     "get", "is_forward_model", "keep_freed_memory", "key_values", "layer_summary", "layer_table",
     "load_checkpoint", "model_device", "recipe", "save_checkpoint", "scale_key", "time_decoder",

@@ -1,0 +1,235 @@
+"""The state-space model ("state"): the cable as a chain of points, moved by the joints and
+drawn on the grid.  The cable is 250 mm of 25 links; where the simulator records their
+joints (`Observation.state`, `Pairs.state_t`), the model learns them, and it still plans
+from images and joints alone:
+
+    encode (once per plan):  I_t -> a CNN's features of it
+    decode (per candidate):  features, J_t -> the chain s_t (in the end-effector's frame
+                             at J_t, its first point pinned there)
+                             s_t, J_t, J_t+1 -> the chain s_t+1 (an MLP, in the frame at
+                             J_t+1, a correction of the chain carried rigidly with the
+                             end-effector)
+                             s_t+1 -> I_t+1 (`drawing.draw_cable_local`, with a learned
+                             reach, softness and blur)
+
+The chain at t depends on the code and J_t alone, so a plan (one code, one J_t) estimates
+it once; per candidate only the dynamics' MLP and the drawing run.  It trains in two
+stages (`train_state.fit`): the chains' points first (needs a dataset that records
+them), then the image through the drawing, with mirrored pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..imaging import GRID_H, GRID_W
+from ..kinematics import N_JOINTS
+from .base import ForwardModelBase
+from .checks import ModelInputError, Sizes, shapes
+from .drawing import (
+    CABLE_CELLS,
+    DRAW_REACH_CELLS,
+    DRAW_SOFTNESS_CELLS,
+    LOCAL_WINDOW,
+    draw_cable_local,
+    end_effector_frame,
+    joints_to_cells,
+    to_frame,
+)
+from .registry import Architecture, Recipe, register
+
+N_POINTS = 26  # the simulator's chain: the end-effector and 25 link ends (`sim`)
+SCALE_CELLS = 10.0  # chain coordinates are given to the networks over this many cells
+
+
+@dataclass(frozen=True)
+class StateConfig(Sizes):
+    """Sizes of `StateForwardModel`; flat named values with defaults."""
+
+    grid_h: int = GRID_H
+    grid_w: int = GRID_W
+    n_joints: int = N_JOINTS
+    n_points: int = N_POINTS  # points of the chain, the first at the end-effector
+    enc_channels: tuple[int, ...] = (16, 32, 64, 64)  # a CNN of I_t, halving from the second
+    features: int = 256  # the code: I_t's features
+    est_hidden: int = 256  # the MLP of [code, J_t] that places the chain at t
+    dyn_hidden: int = 512  # the dynamics' MLP
+    dyn_layers: int = 3  # its hidden layers
+    sweep_steps: int = 4  # poses between J_t and J_t+1 whose end-effector path it is given
+    blur: int = 3  # side of the learned blur of the drawn chain (1: none)
+    window: int = LOCAL_WINDOW  # cells per side each segment is drawn in
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        for f in ("grid_h", "grid_w", "n_joints", "features", "est_hidden", "dyn_hidden",
+                  "dyn_layers", "sweep_steps", "blur", "window"):
+            v = getattr(self, f)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name}.{f} must be a positive integer, got {v!r}")
+        if isinstance(self.n_points, bool) or not isinstance(self.n_points, int) \
+                or self.n_points < 2:
+            raise ValueError(f"{name}.n_points must be an integer >= 2, got {self.n_points!r}")
+        if self.blur % 2 == 0:
+            raise ValueError(f"{name}.blur must be odd, got {self.blur!r}")
+        ch = tuple(self.enc_channels)
+        if len(ch) < 2 or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"{name}.enc_channels must be two or more positive integers, "
+                             f"got {ch!r}")
+        object.__setattr__(self, "enc_channels", ch)
+
+
+def _mlp(n_in: int, hidden: int, layers: int, n_out: int) -> nn.Sequential:
+    mods: list[nn.Module] = []
+    for i in range(layers):
+        mods += [nn.Linear(n_in if i == 0 else hidden, hidden), nn.SiLU()]
+    mods.append(nn.Linear(hidden, n_out))
+    with torch.no_grad():
+        mods[-1].weight.mul_(0.1)
+        mods[-1].bias.zero_()
+    return nn.Sequential(*mods)
+
+
+def joint_features(joints01: torch.Tensor) -> torch.Tensor:
+    """sin and cos of each joint angle (..., 3) -> (..., 6)."""
+    rad = torch.deg2rad(joints01 * 180.0 - 90.0)
+    return torch.cat([torch.sin(rad), torch.cos(rad)], dim=-1)
+
+
+class StateForwardModel(ForwardModelBase):
+    """f_theta(I_t, J_t, J_t+1) -> I_t+1 (eq. 1) through the cable's state (module text).
+
+    `chain_t(code, J_t)` and `chain_next(chain_t, J_t, J_t+1)` give the chains in grid
+    cells (B, n_points, 2) (column, row), `draw(chain)` the image; training supervises the
+    first two with the simulator's chains where it has them.  Joints normalised to [0, 1].
+    """
+
+    arch = "state"
+    chunking = None
+
+    def __init__(self, config: StateConfig | None = None) -> None:
+        super().__init__()
+        cfg = config or StateConfig()
+        self.config = cfg
+        layers, c_in = [], 3
+        for i, c in enumerate(cfg.enc_channels):
+            layers += [nn.Conv2d(c_in, c, 3 if i == 0 else 4, 1 if i == 0 else 2, 1), nn.SiLU()]
+            c_in = c
+        self.cnn = nn.Sequential(*layers)
+        with torch.no_grad():
+            h, w = self.cnn(torch.zeros(1, 3, cfg.grid_h, cfg.grid_w)).shape[-2:]
+        self.feat = nn.Linear(c_in * h * w, cfg.features)
+        n = cfg.n_points - 1  # the free points (the first is the end-effector)
+        self.est = _mlp(cfg.features + 2 * cfg.n_joints + 4, cfg.est_hidden, 2, 2 * n)
+        n_path = cfg.sweep_steps + 1
+        dyn_in = 4 * n + 4 * cfg.n_joints + 2 * n_path + 4
+        self.dyn = _mlp(dyn_in, cfg.dyn_hidden, cfg.dyn_layers, 2 * n)
+        # the chain's usual shape in the end-effector's frame, which the estimate corrects:
+        # straight out of it until `set_rest_shape` gives the training chains' mean
+        seg = CABLE_CELLS / (cfg.n_points - 1)
+        u = torch.arange(1, cfg.n_points, dtype=torch.float32) * seg
+        self.register_buffer("rest", torch.stack([u, torch.zeros_like(u)], -1))
+        self.reach = nn.Parameter(torch.tensor(float(DRAW_REACH_CELLS)))
+        self.log_softness = nn.Parameter(torch.tensor(float(DRAW_SOFTNESS_CELLS)).log())
+        k = torch.zeros(1, 1, cfg.blur, cfg.blur)
+        k[0, 0, cfg.blur // 2, cfg.blur // 2] = 1.0
+        self.blur = nn.Parameter(k)  # starts as no blur
+        coords = torch.stack(torch.meshgrid(
+            torch.linspace(-1, 1, cfg.grid_h), torch.linspace(-1, 1, cfg.grid_w), indexing="ij"))
+        self.register_buffer("coords", coords.unsqueeze(0), persistent=False)
+
+    @torch.no_grad()
+    def set_rest_shape(self, chains: torch.Tensor, joints: torch.Tensor) -> None:
+        """The mean shape of `chains` (N, n_points, 2) in the end-effector's frame at
+        `joints` (N, 3) becomes the shape the estimate of the chain at t corrects."""
+        n = self.config.n_points
+        if chains.dim() != 3 or chains.shape[1:] != (n, 2) or joints.shape != (len(chains), 3):
+            raise ValueError(f"set_rest_shape needs chains (N, {n}, 2) and joints (N, 3), got "
+                             f"{tuple(chains.shape)} and {tuple(joints.shape)}")
+        pos, axis = end_effector_frame(joints)
+        u, v = to_frame(pos, axis, chains[:, 1:])
+        self.rest.copy_(torch.stack([u.mean(0), v.mean(0)], -1))
+
+    # --- the three parts --------------------------------------------------------------------
+    def _encode(self, image_t: torch.Tensor) -> torch.Tensor:
+        b = image_t.shape[0]
+        x = self.cnn(torch.cat([image_t, self.coords.expand(b, -1, -1, -1)], dim=1))
+        return F.silu(self.feat(x.flatten(1)))
+
+    def check_code(self, code) -> None:
+        f = self.config.features
+        if not (isinstance(code, torch.Tensor) and code.dim() == 2 and code.shape[1] == f
+                and code.shape[0] >= 1):
+            raise ModelInputError(f"code must be (B, {f}) from encode(), got {shapes(code)}")
+
+    def chain_t(self, code: torch.Tensor, joints_t: torch.Tensor) -> torch.Tensor:
+        """The chain at t (B, n_points, 2) in grid cells from I_t's code and J_t."""
+        pos, axis = end_effector_frame(joints_t)
+        b = max(code.shape[0], joints_t.shape[0])
+        x = torch.cat([code.expand(b, -1), joint_features(joints_t).expand(b, -1),
+                       (pos / SCALE_CELLS).expand(b, -1), axis.expand(b, -1)], dim=1)
+        uv = self.rest + SCALE_CELLS * self.est(x).view(b, -1, 2)
+        return self._world(pos.expand(b, -1), axis.expand(b, -1), uv)
+
+    def chain_next(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
+                   joints_next: torch.Tensor) -> torch.Tensor:
+        """The chain at t+1 (B, n_points, 2) from the chain at t and the command."""
+        cfg = self.config
+        b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
+        p_t, a_t = end_effector_frame(joints_t)
+        p_n, a_n = end_effector_frame(joints_next)
+        free = chain_t[:, 1:]
+        u_t, v_t = to_frame(p_t.expand(chain_t.shape[0], -1), a_t.expand(chain_t.shape[0], -1),
+                            free)  # the chain where the gripper held it
+        u_n, v_n = to_frame(p_n, a_n, free.expand(b, -1, -1))  # and seen from the new gripper
+        s = torch.linspace(0, 1, cfg.sweep_steps + 2, dtype=joints_t.dtype,
+                           device=joints_t.device)[1:].view(1, -1, 1)
+        path_j = joints_t.unsqueeze(1) + s * (joints_next - joints_t).unsqueeze(1)
+        px, py = joints_to_cells(path_j)  # (B, steps + 1, 4)
+        pu, pv = to_frame(p_n, a_n, torch.stack([px[..., 3], py[..., 3]], dim=-1)
+                          .expand(b, -1, -1))
+        carried = torch.stack([u_t, v_t], -1).expand(b, -1, -1)
+        x = torch.cat([carried.flatten(1) / SCALE_CELLS,
+                       torch.stack([u_n, v_n], -1).flatten(1) / SCALE_CELLS,
+                       joint_features(joints_t).expand(b, -1), joint_features(joints_next),
+                       torch.cat([pu, pv], 1) / SCALE_CELLS,
+                       (p_n - p_t) / SCALE_CELLS, a_n], dim=1)
+        uv = carried + SCALE_CELLS * self.dyn(x).view(b, -1, 2)
+        return self._world(p_n, a_n, uv)
+
+    @staticmethod
+    def _world(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+        pts = to_world_points(pos, axis, uv)
+        return torch.cat([pos.unsqueeze(1), pts], dim=1)
+
+    def draw(self, chain: torch.Tensor) -> torch.Tensor:
+        """Chains (B, n_points, 2) -> images (B, 1, H, W) in [0, 1]."""
+        cfg = self.config
+        img = draw_cable_local(chain, (cfg.grid_h, cfg.grid_w), reach=self.reach,
+                               softness=self.log_softness.exp(), window=cfg.window)
+        img = img.unsqueeze(1)
+        if cfg.blur > 1:
+            img = F.conv2d(img, self.blur, padding=cfg.blur // 2)
+        return img.clamp(0.0, 1.0)
+
+    def _decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor) -> torch.Tensor:
+        return self.draw(self.chain_next(self.chain_t(code, joints_t), joints_t, joints_next))
+
+
+def to_world_points(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+    """Points (B, P, 2) as (u along the last link, v across it) in the frame (pos, axis)
+    (B, 2) -> grid cells (B, P, 2); `drawing.to_world` for per-example points."""
+    normal = torch.stack([-axis[:, 1], axis[:, 0]], dim=-1)
+    return (pos.unsqueeze(1) + uv[..., :1] * axis.unsqueeze(1)
+            + uv[..., 1:] * normal.unsqueeze(1))
+
+
+register(Architecture(
+    "state", StateForwardModel, StateConfig,
+    "the cable as a chain of points: estimated from I_t and J_t, moved by an MLP of the "
+    "command, drawn on the grid (`StateForwardModel`)",
+    recipe=Recipe(epochs=30, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=8),
+    keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs")))

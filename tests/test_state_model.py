@@ -1,0 +1,201 @@
+"""The state-space model ("state"): its local drawing against the full one, the chain pinned
+at the end-effector, the shared decode interface (shape, dtype, batch independence, device,
+checkpoint), its two-stage training on a quick dataset (refusing pairs without the cable's
+chain), the round trip from I_t to the chain and back to an image, and that the trained
+tiny model beats the mean image."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from cablerepro import models, train, train_state
+from cablerepro.config import QUICK
+from cablerepro.dataset import collect, load_dataset
+from cablerepro.imaging import GRID_H, GRID_SHAPE, GRID_W
+from cablerepro.models import StateConfig, StateForwardModel, build_model
+from cablerepro.models.drawing import draw_cable, draw_cable_local, end_effector_frame
+from cablerepro.models.registry import Recipe
+
+SMALL = QUICK.replace(model_arch="state")  # the quick scale's data and the recipe it gives
+
+
+def chains(n: int, seed: int = 0, seg: float = 0.815) -> torch.Tensor:
+    """Random chains of 26 points and `seg`-cell segments, some reaching off the grid."""
+    g = torch.Generator().manual_seed(seed)
+    ang = torch.cumsum(torch.randn(n, 25, generator=g) * 0.4, dim=1)
+    step = torch.stack([torch.cos(ang), torch.sin(ang)], dim=-1) * seg
+    start = torch.rand(n, 1, 2, generator=g) * torch.tensor([GRID_W + 8.0, GRID_H + 8.0]) - 4
+    return torch.cat([start, start + torch.cumsum(step, dim=1)], dim=1)
+
+
+def test_the_local_drawing_equals_the_full_one_for_short_segments():
+    pts = chains(64)
+    np.testing.assert_allclose(draw_cable_local(pts, GRID_SHAPE).numpy(),
+                               draw_cable(pts, GRID_SHAPE).numpy(), atol=1e-6)
+    for reach, soft in ((0.5, 0.1), (1.0, 0.02)):
+        np.testing.assert_allclose(
+            draw_cable_local(pts, GRID_SHAPE, reach=reach, softness=soft).numpy(),
+            draw_cable(pts, GRID_SHAPE, reach=reach, softness=soft).numpy(), atol=1e-4)
+    # segments longer than the window leave gaps that the full drawing fills
+    long = chains(8, seg=4.0)
+    gap = (draw_cable(long, GRID_SHAPE) - draw_cable_local(long, GRID_SHAPE)).abs().max()
+    assert gap > 0.5
+    p = pts[:4].clone().requires_grad_(True)
+    draw_cable_local(p, GRID_SHAPE).square().sum().backward()
+    assert torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="shape"):
+        draw_cable_local(pts[:, :1], GRID_SHAPE)
+    with pytest.raises(ValueError, match="window"):
+        draw_cable_local(pts, GRID_SHAPE, window=0)
+
+
+@pytest.fixture(scope="module")
+def fresh():
+    torch.manual_seed(0)
+    return build_model("state").eval()
+
+
+def test_both_chains_are_pinned_at_the_end_effector(fresh):
+    g = torch.Generator().manual_seed(1)
+    img = (torch.rand(3, 1, GRID_H, GRID_W, generator=g) > 0.9).float()
+    jt, jn = torch.rand(3, 3, generator=g), torch.rand(3, 3, generator=g)
+    with torch.no_grad():
+        ct = fresh.chain_t(fresh.encode(img), jt)
+        cn = fresh.chain_next(ct, jt, jn)
+    assert ct.shape == cn.shape == (3, 26, 2)
+    np.testing.assert_allclose(ct[:, 0], end_effector_frame(jt)[0], atol=1e-5)
+    np.testing.assert_allclose(cn[:, 0], end_effector_frame(jn)[0], atol=1e-5)
+
+
+def test_decode_shape_dtype_and_batch_independence(fresh):
+    g = torch.Generator().manual_seed(2)
+    img = (torch.rand(1, 1, GRID_H, GRID_W, generator=g) > 0.9).float()
+    jt, jn = torch.rand(1, 3, generator=g), torch.rand(7, 3, generator=g)
+    with torch.no_grad():
+        code = fresh.encode(img)
+        out = fresh.decode(code, jt, jn)
+        singly = torch.cat([fresh.decode(code, jt, jn[i:i + 1]) for i in range(7)])
+        expanded = fresh.decode(code.expand(7, -1), jt.expand(7, -1), jn)
+    assert out.shape == (7, 1, GRID_H, GRID_W) and out.dtype == torch.float32
+    assert float(out.min()) >= 0 and float(out.max()) <= 1
+    np.testing.assert_allclose(out.numpy(), singly.numpy(), atol=1e-5)
+    np.testing.assert_allclose(out.numpy(), expanded.numpy(), atol=1e-5)
+    assert not torch.equal(out[0], out[1])  # the candidates differ
+    with pytest.raises(models.ModelInputError, match="code must be"):
+        fresh.decode(torch.zeros(1, 3), jt, jn)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_decode_on_cuda_matches_the_cpu(fresh):  # pragma: no cover - needs a GPU
+    g = torch.Generator().manual_seed(3)
+    img = (torch.rand(1, 1, GRID_H, GRID_W, generator=g) > 0.9).float()
+    jt, jn = torch.rand(1, 3, generator=g), torch.rand(200, 3, generator=g)
+    with torch.no_grad():
+        cpu = fresh.decode(fresh.encode(img), jt, jn)
+        gpu_model = build_model("state", fresh.config).cuda().eval()
+        gpu_model.load_state_dict(fresh.state_dict())
+        gpu = gpu_model.decode(gpu_model.encode(img.cuda()), jt.cuda(), jn.cuda())
+    assert gpu.device.type == "cuda"
+    np.testing.assert_allclose(gpu.cpu().numpy(), cpu.numpy(), atol=1e-4)
+
+
+def test_the_config_and_recipe_refuse_bad_values():
+    with pytest.raises(ValueError, match="n_points"):
+        StateConfig(n_points=1)
+    with pytest.raises(ValueError, match="blur must be odd"):
+        StateConfig(blur=2)
+    with pytest.raises(ValueError, match="enc_channels"):
+        StateConfig(enc_channels=(16,))
+    with pytest.raises(ValueError, match="image_epochs"):
+        Recipe(epochs=4, lr=1e-3, image_epochs=4)
+    assert models.recipe(SMALL).image_epochs is not None  # the state model trains in stages
+
+
+def test_mirrored_pairs_mirror_the_chains_with_the_arm():
+    g = torch.Generator().manual_seed(4)
+    jt = torch.rand(5, 3, generator=g)
+    ct = chains(5)
+    ct[:, 0] = end_effector_frame(jt)[0]
+    batch = (torch.zeros(5, 1, GRID_H, GRID_W), jt, jt, torch.zeros(5, 1, GRID_H, GRID_W), ct, ct)
+    _, mj, _, _, mc, _ = train_state.mirrored(batch)
+    np.testing.assert_allclose(mc[:, 0], end_effector_frame(mj)[0], atol=1e-4)
+    np.testing.assert_allclose(train_state.mirrored(train_state.mirrored(batch))[4], ct,
+                               atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def small_data(tmp_path_factory):
+    ds = load_dataset(collect(SMALL, 3, tmp_path_factory.mktemp("ds") / "ds", workers=1,
+                              progress=False))
+    return ds.split(SMALL.n_val_pairs)
+
+
+@pytest.fixture(scope="module")
+def trained(small_data):
+    tr, va = small_data
+    return train.fit(tr, va, SMALL, progress=False, threads=1, seed=0)
+
+
+def test_training_refuses_pairs_without_the_cables_chain(small_data):
+    tr, va = small_data
+    bare = tr.__class__(**{**tr.__dict__, "state_t": None, "state_next": None})
+    with pytest.raises(train_state.MissingStatesError, match="records no chain"):
+        train.fit(bare, va, SMALL, progress=False, threads=1)
+
+
+def test_two_stages_and_the_record(trained):
+    model, rec = trained
+    rc = models.recipe(SMALL)
+    stages = [h["stage"] for h in rec["history"]]
+    assert stages == ["points"] * (rc.epochs - rc.image_epochs) + ["image"] * rc.image_epochs
+    assert rec["arch"] == "state" and rec["best_val_loss"] == min(h["val_loss"]
+                                                                  for h in rec["history"])
+    assert rec["history"][-1]["val_point_mm_next"] < rec["history"][0]["val_point_mm_next"]
+
+
+def test_the_trained_tiny_model_beats_the_mean_image(trained, small_data):
+    model, rec = trained
+    tr, va = small_data
+    mean_image = float(((va.image_next - tr.image_next.mean(0)) ** 2).mean())
+    assert rec["best_val_loss"] < mean_image
+    with torch.no_grad():  # and the record is what the model predicts
+        pred = model(torch.from_numpy(va.image_t).unsqueeze(1), torch.from_numpy(va.joints_t),
+                     torch.from_numpy(va.joints_next))
+    mse = float(((pred.squeeze(1).numpy() - va.image_next) ** 2).mean())
+    assert mse == pytest.approx(rec["best_val_loss"], rel=1e-4)
+
+
+def test_state_estimation_round_trip(trained, small_data):
+    """I_t -> the estimated chain -> drawn again: closer to I_t than the mean image, and the
+    chain's points closer to the simulator's than the untrained model's."""
+    model, _ = trained
+    tr, va = small_data
+    img = torch.from_numpy(va.image_t).unsqueeze(1)
+    jt = torch.from_numpy(va.joints_t)
+    true = models.drawing.mm_to_cells(torch.from_numpy(va.state_t))
+    torch.manual_seed(0)
+    untrained = build_model("state").eval()
+    with torch.no_grad():
+        est = model.chain_t(model.encode(img), jt)
+        redrawn = model.draw(est).squeeze(1).numpy()
+        before = untrained.chain_t(untrained.encode(img), jt)
+    mean_image = float(((va.image_t - tr.image_t.mean(0)) ** 2).mean())
+    assert float(((redrawn - va.image_t) ** 2).mean()) < mean_image
+    err = (est - true).norm(dim=-1).mean()
+    assert err < 0.7 * (before - true).norm(dim=-1).mean()
+
+
+def test_a_checkpoint_gives_the_same_decode(trained, tmp_path, small_data):
+    model, rec = trained
+    _, va = small_data
+    path = models.save_checkpoint(model, tmp_path / "state.pt", scale=SMALL.to_dict(),
+                                  history=rec["history"])
+    loaded, meta = models.load_checkpoint(path)
+    assert meta["arch"] == "state" and isinstance(loaded, StateForwardModel)
+    img = torch.from_numpy(va.image_t[:1]).unsqueeze(1)
+    jt, jn = torch.from_numpy(va.joints_t[:1]), torch.rand(20, 3)
+    with torch.no_grad():
+        np.testing.assert_array_equal(model.decode(model.encode(img), jt, jn).numpy(),
+                                      loaded.decode(loaded.encode(img), jt, jn).numpy())
