@@ -107,7 +107,7 @@ def test_the_config_and_recipe_refuse_bad_values():
     with pytest.raises(ValueError, match="blur must be odd"):
         StateConfig(blur=2)
     with pytest.raises(ValueError, match="enc_channels"):
-        StateConfig(enc_channels=(16,))
+        StateConfig(enc_channels=())
     with pytest.raises(ValueError, match="image_epochs"):
         Recipe(epochs=4, lr=1e-3, image_epochs=4)
     assert models.recipe(SMALL).image_epochs is not None  # the state model trains in stages

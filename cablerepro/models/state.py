@@ -54,7 +54,7 @@ class StateConfig(Sizes):
     grid_w: int = GRID_W
     n_joints: int = N_JOINTS
     n_points: int = N_POINTS  # points of the chain, the first at the end-effector
-    enc_channels: tuple[int, ...] = (16, 32, 64, 64)  # a CNN of I_t, halving from the second
+    enc_channels: tuple[int, ...] = (16, 32, 64)  # a CNN of I_t: 4 x 4 stride-2 convolutions
     features: int = 256  # the code: I_t's features
     est_hidden: int = 256  # the MLP of [code, J_t] that places the chain at t
     dyn_hidden: int = 512  # the dynamics' MLP
@@ -76,8 +76,8 @@ class StateConfig(Sizes):
         if self.blur % 2 == 0:
             raise ValueError(f"{name}.blur must be odd, got {self.blur!r}")
         ch = tuple(self.enc_channels)
-        if len(ch) < 2 or not all(isinstance(c, int) and c >= 1 for c in ch):
-            raise ValueError(f"{name}.enc_channels must be two or more positive integers, "
+        if not 1 <= len(ch) <= 5 or not all(isinstance(c, int) and c >= 1 for c in ch):
+            raise ValueError(f"{name}.enc_channels must be one to five positive integers, "
                              f"got {ch!r}")
         object.__setattr__(self, "enc_channels", ch)
 
@@ -115,8 +115,8 @@ class StateForwardModel(ForwardModelBase):
         cfg = config or StateConfig()
         self.config = cfg
         layers, c_in = [], 3
-        for i, c in enumerate(cfg.enc_channels):
-            layers += [nn.Conv2d(c_in, c, 3 if i == 0 else 4, 1 if i == 0 else 2, 1), nn.SiLU()]
+        for c in cfg.enc_channels:  # each halves the grid (5 x 8 cells after three)
+            layers += [nn.Conv2d(c_in, c, 4, 2, 1), nn.SiLU()]
             c_in = c
         self.cnn = nn.Sequential(*layers)
         with torch.no_grad():
