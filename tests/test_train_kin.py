@@ -191,6 +191,16 @@ def test_ablation_writes_its_table_and_resumes(tmp_path, monkeypatch):
         assert r["train_seconds"] > 0 and r["decode_ms_per_200"] > 0
     assert rows["paper"]["arch"] == "paper" and rows["kin"]["config"]["features"] == 8
     assert rows["kin"]["batch"] == rows["paper"]["batch"] == 32
+    # every row's predictions of the same validation pairs, beside the table
+    arrays, meta = A.read_examples(A.examples_path(out, None), table["settings"])
+    idx = arrays["index"]
+    assert len(idx) == A.EXAMPLE_PAIRS and idx[0] == 0 and idx[-1] == len(va.image_t) - 1
+    np.testing.assert_array_equal(arrays["image_next"], va.image_next[idx])
+    assert set(meta["variants"]) == {"kin", "paper"}
+    preds = [arrays[n] for n in meta["variants"].values()]
+    assert all(p.shape == (len(idx), 42, 64) and 0 <= p.min() and p.max() <= 1 for p in preds)
+    assert not np.array_equal(preds[0], preds[1])
+    assert A.read_examples(A.examples_path(out, None), {"other": "settings"}) == ({}, {})
 
     def no_training(*a, **k):
         raise AssertionError("a finished variant was trained again")
@@ -264,6 +274,21 @@ def test_ablation_sections_and_checkpoint_rows(tmp_path, monkeypatch):
     monkeypatch.setattr(T, "fit", no_training)
     row = both["full"]["rows"][0]
     assert row["checkpoint"] == "kin.pt" and row["checkpoint_sha256"] == store.sha256(ck)
+    # a checkpoint row measured before its examples were kept gets them on a rerun (loaded,
+    # not trained): the model's own predictions of those pairs
+    ex = A.examples_path(out, "full")
+    kept, _ = A.read_examples(ex)
+    ex.unlink()
+    A.ablation(scale, "unused", out, section="full", floor=0.0, variants=[
+        {"variant": "kin", "change": "trained elsewhere", "checkpoint": str(ck)}])
+    again, meta = A.read_examples(ex, both["full"]["settings"])
+    assert json.loads(out.read_text())["full"]["rows"][0] == row
+    np.testing.assert_array_equal(again[meta["variants"]["kin"]], kept[meta["variants"]["kin"]])
+    with torch.no_grad():
+        own = model(torch.from_numpy(va.image_t[again["index"]]).unsqueeze(1),
+                    torch.from_numpy(va.joints_t[again["index"]]),
+                    torch.from_numpy(va.joints_next[again["index"]]))[:, 0].numpy()
+    np.testing.assert_allclose(again[meta["variants"]["kin"]], own, atol=2e-3)  # float16
     assert row["val_mse"] == pytest.approx(T.evaluate(model, T.tensors(va, torch.device("cpu"))))
     assert row["ratio_to_floor"] is None  # a zero floor (the deterministic simulator)
     assert row["epochs"] == 1 and row["block_artefact_ratio_7x8"] > 0 and row["batch"] == 32

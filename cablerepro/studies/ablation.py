@@ -165,6 +165,54 @@ def _validation_predictions(model: torch.nn.Module, val_pairs: train.PairsLike) 
                           for i in range(0, len(img_t), train.EVAL_BATCH)]).numpy()
 
 
+def _take(pairs, index: np.ndarray):
+    """The pairs at `index` (every field of the dataclass)."""
+    return dataclasses.replace(pairs, **{f.name: None if getattr(pairs, f.name) is None
+                                         else getattr(pairs, f.name)[index]
+                                         for f in dataclasses.fields(pairs)})
+
+
+#: Validation pairs whose predictions the Fig. 2 page shows for every row of a table.
+EXAMPLE_PAIRS = 8
+
+
+def example_index(n_val: int) -> np.ndarray:
+    """The validation pairs shown for every row: `EXAMPLE_PAIRS` spread evenly over them."""
+    return np.unique(np.linspace(0, n_val - 1, min(EXAMPLE_PAIRS, n_val)).round().astype(int))
+
+
+def examples_path(out_path: str | Path, section: str | None) -> Path:
+    """The file beside the ablation table holding a section's example predictions."""
+    out_path = Path(out_path)
+    return out_path.with_name(f"{out_path.stem}-examples-{section or 'top'}.npz")
+
+
+def read_examples(path: str | Path, settings: dict | None = None) -> tuple[dict, dict]:
+    """(arrays, meta) of an examples file: "image_t", "image_next" and "index" of the pairs
+    and one prediction array per row, meta["variants"] naming each row's array; empty for a
+    missing or unreadable file and for one measured with other `settings`."""
+    try:
+        arrays, meta = store.load_npz(path)
+    except (OSError, ValueError, KeyError):
+        return {}, {}
+    if settings is not None and meta.get("settings") != settings:
+        return {}, {}
+    return arrays, meta
+
+
+def write_example(path: Path, settings: dict, val_pairs, index: np.ndarray, variant: str,
+                  pred: np.ndarray) -> None:
+    """Add (or replace) one row's predictions (n, H, W) of the pairs `index` to the examples
+    file of a table measured with `settings`."""
+    arrays, meta = read_examples(path, settings)
+    names = dict(meta.get("variants", {}))
+    name = names.get(variant, f"pred_{len(names):02d}")
+    names[variant] = name
+    arrays.update({"image_t": val_pairs.image_t[index], "image_next": val_pairs.image_next[index],
+                   "index": index, name: np.asarray(pred, dtype=np.float16)})
+    store.save_npz(path, arrays, {"settings": settings, "variants": names})
+
+
 def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
              kin_epochs: int | None = None, variants: list[dict] | None = None,
              floor: float | None = None, seed: int = 0, progress: bool = False,
@@ -183,11 +231,14 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
     variant with "mirror_average" true is measured as `models.MirrorAveraged` of the trained
     or loaded model (decode time included).
 
-    The table sits at the top of the file, or under `section` (the file's other parts are
-    kept either way).  Rewritten after every variant; a rerun keeps the rows already
-    measured for the same settings from the same checkpoint or training recipe (an
-    interrupted run resumes; a changed recipe or checkpoint is measured again).  `n_train` keeps only the
-    first that many training pairs (for a data-scaling curve); `extra_data`, a further
+    Every row's predictions of the same `EXAMPLE_PAIRS` validation pairs go into the file
+    beside the table (`examples_path`, read by `read_examples`), so that the page can show
+    what each architecture draws.  The table sits at the top of the file, or under
+    `section` (the file's other parts are kept either way).  Rewritten after every
+    variant; a rerun keeps the rows already measured for the same settings from the same
+    checkpoint or training recipe (an interrupted run resumes; a changed recipe or
+    checkpoint is measured again).  `n_train` keeps only the first that many training pairs
+    (for a data-scaling curve); `extra_data`, a further
     collection from other seeds (`pipeline.extra_dataset`), appends all its pairs to the
     training pairs first, so a curve can pass the dataset's own size on the same
     validation pairs."""
@@ -228,6 +279,8 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                 "sim_noise": scale.sim_noise,
                 "kin_epochs": recipe(scale.replace(model_arch="kin")).epochs, "seed": seed,
                 "n_train": len(train_pairs.image_t), "n_val": len(val_pairs.image_t)}
+
+    ex_path, ex_index = examples_path(out_path, section), example_index(len(val_pairs.image_t))
 
     def read_whole() -> dict:
         try:
@@ -276,6 +329,14 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         if (old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items())
                 and (config is None or old_row.get("config") == config)):
             rows.append(old_row)
+            have = read_examples(ex_path, settings)[1].get("variants", {})
+            if files and v["variant"] not in have:  # measured before the examples were kept
+                loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu")[0]
+                          for f in files]
+                model = loaded[0] if len(loaded) == 1 else Ensemble(loaded)
+                model = MirrorAveraged(model) if mirrored else model
+                write_example(ex_path, settings, val_pairs, ex_index, v["variant"],
+                              _validation_predictions(model, _take(val_pairs, ex_index))[:, 0])
             continue
         if last is not None and last[0] == weights:  # loaded or trained for the row before
             model, rec, history, source = last[1:]
@@ -297,6 +358,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         if mirrored:  # the trained weights, averaged with their own mirror image at use
             model = MirrorAveraged(model)
         pred = _validation_predictions(model, val_pairs)
+        write_example(ex_path, settings, val_pairs, ex_index, v["variant"], pred[ex_index, 0])
         # a checkpoint's (or a mirror-averaged model's) MSE from the same predictions (one
         # pass over the validation set); a trained model's from its training record
         mse = rec["best_val_loss"] if "best_val_loss" in rec and not mirrored else float(
