@@ -146,8 +146,9 @@ class Collections:
 
 def scaling_curves(ablation: dict) -> pd.DataFrame:
     """One row per (arch, noise, collection, n_train): the validation MSE against the number
-    of training pairs, from the kin screen's scaling points, the "scaling*" sections and the
-    paper architecture's rows in the screen and at all pairs; sorted along each curve."""
+    of training pairs, from the kin screen's scaling points, the "scaling*" sections, the
+    paper architecture's rows in the screen and at all pairs, and the all-pairs row of every
+    other architecture with a "scaling*" section; sorted along each curve."""
     import pandas as pd
 
     collections = Collections(ablation)
@@ -164,10 +165,14 @@ def scaling_curves(ablation: dict) -> pd.DataFrame:
     for name, sec in sorted(ablation.items()):
         if name.startswith("scaling") and isinstance(sec, dict) and sec.get("rows"):
             points.append(point(sec["rows"][0]["arch"], sec, sec["rows"][0]))
-    for sec in (ablation, ablation.get("full", {})):  # the paper architecture: screen, all pairs
+    # the paper architecture's rows of the screen and at all pairs, and the all-pairs row of
+    # every other architecture that has a curve
+    curved = {p["arch"] for p in points}
+    for sec in (ablation, ablation.get("full", {})):
         for r in sec.get("rows", []) if isinstance(sec, dict) else []:
-            if r["variant"] == "paper":
-                points.append(point("paper", sec, r))
+            if r["variant"] == r.get("arch", r["variant"]) and (
+                    r["variant"] == "paper" or sec is not ablation and r["variant"] in curved):
+                points.append(point(r["variant"], sec, r))
     curve = ["arch", "noise", "collection"]
     if not points:
         return pd.DataFrame(columns=[*curve, "n_train", "val_mse"])
