@@ -32,6 +32,7 @@ from .models import build_model, recipe, train_batch
 from .models.drawing import MM_TO_CELLS, mm_to_cells
 from .models.registry import lr_factor
 from .threads import torch_threads
+from .train import mirror_batch
 
 POINT_WEIGHT_IN_IMAGE_STAGE = 1e-4  # the points' loss (cells^2) beside the image MSE
 EVAL_BATCH = 512
@@ -59,12 +60,12 @@ def state_tensors(p, device: torch.device) -> tuple[torch.Tensor, ...]:
 
 def mirrored(batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
     """The pairs mirrored about the base's axis (`train.mirror_batch`), chains included."""
-    img_t, jt, jn, img_n, st, sn = batch
+    *pairs, st, sn = batch
 
     def flip(c: torch.Tensor) -> torch.Tensor:
         return torch.stack([GRID_W - c[..., 0], c[..., 1]], dim=-1)
 
-    return img_t.flip(-1), 1 - jt, 1 - jn, img_n.flip(-1), flip(st), flip(sn)
+    return (*mirror_batch(*pairs), flip(st), flip(sn))
 
 
 def losses(model, batch, stage: str) -> torch.Tensor:

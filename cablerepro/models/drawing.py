@@ -87,10 +87,11 @@ def end_effector_frame(joints01: torch.Tensor) -> tuple[torch.Tensor, torch.Tens
 
 
 def to_world(pos: torch.Tensor, axis: torch.Tensor, u: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Points (u along the link, v across it) of a frame (pos, axis) (B, 2) -> world (B, P, 2)."""
+    """Points (u along the link, v across it), (P,) shared or (B, P) per example, of a frame
+    (pos, axis) (B, 2) -> world (B, P, 2)."""
     normal = torch.stack([-axis[:, 1], axis[:, 0]], dim=-1)
-    return (pos.unsqueeze(1) + u.view(1, -1, 1) * axis.unsqueeze(1)
-            + v.view(1, -1, 1) * normal.unsqueeze(1))
+    return (pos.unsqueeze(1) + u.unsqueeze(-1) * axis.unsqueeze(1)
+            + v.unsqueeze(-1) * normal.unsqueeze(1))
 
 
 def to_frame(pos: torch.Tensor, axis: torch.Tensor, pts: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -39,6 +39,7 @@ from .drawing import (
     end_effector_frame,
     joints_to_cells,
     to_frame,
+    to_world,
 )
 from .registry import Architecture, Recipe, register
 
@@ -202,7 +203,7 @@ class StateForwardModel(ForwardModelBase):
 
     @staticmethod
     def _world(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
-        pts = to_world_points(pos, axis, uv)
+        pts = to_world(pos, axis, uv[..., 0], uv[..., 1])
         return torch.cat([pos.unsqueeze(1), pts], dim=1)
 
     def draw(self, chain: torch.Tensor) -> torch.Tensor:
@@ -217,14 +218,6 @@ class StateForwardModel(ForwardModelBase):
 
     def _decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor) -> torch.Tensor:
         return self.draw(self.chain_next(self.chain_t(code, joints_t), joints_t, joints_next))
-
-
-def to_world_points(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
-    """Points (B, P, 2) as (u along the last link, v across it) in the frame (pos, axis)
-    (B, 2) -> grid cells (B, P, 2); `drawing.to_world` for per-example points."""
-    normal = torch.stack([-axis[:, 1], axis[:, 0]], dim=-1)
-    return (pos.unsqueeze(1) + uv[..., :1] * axis.unsqueeze(1)
-            + uv[..., 1:] * normal.unsqueeze(1))
 
 
 register(Architecture(

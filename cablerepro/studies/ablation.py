@@ -281,6 +281,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                 "n_train": len(train_pairs.image_t), "n_val": len(val_pairs.image_t)}
 
     ex_path, ex_index = examples_path(out_path, section), example_index(len(val_pairs.image_t))
+    have_examples = set(read_examples(ex_path, settings)[1].get("variants", {}))
 
     def read_whole() -> dict:
         try:
@@ -329,8 +330,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         if (old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items())
                 and (config is None or old_row.get("config") == config)):
             rows.append(old_row)
-            have = read_examples(ex_path, settings)[1].get("variants", {})
-            if files and v["variant"] not in have:  # measured before the examples were kept
+            if files and v["variant"] not in have_examples:  # measured before they were kept
                 loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu")[0]
                           for f in files]
                 model = loaded[0] if len(loaded) == 1 else Ensemble(loaded)
