@@ -11,7 +11,7 @@ QUICK_SOURCES := _toc.yml _config.yml $(shell find book -name '*.ipynb' -o -name
 QUICK_RUN := $(BIN)/python -m cablerepro.bookbuild --scale quick --no-html --fresh-cache \
   --timeout $(NB_TIMEOUT)
 
-.PHONY: setup book test notebooks-quick reproduce lint mutate lab clean
+.PHONY: setup book test notebooks-quick reproduce lint mutate lab browser-check clean
 
 # A virtual environment from environment.lock (rebuilt when the lock changes), the
 # package itself, and Debian's libusb that pyrealsense2 links against.
@@ -73,6 +73,17 @@ PORT ?= 8888
 LAB_ARGS ?=
 lab: setup
 	$(BIN)/python -m cablerepro lab --port $(PORT) $(LAB_ARGS)
+
+# Every page of the built site (_build/html; `make book` first when it is missing) rendered in
+# headless Chromium: fails on console or script errors, missing images, untypeset maths and any
+# request outside the site; a screenshot per page in _build/screenshots (not in CI: it needs
+# Debian's chromium, installed here when missing, as root).
+browser-check: setup
+	@command -v chromium >/dev/null || { echo "installing Debian's chromium"; \
+	  (apt-get update -qq && apt-get install -y -qq chromium) || \
+	  { echo "could not install chromium: run 'apt-get install chromium' as root"; exit 1; }; }
+	test -f _build/html/index.html || $(MAKE) book
+	$(BIN)/python -m cablerepro.browsercheck --site _build/html --shots _build/screenshots
 
 lint: setup
 	$(BIN)/ruff check cablerepro tests
