@@ -22,7 +22,12 @@ html:
   extra_footer: ""
 
 sphinx:
+  # each page loads every script once (cablerepro/sphinxext.py)
+  extra_extensions: [cablerepro.sphinxext]
   config:
+    # the theme's light mode on a first visit (without it the theme reports an empty mode as
+    # an error in the browser's console)
+    html_context: {default_mode: light}
     # MathJax ships with the site (bookbuild.stage_mathjax copies it to _mathjax/mathjax/,
     # which the build puts at the site's root): nothing loads from outside the site
     html_extra_path: ["_mathjax"]
@@ -34,8 +39,15 @@ sphinx:
         inlineMath: [["\\(", "\\)"]]
         displayMath: [["\\[", "\\]"]]
         processEscapes: true
-      # the STIX web fonts are the ones the package ships
-      HTML-CSS: {availableFonts: [], preferredFont: null, webFont: "STIX-Web", imageFont: null}
+      # the STIX web fonts are the ones the package ships; the blank font that HTML-CSS
+      # measures against is named locally, not fetched from about:blank (which a browser
+      # refuses, with an error in its console)
+      HTML-CSS:
+        availableFonts: []
+        preferredFont: null
+        webFont: "STIX-Web"
+        imageFont: null
+        styles: {"@font-face": {font-family: "MathJax_Blank", src: "local('MathJax_Blank')"}}
       SVG: {font: "STIX-Web"}
     html_show_copyright: false
     suppress_warnings: ["mystnb.unknown_mime_type"]

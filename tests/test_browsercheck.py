@@ -75,3 +75,27 @@ def test_a_constructed_site_in_a_real_browser(tmp_path):
         assert words in bad
     assert problems == by_page["bad.html"]
     assert (tmp_path / "shots" / "index.png").stat().st_size > 0
+
+
+def test_the_build_keeps_each_script_once_in_order():
+    from sphinx.builders.html._assets import _JavaScript
+
+    from cablerepro import sphinxext
+
+    a = _JavaScript(None, body="const THEBE_JS_URL = 1")
+    same = _JavaScript("", body="const THEBE_JS_URL = 1")  # added again, with "" for None
+    f, g = _JavaScript("_static/a.js"), _JavaScript("_static/a.js", **{"async": "async"})
+    scripts = [f, a, g, same, _JavaScript("_static/a.js")]
+    assert sphinxext.unique_scripts(scripts) == [f, a, g]
+
+
+def test_the_book_config_loads_the_extension_and_names_a_theme_mode():
+    import yaml
+
+    from cablerepro.paths import ROOT
+
+    cfg = yaml.safe_load((ROOT / "_config.yml").read_text())["sphinx"]
+    assert "cablerepro.sphinxext" in cfg["extra_extensions"]
+    assert cfg["config"]["html_context"]["default_mode"] in ("light", "dark", "auto")
+    blank = cfg["config"]["mathjax2_config"]["HTML-CSS"]["styles"]["@font-face"]
+    assert "about:blank" not in blank["src"]
