@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import readable
 from .config import Scale, get_scale
 
 if TYPE_CHECKING:
@@ -59,8 +60,8 @@ def rig_note(rig: str, scale: Scale | None = None) -> str:
 
 def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
           glue: bool = True) -> Scale:
-    """The page's Scale (from its papermill parameter), the book's plot style and table
-    width, and the "scale_note" and "rig_note" (`rig_note`: the page's `rig` parameter)
+    """The page's Scale (from its papermill parameter), the book's plot style and tables
+    (`readable`), and the "scale_note" and "rig_note" (`rig_note`: the page's `rig` parameter)
     glued for the page's prose (`glue=False` outside a book build)."""
     import matplotlib.pyplot as plt
 
@@ -73,6 +74,7 @@ def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
     import pandas as pd
 
     pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
+    readable.install()  # every table a page displays, in words and readable numbers
     if glue:
         from IPython.display import Markdown
         from myst_nb import glue as _glue
