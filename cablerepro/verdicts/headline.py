@@ -1,0 +1,94 @@
+"""The summary page's table of the paper's Table I claims: per part of each claim, the
+paper's printed numbers, this study's with the 95 % interval of the difference, the verdict
+at the fitted unit and over the declared range of W2² units, as a Markdown table whose claims
+link to the page that explains them.  W2² is the headline cost because the paper's unit
+under W1 would need an image wider than the paper's camera gives (the Table I page has both
+costs)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from ..paper import table1_value
+from . import combine
+from .table1 import CLAIM_TITLES, STAT_LABELS, TABLE1_CLAIMS, ClaimVerdict
+
+#: The cost of the headline verdicts.
+HEADLINE_COST = "w2"
+#: The page that explains the Table I claims.
+TABLE1_PAGE = "fig6_table1_robot_experiment"
+#: The paper's Table I column of each statistic.
+PAPER_COLUMN = {"emd_mean": "emd_mean", "w125": "w125_mean", "w175": "w175_mean"}
+
+
+def range_verdict(claim: ClaimVerdict, cost: str = HEADLINE_COST) -> str:
+    """The claim's verdict over the fitted unit and the declared range of units of one cost
+    (each unit's verdict combines the claim's parts; the units' verdicts are combined by the
+    same rule, `combine`)."""
+    grid = claim.grid[claim.grid["cost"] == cost]
+    if not len(grid):
+        raise ValueError(f"claim {claim.name!r} was not judged at any {cost} unit")
+    return combine([combine(list(g["verdict"])) for _, g in grid.groupby("width_px")])
+
+
+def _number(stat: str, x: float, signed: bool = False, unit: bool = True) -> str:
+    if x != x:  # NaN
+        return "–"
+    if stat == "emd_mean":
+        text = f"{x:+,.0f}" if signed else f"{x:,.0f}"
+    else:
+        text = (f"{x:+.1f}" if signed else f"{x:.1f}") + (
+            "" if not unit else " points" if signed else " %")
+    return text.replace("-", "−")
+
+
+def headline_rows(claims: Mapping[str, ClaimVerdict], fit) -> list[dict[str, str]]:
+    """One row per part of every Table I claim that `claims` decided (the parts at the fitted
+    unit of the headline cost), in words and formatted numbers; a mean EMD in the paper's unit
+    as `fit` (the headline cost's `units.UnitFit`) converts it."""
+    if fit.cost != HEADLINE_COST:
+        raise ValueError(f"the headline is at the {HEADLINE_COST} unit; got a {fit.cost} fit")
+    rows = []
+    for name, _sentence, parts in TABLE1_CLAIMS:
+        if name not in claims:
+            continue
+        c = claims[name]
+        if len(c.parts) != len(parts):
+            raise ValueError(f"claim {name!r} has {len(c.parts)} judged parts, Table I {len(parts)}")
+        whole_fitted, whole_range = c.at_fitted.get(HEADLINE_COST, "–"), range_verdict(c)
+        for i, ((pair, stat, a, b), v) in enumerate(zip(parts, c.parts, strict=True)):
+            pa, pb = (table1_value(pair, m, PAPER_COLUMN[stat]) for m in (a, b))
+            # ours in the paper's unit: a mean EMD converts, a share does not
+            a_, b_, d, lo, hi = ((float(fit.to_paper(x)) for x in (v.a, v.b, v.difference, v.lo, v.hi))
+                                 if stat == "emd_mean" else (v.a, v.b, v.difference, v.lo, v.hi))
+            rows.append({
+                "claim": CLAIM_TITLES[name] if i == 0 else "",
+                "statistic": f"{STAT_LABELS[stat]}, {v.a_label} vs {v.b_label}",
+                "paper": f"{_number(stat, pa)} vs {_number(stat, pb)}",
+                "here": f"{_number(stat, a_)} vs {_number(stat, b_)}",
+                "difference (95 % interval)": (f"{_number(stat, d, True)} "
+                                               f"({_number(stat, lo, True, False)} to "
+                                               f"{_number(stat, hi, True, False)})"),
+                "this part": v.verdict,
+                "claim, at the fitted unit": whole_fitted if i == 0 else "",
+                "claim, over the range of units": whole_range if i == 0 else "",
+            })
+    return rows
+
+
+def headline_markdown(claims: Mapping[str, ClaimVerdict], fit, page: str = TABLE1_PAGE) -> str:
+    """`headline_rows` as a Markdown table; each claim's name links to `page`."""
+    rows = headline_rows(claims, fit)
+    if not rows:
+        raise ValueError("no Table I claim was decided")
+    heads = list(rows[0])
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for r in rows:
+        cells = [r[h] for h in heads]
+        if cells[0]:
+            cells[0] = f"{{doc}}`{cells[0]} <{page}>`"
+        for j, h in enumerate(heads):
+            if h != "claim" and cells[j] in ("holds", "does not hold", "undecided", "partly"):
+                cells[j] = f"**{cells[j]}**"
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
