@@ -9,6 +9,9 @@ server, with a screenshot per page.  A page fails on
 - an image that did not load;
 - maths left untypeset: ``\\(``, ``\\[`` or ``$$`` in the visible text once MathJax is done.
 
+Per page it also reports the reading time of its visible text, how far its most shrunk figure
+is scaled down, and how many tables are wider than the text column (scrollable).
+
 ``python -m cablerepro.browsercheck [--site _build/html] [--shots _build/screenshots]``;
 `make browser-check`.  The verdict on what a page recorded is `page_problems`, a plain
 function of the recorded events (tested without a browser).
@@ -52,6 +55,17 @@ _BROKEN_IMAGES = """() => Array.from(document.images)
 _VISIBLE_TEXT = "() => document.querySelector('main') ? " \
                 "document.querySelector('main').innerText : document.body.innerText"
 
+_FIGURES = """() => Array.from(document.querySelectorAll('main img'))
+  .filter(i => i.naturalWidth > 0)
+  .map(i => [i.getAttribute('src') || '', i.naturalWidth, Math.round(i.getBoundingClientRect().width)])"""
+
+_TABLES = """() => { const col = document.querySelector('main article') || document.querySelector('main');
+  const right = col.getBoundingClientRect().right;
+  return Array.from(document.querySelectorAll('main table'))
+    .filter(t => t.getBoundingClientRect().right > right + 1).length; }"""
+#: Reading speed of the prose (words per minute) for a page's reading time.
+WORDS_PER_MINUTE = 200
+
 
 @dataclass
 class PageRecord:
@@ -64,6 +78,26 @@ class PageRecord:
     failed: list[str] = field(default_factory=list)  # "<url>: <reason or status>"
     broken_images: list[str] = field(default_factory=list)
     text: str = ""
+    figures: list = field(default_factory=list)  # [src, natural px, displayed px]
+    tables_wider: int = 0  # tables wider than the text column (shown scrollable)
+
+    @property
+    def reading_minutes(self) -> float:
+        """The page's visible text at `WORDS_PER_MINUTE`."""
+        return len(self.text.split()) / WORDS_PER_MINUTE
+
+    @property
+    def smallest_figure_scale(self) -> float | None:
+        """The smallest displayed / natural width of the page's figures (None: no figure)."""
+        scales = [shown / natural for _src, natural, shown in self.figures if natural]
+        return min(scales) if scales else None
+
+    def summary(self) -> str:
+        scale = self.smallest_figure_scale
+        return (f"{len(page_problems(self))} problem(s); reading {self.reading_minutes:.1f} min; "
+                f"{len(self.figures)} figure(s)"
+                + (f", the most shrunk shown at {100 * scale:.0f} % of its width" if scale else "")
+                + f"; {self.tables_wider} table(s) wider than the text column")
 
 
 def raw_maths(text: str) -> list[str]:
@@ -145,6 +179,8 @@ def record_page(browser, base: str, page_path: str, shot: Path | None) -> PageRe
         page.evaluate(_WAIT_FOR_MATHS)
         rec.broken_images = page.evaluate(_BROKEN_IMAGES)
         rec.text = page.evaluate(_VISIBLE_TEXT)
+        rec.figures = page.evaluate(_FIGURES)
+        rec.tables_wider = page.evaluate(_TABLES)
         if shot is not None:
             shot.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(shot), full_page=True)
@@ -193,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for r in records:
-        print(f"[browser] {r.page}: {len(page_problems(r))} problem(s)")
+        print(f"[browser] {r.page}: {r.summary()}")
     if problems:
         print("[browser] problems:\n  " + "\n  ".join(problems), file=sys.stderr)
         return 1

@@ -28,6 +28,15 @@ def test_each_kind_of_problem_is_named_with_its_page(field, value, words):
     assert len(problems) == 1 and problems[0].startswith("p/q.html: ") and words in problems[0]
 
 
+def test_a_record_reports_reading_time_figure_scale_and_wide_tables():
+    rec = bc.PageRecord("a.html", text="word " * 400, figures=[["a.png", 1400, 700], ["b.png", 500, 500]],
+                        tables_wider=2)
+    assert rec.reading_minutes == 2.0 and rec.smallest_figure_scale == 0.5
+    assert rec.summary() == ("0 problem(s); reading 2.0 min; 2 figure(s), the most shrunk shown at "
+                             "50 % of its width; 2 table(s) wider than the text column")
+    assert bc.PageRecord("b.html").smallest_figure_scale is None
+
+
 def test_raw_maths_keeps_only_lines_with_markers():
     assert bc.raw_maths("plain\nstill \\[x\\] raw\nprice in $ only") == ["still \\[x\\] raw"]
 
@@ -75,6 +84,8 @@ def test_a_constructed_site_in_a_real_browser(tmp_path):
         assert words in bad
     assert problems == by_page["bad.html"]
     assert (tmp_path / "shots" / "index.png").stat().st_size > 0
+    clean = next(r for r in records if r.page == "index.html")
+    assert clean.figures == [["img/ok.png", 1, 1]] and clean.tables_wider == 0
 
 
 def test_the_build_keeps_each_script_once_in_order():
