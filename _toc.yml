@@ -6,6 +6,8 @@ chapters:
   - file: book/simulator
   - file: book/notebooks/fig1_rig_and_images
   - file: book/notebooks/fig2_forward_model
+    sections:
+      - file: book/notebooks/fig2_models_compared
   - file: book/notebooks/fig3_gradient_vs_bbo
   - file: book/notebooks/fig4_ik_and_solutions
   - file: book/notebooks/fig5_pareto_front
