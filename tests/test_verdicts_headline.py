@@ -64,8 +64,11 @@ def test_rows_give_the_papers_numbers_ours_in_its_unit_and_the_verdicts():
 def test_the_markdown_links_each_claim_and_refuses_a_w1_fit_or_nothing():
     c, _ = _claim("gradient_local_minima", ["holds", "holds"], {})
     md = headline.headline_markdown({"gradient_local_minima": c}, FIT)
-    assert "{doc}`" in md and "<fig6_table1_robot_experiment>`" in md and "**holds**" in md
-    assert md.count("\n") == 3  # header, rule, two parts
+    assert md.startswith("{doc}`Gradient's Target-Inferred EMD much larger "
+                         "<fig6_table1_robot_experiment>`: **holds** at the fitted unit, "
+                         "**holds** over the range of units.")
+    lines = md.splitlines()
+    assert lines[2].startswith("| part | paper | here |") and len(lines) == 6  # two parts
     with pytest.raises(ValueError, match="w2 unit"):
         headline.headline_rows({}, units.UnitFit("w1", 1.0, 1.0, 1.0, 0.95, 1, 1, 1))
     with pytest.raises(ValueError, match="no Table I claim"):

@@ -77,18 +77,21 @@ def headline_rows(claims: Mapping[str, ClaimVerdict], fit) -> list[dict[str, str
 
 
 def headline_markdown(claims: Mapping[str, ClaimVerdict], fit, page: str = TABLE1_PAGE) -> str:
-    """`headline_rows` as a Markdown table; each claim's name links to `page`."""
+    """`headline_rows` as Markdown: per claim a line with its name (a link to `page`) and its
+    verdicts, then a table of its parts."""
     rows = headline_rows(claims, fit)
     if not rows:
         raise ValueError("no Table I claim was decided")
-    heads = list(rows[0])
-    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    cols = ("statistic", "paper", "here", "difference (95 % interval)", "this part")
+    heads = ("part", "paper", "here", "difference (95 % interval)", "verdict")
+    out: list[str] = []
     for r in rows:
-        cells = [r[h] for h in heads]
-        if cells[0]:
-            cells[0] = f"{{doc}}`{cells[0]} <{page}>`"
-        for j, h in enumerate(heads):
-            if h != "claim" and cells[j] in ("holds", "does not hold", "undecided", "partly"):
-                cells[j] = f"**{cells[j]}**"
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        if r["claim"]:
+            out += ["" if not out else "", f"{{doc}}`{r['claim']} <{page}>`: "
+                    f"**{r['claim, at the fitted unit']}** at the fitted unit, "
+                    f"**{r['claim, over the range of units']}** over the range of units.", "",
+                    "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+        cells = [r[c] for c in cols]
+        cells[-1] = f"**{cells[-1]}**"
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out).strip("\n")
