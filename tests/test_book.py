@@ -143,14 +143,20 @@ STAGED = ROOT / "_build" / "quick" / "src"
 REQUIRE_BOOK = os.environ.get("CABLEREPRO_BOOK_CHECKS") == "1"
 
 
-@pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
-def test_executed_quick_notebooks_pass_the_check(rel):
+def executed_quick(rel: str) -> Path:
+    """The notebook `rel` as executed at quick scale; a skip (a failure under `make test`)
+    where it was not executed."""
     path = STAGED / (rel + ".ipynb")
     if not path.exists():
         if REQUIRE_BOOK:
             pytest.fail(f"{path} was not executed (make notebooks-quick)")
         pytest.skip(f"{path} was not executed (`make test` executes the quick book first)")
-    bookbuild.check_executed(path)
+    return path
+
+
+@pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
+def test_executed_quick_notebooks_pass_the_check(rel):
+    bookbuild.check_executed(executed_quick(rel))
 
 
 @pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
@@ -159,12 +165,7 @@ def test_every_glue_a_page_shows_is_glued_by_its_code(rel):
     full build's -W would fail on it; this finds it at quick scale, in `make test`)."""
     import re
 
-    path = STAGED / (rel + ".ipynb")
-    if not path.exists():
-        if REQUIRE_BOOK:
-            pytest.fail(f"{path} was not executed (make notebooks-quick)")
-        pytest.skip(f"{path} was not executed")
-    nb = nbformat.read(path, as_version=4)
+    nb = nbformat.read(executed_quick(rel), as_version=4)
     shown = {m.group(1) for c in nb.cells if c.cell_type == "markdown"
              for m in re.finditer(r"\{glue(?::\w+)?\}`([^`:]+)", c.source)}
     glued = {o.get("metadata", {}).get("scrapbook", {}).get("name")

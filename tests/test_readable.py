@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from cablerepro import readable as rd
-from tests.test_book import REQUIRE_BOOK, STAGED, TOC_NOTEBOOKS
+from tests.test_book import TOC_NOTEBOOKS, executed_quick
 
 
 @pytest.mark.parametrize("x, shown", [
@@ -69,12 +69,7 @@ def test_install_outside_ipython_does_nothing():
 
 @pytest.mark.parametrize("rel", TOC_NOTEBOOKS)
 def test_every_table_of_the_executed_quick_book_is_readable(rel):
-    path = STAGED / (rel + ".ipynb")
-    if not path.exists():
-        if REQUIRE_BOOK:
-            pytest.fail(f"{path} was not executed (make notebooks-quick)")
-        pytest.skip(f"{path} was not executed")
-    nb = nbformat.read(path, as_version=4)
+    nb = nbformat.read(executed_quick(rel), as_version=4)
     for c in nb.cells:
         for o in c.get("outputs", []) if c.cell_type == "code" else []:
             html = o.get("data", {}).get("text/html", "")
