@@ -274,11 +274,11 @@ def format_duration(seconds: float) -> str:
 def scale_note(scale) -> str:
     """A sentence (Markdown) that says what the numbers of a page executed at `scale` mean."""
     if scale.name == "quick":
-        return (f"**This page was executed at `quick` scale** ({scale.n_pairs} training pairs, "
+        return (f"**This page was executed at the *quick* scale** ({scale.n_pairs} training pairs, "
                 f"{scale.n_episodes} episodes, {scale.n_trials} TPE trials): its numbers only "
                 "show that the code runs end to end; they say nothing about the paper's claims, "
                 "and neither do the verdicts below.")
-    return (f"This page was executed at `{scale.name}` scale: {scale.n_pairs:,} pairs, "
+    return (f"This page was executed at the *{scale.name}* scale: {scale.n_pairs:,} pairs, "
             f"{scale.n_episodes} episodes, {scale.n_trials} TPE trials and m = "
             f"{scale.m_samples} samples, the paper's sizes.")
 

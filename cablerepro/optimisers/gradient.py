@@ -30,6 +30,9 @@ from .checks import PlanInputError, check_plan_joints
 from .model_ops import Context, make_context
 
 DT_LOSS = "sum(P*D)/(sum(P)+1e-6)/hypot(H-1,W-1) + MSE(P, I_target)"
+#: The same loss as the book typesets it (LaTeX).
+DT_LOSS_TEX = (r"\frac{\sum_c P_c D_c}{\left(\sum_c P_c + 10^{-6}\right)\sqrt{(H-1)^2 + (W-1)^2}}"
+               r" + \mathrm{MSE}(P, I_{target})")
 LOSSES = ("mse", "dt")
 
 
