@@ -1,6 +1,7 @@
 """The main pages (the introduction, the summary and each figure's page; not their
 continuation pages, the specification or the rig's manual) speak to a reader of the paper:
-no code identifiers in their prose or in the sentences their code glues into it."""
+no code identifiers, file names or hashes in their prose or in the sentences their code glues
+into it."""
 
 from __future__ import annotations
 
@@ -28,6 +29,21 @@ def code_in_prose(markdown: str) -> list[str]:
     return [c for c in _INLINE_CODE.findall(text) if not c.startswith(COMMANDS)]
 
 
+_NAMES = re.compile(r"\b[\w-]+\.(?:json|pt|npz|py|yml|csv|ipynb)\b|\b[0-9a-f]{10,}\b")
+
+
+def names_in_prose(markdown: str) -> list[str]:
+    """File names and hashes in `markdown`, outside fenced blocks and commands."""
+    text = re.sub(r"```.*?```", "", markdown, flags=re.S)
+    text = _INLINE_CODE.sub(lambda m: "" if m.group(1).startswith(COMMANDS) else m.group(0), text)
+    return _NAMES.findall(text)
+
+
+def test_the_name_check_finds_files_and_hashes_outside_commands():
+    text = "the checkpoint model-full-18c5b64f6067.pt, SHA-256 9a06a0425209; `make book RIG=real:rig.json`"
+    assert names_in_prose(text) == ["model-full-18c5b64f6067.pt", "9a06a0425209"]
+
+
 def test_the_check_finds_identifiers_and_lets_roles_and_commands_pass():
     text = ("The model (`cablerepro.models`) uses {glue:text}`n_params:,.0f` weights; run "
             "`make book`.\n```{code-cell}\nx = `not prose`\n```\n{doc}`page`")
@@ -43,7 +59,8 @@ def _prose(path: Path) -> str:
 
 @pytest.mark.parametrize("rel", MAIN_PAGES)
 def test_main_page_prose_names_no_code(rel):
-    assert code_in_prose(_prose(ROOT / (rel + ".md"))) == []
+    prose = _prose(ROOT / (rel + ".md"))
+    assert code_in_prose(prose) == [] and names_in_prose(prose) == []
 
 
 @pytest.mark.parametrize("rel", MAIN_PAGES)
@@ -54,5 +71,6 @@ def test_main_page_glued_sentences_name_no_code(rel):
         for o in c.get("outputs", []) if c.cell_type == "code" else []:
             for kind, v in o.get("data", {}).items():
                 if "markdown" in kind:
-                    found += code_in_prose("".join(v) if isinstance(v, list) else v)
+                    text = "".join(v) if isinstance(v, list) else v
+                    found += code_in_prose(text) + names_in_prose(text)
     assert found == []
