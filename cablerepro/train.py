@@ -30,6 +30,7 @@ import torch.nn.functional as F
 
 from .config import Scale
 from .models import ModelConfig, build_model, get, recipe, save_checkpoint, train_batch
+from .models.averages import mirror_batch
 from .models.registry import lr_factor
 from .threads import torch_threads
 
@@ -143,15 +144,6 @@ def evaluate(model: torch.nn.Module, data: tuple[torch.Tensor, ...]) -> float:
             pred = model(img_t[s], jt[s], jn[s], check=False)
             total += float(F.mse_loss(pred, img_n[s], reduction="sum"))
     return total / img_n.numel()
-
-
-def mirror_batch(img_t: torch.Tensor, jt: torch.Tensor, jn: torch.Tensor,
-                 img_n: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """The pairs mirrored about the arm base's axis: images flipped left-right and every
-    joint angle negated ((deg + 90) / 180 -> 1 - that).  The rig is symmetric about that
-    axis (the base sits at the middle of the table's long edge), so a mirrored pair is as
-    likely as the pair itself (tests/test_dataset.py checks it on the simulator)."""
-    return img_t.flip(-1), 1 - jt, 1 - jn, img_n.flip(-1)
 
 
 def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,

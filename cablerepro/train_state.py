@@ -29,10 +29,10 @@ import torch.nn.functional as F
 
 from .imaging import GRID_W
 from .models import build_model, recipe, train_batch
+from .models.averages import mirror_batch
 from .models.drawing import MM_TO_CELLS, mm_to_cells
 from .models.registry import lr_factor
 from .threads import torch_threads
-from .train import mirror_batch
 
 POINT_WEIGHT_IN_IMAGE_STAGE = 1e-4  # the points' loss (cells^2) beside the image MSE
 EVAL_BATCH = 512
@@ -59,7 +59,7 @@ def state_tensors(p, device: torch.device) -> tuple[torch.Tensor, ...]:
 
 
 def mirrored(batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
-    """The pairs mirrored about the base's axis (`train.mirror_batch`), chains included."""
+    """The pairs mirrored about the base's axis (`models.averages.mirror_batch`), chains included."""
     *pairs, st, sn = batch
 
     def flip(c: torch.Tensor) -> torch.Tensor:

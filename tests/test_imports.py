@@ -1,5 +1,5 @@
 """The package's import graph: no cycle among its modules, and the domain never imports the
-command layer (`cli`, `bench`, `__main__`, `bookbuild`) or argparse.
+command layer (`cli`, `bench`, `__main__`, `bookbuild`, `browsercheck`) or argparse.
 
 Every `import` and `from ... import` is read with `ast`, at module level and inside
 functions alike, since a function-level import is a dependency all the same.  An import of
@@ -95,8 +95,8 @@ def cycles(edges: dict[str, set[str]]) -> list[list[str]]:
 
 def command_layer(root: Path, package: str = PACKAGE) -> set[str]:
     """The command layer's modules: `cli` and its submodules, `bench`, `__main__`,
-    `bookbuild`."""
-    names = {f"{package}.{m}" for m in ("cli", "bench", "__main__", "bookbuild")}
+    `bookbuild`, `browsercheck`."""
+    names = {f"{package}.{m}" for m in ("cli", "bench", "__main__", "bookbuild", "browsercheck")}
     return names | {m for m in modules(root, package) if m.startswith(f"{package}.cli.")}
 
 

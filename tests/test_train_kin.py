@@ -50,7 +50,8 @@ def test_kinematics_is_mirror_symmetric_about_the_base_axis():
 
 def test_the_simulator_is_mirror_symmetric(runs):
     """Negated joint commands from a mirrored state give the mirrored cable and image, so a
-    mirrored training pair (`train.mirror_batch`) is one the rig could produce."""
+    mirrored training pair (`models.averages.mirror_batch`, which training uses) is one the
+    rig could produce."""
     (img_a, j_a, cab_a), (img_b, j_b, cab_b), (img_c, _, _) = runs
     for a, b in zip(cab_a, cab_b, strict=True):
         mirrored = np.stack([kinematics.WORKSPACE_MM[0] - a[:, 0], a[:, 1]], axis=1)
@@ -63,7 +64,7 @@ def test_the_simulator_is_mirror_symmetric(runs):
         assert a.sum() > 10
     # and the comparison can fail: another motion's outcome is not the mirror image
     assert np.mean(img_a[-1][:, ::-1] != img_c[-1]) > 0.01
-    # train.mirror_batch maps the rig's pair onto the mirrored rig's pair
+    # mirror_batch maps the rig's pair onto the mirrored rig's pair
     f = lambda x: torch.as_tensor(np.ascontiguousarray(x), dtype=torch.float32)[None]  # noqa: E731
     jt, jn = (f(kinematics.normalise(j)) for j in (j_a[0], j_a[1]))
     it, inext = f(img_a[0])[None], f(img_a[1])[None]

@@ -14,6 +14,16 @@ from .base import ForwardModelBase
 from .checks import ModelInputError
 
 
+def mirror_batch(img_t: torch.Tensor, jt: torch.Tensor, jn: torch.Tensor,
+                 img_n: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """The pairs mirrored about the arm base's axis: images flipped left-right and every
+    joint angle negated ((deg + 90) / 180 -> 1 - that).  The rig is symmetric about that
+    axis (the base sits at the middle of the table's long edge), so a mirrored pair is as
+    likely as the pair itself (tests/test_dataset.py checks it on the simulator); training
+    mirrors pairs with it, `MirrorAveraged` mirrors predictions the same way."""
+    return img_t.flip(-1), 1 - jt, 1 - jn, img_n.flip(-1)
+
+
 def is_forward_model(model) -> bool:
     """Whether `model` is one of the package's forward models (they take `check=False`)."""
     return isinstance(model, (ForwardModelBase, MirrorAveraged, Ensemble))
@@ -22,7 +32,7 @@ def is_forward_model(model) -> bool:
 class MirrorAveraged(nn.Module):
     """f_sym(I_t, J_t, J_t+1) = 1/2 [f(I_t, J_t, J_t+1) + M f(M I_t, 1 - J_t, 1 - J_t+1)] for
     a trained forward model f, M the left-right flip of a 42 x 64 grid (joints normalised,
-    so 1 - J negates every angle: `train.mirror_batch`).
+    so 1 - J negates every angle: `mirror_batch`).
 
     The rig is symmetric about the base's axis, so a mirrored pair is as likely as the pair
     itself; the best predictor (the conditional mean of I_t+1) is then mirror-equivariant,
