@@ -324,6 +324,24 @@ def fig3_arrays(net, scale: Scale, n_cases: int, cases: list | None = None) -> t
     return out, meta
 
 
+def noise_floor(scale: Scale) -> tuple[float, int]:
+    """The simulator's noise floor under any forward model's MSE (`floors.noise_floor_mse`,
+    8 repeats) at the scale's noise level and seed, over 40 states at full scale and 6 at
+    quick -> (floor, states); measured once and kept in the cache, for every page that
+    quotes it."""
+    from .studies.floors import noise_floor_mse
+
+    n_states = 40 if scale.name == "full" else 6
+
+    def compute(work: Path) -> None:
+        store.atomic_write_json(work, {"floor_mse": noise_floor_mse(
+            scale.sim_noise, n_states=n_states, repeats=8, seed=scale.seed)})
+
+    path = store.artifact("noise-floor", scale, key(scale, ("sim_noise", "seed")) + f"-{n_states}",
+                          compute, suffix=".json")
+    return float(json.loads(path.read_text())["floor_mse"]), n_states
+
+
 def fig3_n_cases(scale: Scale) -> int:
     """How many episodes Fig. 3 shows by default: 6 at full scale, 2 at quick."""
     return 6 if scale.name == "full" else 2

@@ -50,3 +50,22 @@ def test_the_command_is_one_joint_target_and_the_state_may_be_the_reset_itself()
 def test_bad_input_named(kwargs, word):
     with pytest.raises(ValueError, match=word):
         repeat_spread(**kwargs)
+
+
+def test_the_pages_noise_floor_is_measured_once_and_kept(tmp_path, monkeypatch):
+    from cablerepro import pipeline
+    from cablerepro.config import QUICK
+    from cablerepro.studies import floors
+
+    monkeypatch.setenv("CABLEREPRO_CACHE", str(tmp_path))
+    calls = []
+    real = floors.noise_floor_mse
+
+    def counted(*args, **kwargs):
+        calls.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(floors, "noise_floor_mse", counted)
+    first = pipeline.noise_floor(QUICK)
+    assert pipeline.noise_floor(QUICK) == first and len(calls) == 1
+    assert first == (real(QUICK.sim_noise, n_states=6, repeats=8, seed=QUICK.seed), 6)
