@@ -118,6 +118,43 @@ def evaluation(scale: Scale) -> tuple[Any, dict, dict]:
     return load_evaluation(pipeline.evaluation(scale))
 
 
+def robot_experiment(scale: Scale, run: Any = None, *, glue: bool = True) -> tuple[Any, ...]:
+    """What the Table I pages start from: (rows, images, arrays, the main run's rows at the
+    scale's training seed with the floors, episodes) of the robot experiment, from the rig
+    run `run` (`rigrun.RigRun`) when given, else from the simulator; and their notes glued
+    for the prose (episodes, training seeds, pairing, the oracle's trials, the grid cell,
+    the EMD floor)."""
+    from . import episodes, imaging, pipeline, verdicts
+
+    df, images, arrays = (pipeline.evaluation_frame(scale) if run is None
+                          else run.evaluation_frame(scale))
+    main = df[df.model.isin(["main", "none"]) & df.model_seed.isin([scale.seed, -1])]
+    n_episodes = int(main["episode"].nunique())
+    if glue:
+        from IPython.display import Markdown
+        from myst_nb import glue as _glue
+
+        seeds = sorted(int(s) for s in df.loc[df.model == "main", "model_seed"].unique())
+        n_more = int(df.loc[(df.model == "main") & (df.model_seed != scale.seed), "episode"].nunique())
+        one = f"one forward model, training seed {seeds[0] if seeds else scale.seed}"
+        paired = verdicts.is_paired(df)
+        notes = {
+            "n_episodes": n_episodes, "n_seeds": len(seeds), "n_seed_episodes": n_more,
+            "seeds_note": Markdown(
+                f"the std accounts for the {len(seeds)} training seeds of the forward model, the "
+                f"further seeds on the first {n_more} episodes" if n_more else
+                one + ("" if paired else "; each method's episodes resampled on their own")),
+            "pairing_note": Markdown(
+                "paired within an episode" if paired else
+                "unpaired: each method resampled on its own episodes, as the paper's protocol "
+                "gives no two methods the same episode"),
+            "oracle_trials": scale.oracle_trials,
+            "cell_mm": float(785.0 / imaging.GRID_W), "emd_floor": episodes.EMD_FLOOR}
+        for name, value in notes.items():
+            _glue(name, value, display=False)
+    return df, images, arrays, main, n_episodes
+
+
 def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *,
                     n_boot: int = 2000) -> tuple[Any, pd.DataFrame, dict]:
     """The answer to "does Ours beat BBO, and why?" (`method_or_model.answer`) for `scale`:
