@@ -13,6 +13,7 @@ chapters:
   - file: book/notebooks/fig5_pareto_front
   - file: book/notebooks/fig6_table1_robot_experiment
     sections:
+      - file: book/notebooks/method_or_model
       - file: book/notebooks/table1_continued
   - file: book/notebooks/beyond_the_paper
   - file: book/real_rig

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import urlsplit
 
+from .pages import WORDS_PER_MINUTE
 from .paths import ROOT
 
 #: Pages Sphinx writes that are not the book's (no content of their own to check).
@@ -63,8 +64,6 @@ _TABLES = """() => { const col = document.querySelector('main article') || docum
   const right = col.getBoundingClientRect().right;
   return Array.from(document.querySelectorAll('main table'))
     .filter(t => t.getBoundingClientRect().right > right + 1).length; }"""
-#: Reading speed of the prose (words per minute) for a page's reading time.
-WORDS_PER_MINUTE = 200
 
 
 @dataclass

@@ -10,6 +10,7 @@ text diff, and no executed output can be committed with it.  `bookbuild` turns e
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -89,3 +90,27 @@ def write_text_notebook(nb, dest: str | Path) -> Path:
 def notebook_sources(folder: str | Path = NOTEBOOK_DIR) -> list[Path]:
     """The text notebooks in `folder`, sorted."""
     return sorted(p for p in Path(folder).glob("*.md") if is_text_notebook(p))
+
+
+#: Reading speed of a page's prose, in words per minute.
+WORDS_PER_MINUTE = 200
+_FENCE = re.compile(r"```.*?```", re.S)
+
+
+def prose_words(nb: nbformat.NotebookNode) -> int:
+    """The words a reader reads on an executed page: its Markdown cells (fenced blocks
+    aside) and the Markdown its code wrote or glued into them; tables and code are not prose."""
+    words = 0
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            words += len(_FENCE.sub("", cell.source).split())
+            continue
+        for out in cell.get("outputs", []) if cell.cell_type == "code" else []:
+            text = out.get("data", {}).get("text/markdown", "")
+            words += len(("".join(text) if isinstance(text, list) else text).split())
+    return words
+
+
+def reading_minutes(nb: nbformat.NotebookNode) -> float:
+    """How long the prose of an executed page takes to read at `WORDS_PER_MINUTE`."""
+    return prose_words(nb) / WORDS_PER_MINUTE

@@ -1,7 +1,7 @@
 """The main pages (the introduction, the summary and each figure's page; not their
 continuation pages, the specification or the rig's manual) speak to a reader of the paper:
 no code identifiers, file names or hashes in their prose or in the sentences their code glues
-into it."""
+into it, and each reads in minutes (detail goes to the continuation pages)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ from cablerepro import pages, paper
 from cablerepro.paths import ROOT
 from tests.test_book import executed_quick
 
+#: The longest a main page's prose may take to read (`pages.reading_minutes`).
+MAX_READING_MINUTES = 8.0
 MAIN_PAGES = ["book/intro", "book/notebooks/summary"] + [
     f"book/notebooks/{f.notebook}" for f in paper.FIGURES]
 #: Inline code a reader may type: the commands that build the book and run the study.
@@ -74,3 +76,34 @@ def test_main_page_glued_sentences_name_no_code(rel):
                     text = "".join(v) if isinstance(v, list) else v
                     found += code_in_prose(text) + names_in_prose(text)
     assert found == []
+
+
+def test_the_reading_time_counts_prose_and_glued_sentences_not_code_or_tables():
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("one two three\n```{code-cell}\nnot prose at all\n```"),
+        nbformat.v4.new_code_cell("x = 1", outputs=[
+            nbformat.v4.new_output("display_data", data={"text/markdown": "four five",
+                                                          "text/html": "<table>six</table>"}),
+            nbformat.v4.new_output("execute_result", data={"text/plain": "seven"})]),
+    ])
+    assert pages.prose_words(nb) == 5
+    assert pages.reading_minutes(nb) == 5 / pages.WORDS_PER_MINUTE
+
+
+def _executed(rel: str, scale: str) -> Path:
+    if scale == "quick":
+        return executed_quick(rel)
+    path = ROOT / "_build" / scale / "src" / (rel + ".ipynb")  # left by `make book`
+    if not path.exists() or "papermill" not in nbformat.read(path, as_version=4).metadata:
+        pytest.skip(f"{path} was not executed at {scale} scale (make book)")
+    return path
+
+
+@pytest.mark.parametrize("scale", ["quick", "full"])
+@pytest.mark.parametrize("rel", MAIN_PAGES)
+def test_main_page_reads_in_minutes(rel, scale):
+    """At quick scale (CI) and, where `make book` ran here, at full scale, whose verdict
+    sentences are longer."""
+    minutes = pages.reading_minutes(nbformat.read(_executed(rel, scale), as_version=4))
+    assert minutes <= MAX_READING_MINUTES, (
+        f"{rel} takes {minutes:.1f} min to read; move detail to its continuation page")

@@ -137,7 +137,7 @@ def test_the_table_i_and_fig_2_pages_build_from_the_rig_run(rig_run, tmp_path):
     shutil.copytree(ROOT / "book", tmp_path / "book",
                     ignore=shutil.ignore_patterns("*.ipynb", ".ipynb_checkpoints"))
     pages_ = ["fig6_table1_robot_experiment", "fig2_forward_model", "table1_continued",
-              "models_compared"]
+              "models_compared", "method_or_model"]
     done = bookbuild.execute("quick", 600, root=tmp_path, only=pages_, rig=run.spec)
     assert sorted(p.stem for p in done) == sorted(pages_)
     for path in done:
