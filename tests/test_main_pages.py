@@ -41,6 +41,27 @@ def names_in_prose(markdown: str) -> list[str]:
     return _NAMES.findall(text)
 
 
+#: Wording about the study's own past (what was done before and what is done now): a page says
+#: what the study is, not how it came to be.
+_HISTORY = re.compile(
+    r"\b(?:previously|formerly|no longer|used to|until now|as before|this time|"
+    r"earlier (?:version|build|run|recipe|model|page)s?|the (?:old|former|new) (?:recipe|model|"
+    r"version|run|page|build|table)|now (?:uses?|gives?|trains?|shows?|is|are)|"
+    r"(?:was|were|has been|have been) (?:changed|replaced|removed|fixed|rerun|retrained))\b",
+    re.I)
+
+
+def history_in_prose(text: str) -> list[str]:
+    """The phrases of `text` that tell the study's history instead of its result."""
+    return [m.group(0) for m in _HISTORY.finditer(re.sub(r"```.*?```", "", text, flags=re.S))]
+
+
+def test_the_history_check_finds_wording_about_the_past_and_lets_results_pass():
+    text = ("The model now uses 22 epochs; previously it was replaced by the old recipe.  The "
+            "cable still lies before the target, and the new plan is clipped once.")
+    assert history_in_prose(text) == ["now uses", "previously", "was replaced", "the old recipe"]
+
+
 def test_the_name_check_finds_files_and_hashes_outside_commands():
     text = "the checkpoint model-full-18c5b64f6067.pt, SHA-256 9a06a0425209; `make book RIG=real:rig.json`"
     assert names_in_prose(text) == ["model-full-18c5b64f6067.pt", "9a06a0425209"]
@@ -76,6 +97,18 @@ def test_main_page_glued_sentences_name_no_code(rel):
                     text = "".join(v) if isinstance(v, list) else v
                     found += code_in_prose(text) + names_in_prose(text)
     assert found == []
+
+
+@pytest.mark.parametrize("rel", MAIN_PAGES)
+def test_main_page_tells_no_history(rel):
+    """On the executed page: its prose and every sentence its code wrote."""
+    nb = nbformat.read(executed_quick(rel), as_version=4)
+    text = [c.source for c in nb.cells if c.cell_type == "markdown"]
+    for c in nb.cells:
+        for o in c.get("outputs", []) if c.cell_type == "code" else []:
+            v = o.get("data", {}).get("text/markdown", "")
+            text.append("".join(v) if isinstance(v, list) else v)
+    assert history_in_prose("\n".join(text)) == []
 
 
 def test_the_reading_time_counts_prose_and_glued_sentences_not_code_or_tables():
