@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from . import pages
+from . import legible, pages
 from .paths import ROOT
 from .rigrun import SIMULATOR, RigRun, resolved
 
@@ -181,6 +181,8 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
         check_executed(out)
         hide_injected_parameters(out)
         print(f"[book] {rel}: ok in {time.perf_counter() - t0:.0f} s", flush=True)
+        for problem in legible.page_problems(out):  # the page still builds; whoever builds it is told
+            print(f"[book] {rel}: warning: {problem}", flush=True)
         done.append(out)
     return done
 

@@ -19,14 +19,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import readable
+from . import legible, readable
 from .config import Scale, get_scale
 
 if TYPE_CHECKING:
     import pandas as pd
 
 #: Plot style of every page.
-RC_PARAMS = {"figure.dpi": 110, "font.size": 9}
+RC_PARAMS = {"figure.dpi": 110, "font.size": 11}
 #: One colour per method of Table I, the same on every page.
 METHOD_COLOURS = {"gradient": "tab:red", "gradient_dt": "tab:orange", "bbo": "tab:blue",
                   "ours": "tab:green"}
@@ -75,6 +75,7 @@ def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
 
     pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
     readable.install()  # every table a page displays, in words and readable numbers
+    legible.install()  # every figure checked at the size the page shows it
     if glue:
         from IPython.display import Markdown
         from myst_nb import glue as _glue

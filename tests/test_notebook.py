@@ -20,7 +20,7 @@ def test_setup_gives_the_scale_with_its_seed_and_the_plot_style(monkeypatch):
     assert nb.setup("quick") == QUICK
     assert nb.setup("quick", seed=4) == QUICK.replace(seed=4)
     assert nb.setup(QUICK, seed=2).seed == 2
-    assert matplotlib.rcParams["font.size"] == 9
+    assert matplotlib.rcParams["font.size"] == nb.RC_PARAMS["font.size"] != 14
     assert "scale_note" in glued and "quick" in glued["scale_note"].data.lower()
     glued.clear()
     nb.setup("quick", glue=False)
