@@ -17,7 +17,8 @@ import math
 import struct
 from typing import Any
 
-#: The width of the book's text column, in CSS pixels (the theme's, at a 1280 px window).
+#: The width of the book's text column, in CSS pixels (the theme's, in a window 1366 px wide,
+#: as the browser check renders the pages).
 COLUMN_PX = 757
 #: The width of a cell's output tagged `FULL_WIDTH_TAG` (the theme's full-width layout).
 FULL_WIDTH_PX = 1030
