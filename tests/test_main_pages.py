@@ -140,3 +140,25 @@ def test_main_page_reads_in_minutes(rel, scale):
     minutes = pages.reading_minutes(nbformat.read(_executed(rel, scale), as_version=4))
     assert minutes <= MAX_READING_MINUTES, (
         f"{rel} takes {minutes:.1f} min to read; move detail to its continuation page")
+
+
+#: Maths written as code text: a power or subscript on a letter, Greek letters spelled out,
+#: ASCII comparisons and square roots.
+_ASCII_MATHS = re.compile(r"\w\^\w|\b[A-Za-z]_[A-Za-z0-9{]|\b(?:sigma|eps|theta|mu)\b|<=|>=|\bsqrt\(")
+
+
+def ascii_maths(markdown: str) -> list[str]:
+    """The maths of `markdown` written in ASCII instead of typeset ($...$), outside code."""
+    text = re.sub(r"```.*?```|`[^`\n]*`|\$\$.*?\$\$|\$[^$]+\$|\{[a-z:]+\}`[^`]*`", "",
+                  markdown, flags=re.S)
+    return [m.group(0) for m in _ASCII_MATHS.finditer(text)]
+
+
+def test_the_ascii_maths_check_finds_maths_outside_dollars_and_code():
+    text = "with sigma^2 = 0 and I_t, but $\\sigma^2$, `I_t` and {glue:text}`g_1` are fine; x <= 2"
+    assert ascii_maths(text) == ["sigma", "I_t", "<="]
+
+
+@pytest.mark.parametrize("rel", MAIN_PAGES + ["book/specification"])
+def test_maths_in_prose_is_typeset(rel):
+    assert ascii_maths(_prose(ROOT / (rel + ".md"))) == []
