@@ -288,7 +288,11 @@ def z_value(level: float) -> float:
 
 # The verdicts on the paper's claims, each kind in its module: Table I's (`table1`), the
 # figures' (`figures`), and those the paper's own printed numbers support (`paper_numbers`).
-from .figures import forward_model_baselines, solutions_change_test  # noqa: E402
+from .figures import (  # noqa: E402
+    forward_model_baselines,
+    solutions_change_test,
+    solutions_region_test,
+)
 from .paper_numbers import (  # noqa: E402
     PAPER_COMPARISONS,
     paper_own_claims,
@@ -328,6 +332,6 @@ __all__ = [
     "decide_reason", "default_effect", "forward_model_baselines", "is_paired", "main_seed_counts",
     "make_verdict", "model_comparison", "paper_effect", "paper_own_claims", "paper_own_summary",
     "paper_own_table", "paper_own_tests", "part_label", "shown", "signed",
-    "solutions_change_test", "stat_direction", "stat_of", "table1_ours", "table1_side_by_side",
-    "table1_verdicts", "unit_free_scores", "z_value",
+    "solutions_change_test", "solutions_region_test", "stat_direction", "stat_of", "table1_ours",
+    "table1_side_by_side", "table1_verdicts", "unit_free_scores", "z_value",
 ]

@@ -1,6 +1,7 @@
 """The figures' verdicts: Fig. 2's "the model predicts better than the images that need no
 model" (`forward_model_baselines`) and Fig. 4's "the solutions change with I_t and J_t"
-(`solutions_change_test`)."""
+(`solutions_change_test`), and its "a region" against "narrow range at several locations"
+(`solutions_region_test`)."""
 
 from __future__ import annotations
 
@@ -84,3 +85,31 @@ def solutions_change_test(solutions, *, effect_deg: float = 5.0, n_perm: int = 2
                    p_value=p)
 
 
+
+
+#: The claimed effect of "a narrow range" against "a region": a gradient run has at least 10 %
+#: more of the other runs in its own or a touching cube than a BBO run has.
+CROWDING_EFFECT = 0.10
+
+
+def solutions_region_test(bbo, gradient, *, n_boot: int = 2000, seed: int = 0,
+                          level: float = 0.95, start: str = "") -> list[Verdict]:
+    """Fig. 4, one start: are BBO's solutions "distributed as a region" while the gradient's
+    "converge within a narrow range at several locations"?  `bbo`, `gradient`: (runs, 3) deg,
+    the gradient's as executed (clipped to the range of motion), each resampled over its runs.
+
+    Two parts (`joint_regions`): the gradient's solutions crowd closer together than BBO's
+    (`crowding`; the claimed effect: `CROWDING_EFFECT`), and they lie at more than one
+    location (`locations`; the claimed effect: one more)."""
+    from .. import joint_regions as jr
+    from . import compare_to
+
+    where = f"{start}: " if start else ""
+    region = compare(gradient, bbo, jr.crowding, "greater", paired=False, n_boot=n_boot,
+                     seed=seed, level=level, effect=CROWDING_EFFECT, a_label="gradient",
+                     b_label="BBO",
+                     claim=f"{where}the gradient's solutions crowd closer together than BBO's")
+    several = compare_to(gradient, 1.0, jr.locations, "greater", n_boot=n_boot, seed=seed + 1,
+                         level=level, effect=1.0, a_label="gradient", b_label="one location",
+                         claim=f"{where}the gradient's solutions lie at more than one location")
+    return [region, several]
