@@ -72,6 +72,7 @@ class Scale:
     fig4_runs: int = 200  # runs per method per (I_t, J_t) in Fig. 4
     fig4_starts: int = 3  # different (I_t, J_t) with the same target
     fig4_trials: int = 1000  # TPE trials per BBO run in Fig. 4
+    fig4_view_share: float = 0.5  # a Fig. 4 start's I_t shows this share of I_target's cable
     seed: int = 0
     extra: dict = field(default_factory=dict)
 

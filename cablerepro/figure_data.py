@@ -228,3 +228,33 @@ def g1_distance_costs(model: torch.nn.Module, image_t, joints_t_deg, image_targe
     t_emd = (time.perf_counter() - t0) / reps_emd
     return {"g1_mse": float(g_mse), "g1_emd": g_emd, "seconds_mse": t_mse,
             "seconds_emd": t_emd, "floor": floor, "m": int(m)}
+
+
+#: The most extra random steps a Fig. 4 start takes to bring the cable into the camera's view.
+FIG4_VIEW_STEPS = 20
+
+
+def fig4_starts(scale: Scale, episode: int) -> tuple[np.ndarray, np.ndarray, list]:
+    """One target (episode `episode`'s image after step `scale.target_step`) and
+    `scale.fig4_starts` different (I_t, J_t) that lead on from it: each start continues from
+    the target's state with its own random steps, and with more (at most `FIG4_VIEW_STEPS`)
+    while its I_t shows fewer than `scale.fig4_view_share` of I_target's cable cells, so that
+    the model sees the cable it plans from."""
+    from . import kinematics
+    from .episodes import episode_seed, make_episode
+    from .rigfactory import make_rig
+
+    rig = make_rig(f"sim:{scale.sim_noise}")
+    ep = make_episode(rig, scale.replace(episode_steps=scale.target_step), episode)
+    wanted = scale.fig4_view_share * float(np.sum(ep.image_target > 0.5))
+    starts = []
+    for s in range(scale.fig4_starts):
+        rig.restore(ep.snapshot)
+        rng = np.random.default_rng(episode_seed(scale.seed, episode, 100 + s))
+        for step in range(scale.episode_steps - scale.target_step + FIG4_VIEW_STEPS):
+            obs = rig.move(kinematics.random_target(rng))
+            if (step >= scale.episode_steps - scale.target_step - 1
+                    and np.sum(obs.image > 0.5) >= wanted):
+                break
+        starts.append((obs.image.copy(), obs.joints.copy()))
+    return ep.image_target, ep.joints_target, starts

@@ -29,7 +29,8 @@ EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "orac
 #: A further training seed is evaluated without the floors, the oracle and the ablation, on
 #: the first `seed_episodes` episodes.
 SEED_EVAL_FIELDS = PLAN_FIELDS + ("n_episodes", "episode_steps", "target_step", "seed_episodes")
-FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig4_runs", "fig4_starts", "fig4_trials")
+FIG4_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "fig4_runs", "fig4_starts", "fig4_trials",
+                             "fig4_view_share")
 FIG5_FIELDS = PLAN_FIELDS + ("episode_steps", "target_step", "sigma2_pareto")
 
 
@@ -360,38 +361,19 @@ def fig3(scale: Scale, into: Path | None = None, n_cases: int | None = None) -> 
                             suffix=".npz", into=into)
 
 
-def fig4_starts(scale: Scale, index: int = 0) -> tuple[np.ndarray, np.ndarray, list]:
-    """One target and `scale.fig4_starts` different (I_t, J_t) that lead on from it: after the
-    target is taken (step 3), each start continues with its own random steps."""
-    from . import kinematics
-    from .episodes import episode_seed, make_episode
-    from .rigfactory import make_rig
-
-    rig = make_rig(f"sim:{scale.sim_noise}")
-    ep = make_episode(rig, scale.replace(episode_steps=scale.target_step), FIG_EPISODE_OFFSET + 50 + index)
-    starts = []
-    for s in range(scale.fig4_starts):
-        rig.restore(ep.snapshot)
-        rng = np.random.default_rng(episode_seed(scale.seed, FIG_EPISODE_OFFSET + 50 + index, 100 + s))
-        for _ in range(scale.episode_steps - scale.target_step):
-            obs = rig.move(kinematics.random_target(rng))
-        starts.append((obs.image.copy(), obs.joints.copy()))
-    return ep.image_target, ep.joints_target, starts
-
-
 def _fig4_one_start(job) -> dict:
     import torch
+
+    from . import figure_data
 
     scale, si, run = job
     torch.set_num_threads(1)
     if run is None:
         net, _ = load_model(scale)
-        target, target_joints, starts = fig4_starts(scale)
+        target, target_joints, starts = figure_data.fig4_starts(scale, FIG_EPISODE_OFFSET + 50)
     else:
         net, _ = run.load_model(scale)
         target, target_joints, starts = run.fig4_starts(scale)
-    from . import figure_data
-
     d = figure_data.fig4_data(net, target, target_joints, [starts[si]], scale, seed=scale.seed + 1000 * si)
     return {"start": d["starts"][0], "ik": d["ik"], "target": d["target"],
             "target_joints": d["target_joints"], "delta_mm": d["delta_mm"]}
