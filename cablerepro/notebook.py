@@ -156,6 +156,35 @@ def robot_experiment(scale: Scale, run: Any = None, *, glue: bool = True) -> tup
     return df, images, arrays, main, n_episodes
 
 
+def _listed(values: Sequence) -> str:
+    v = [str(x) for x in values]
+    return v[0] if len(v) == 1 else ", ".join(v[:-1]) + " and " + v[-1]
+
+
+def subset_label(rows: Any, df: Any) -> str:
+    """How the robot experiment's rows `rows` differ from Table I's, which are all planner
+    rows of `df` (every training seed of the forward model, each on its episodes): "" when
+    they are those, else a label for a page to print beside the numbers it takes from them."""
+    planners, sub = df[df.model != "none"], rows[rows.model != "none"]
+    if sub.empty:
+        raise ValueError("the rows hold no planner's plans (only floors)")
+
+    def cells(x: Any) -> set:
+        return set(zip(x.model, x.model_seed, x.episode, strict=True))
+
+    if cells(sub) == cells(planners):
+        return ""
+    parts = []
+    if set(sub.model) != set(planners.model):
+        parts.append(f"planned with the {_listed(sorted(set(sub.model)))} model")
+    seeds, all_seeds = sorted(set(sub.model_seed)), sorted(set(planners.model_seed))
+    if seeds != all_seeds:
+        parts.append(f"training seed {_listed(seeds)} only (Table I pools seeds {_listed(all_seeds)})")
+    n, n_all = sub.episode.nunique(), planners.episode.nunique()
+    parts.append(f"{n} episodes" if n == n_all else f"{n} of the {n_all} episodes")
+    return "not Table I's numbers: " + ", ".join(parts)
+
+
 def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *,
                     n_boot: int = 2000) -> tuple[Any, pd.DataFrame, dict]:
     """The answer to "does Ours beat BBO, and why?" (`method_or_model.answer`) for `scale`:

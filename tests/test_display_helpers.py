@@ -52,3 +52,22 @@ def test_glue_names_of_ablation_rows_are_plain_and_distinct():
                    "kin_no_arm_maps"]
     with pytest.raises(ValueError, match="no glue name"):
         nb.glue_name(", ")
+
+
+def test_subset_label_names_how_rows_differ_from_table_i():
+    import pandas as pd
+
+    rows = [("main", 0, e) for e in range(10)] + [("main", s, e) for s in (1, 2) for e in range(3)]
+    df = pd.DataFrame(rows + [("none", -1, e) for e in range(10)],
+                      columns=["model", "model_seed", "episode"])
+    assert nb.subset_label(df, df) == ""
+    assert nb.subset_label(df[df.model == "main"], df) == ""  # the floors are not Table I's rows
+    one = df[df.model_seed.isin([0, -1])]
+    assert nb.subset_label(one, df) == ("not Table I's numbers: training seed 0 only (Table I "
+                                        "pools seeds 0, 1 and 2), 10 episodes")
+    first = df[df.episode < 3]
+    assert nb.subset_label(first, df) == "not Table I's numbers: 3 of the 10 episodes"
+    other = df.assign(model=df.model.replace({"main": "paper"}))
+    assert "planned with the paper model" in nb.subset_label(other, df)
+    with pytest.raises(ValueError, match="only floors"):
+        nb.subset_label(df[df.model == "none"], df)

@@ -162,3 +162,19 @@ def test_the_ascii_maths_check_finds_maths_outside_dollars_and_code():
 @pytest.mark.parametrize("rel", MAIN_PAGES + ["book/specification"])
 def test_maths_in_prose_is_typeset(rel):
     assert ascii_maths(_prose(ROOT / (rel + ".md"))) == []
+
+
+#: Pages that quote numbers from a part of the robot experiment other than Table I's, and the
+#: label they must print beside them (`notebook.subset_label`, the method-or-model answer).
+SUBSET_PAGES = ["book/notebooks/fig3_gradient_vs_bbo", "book/notebooks/beyond_the_paper",
+                "book/notebooks/summary", "book/notebooks/method_or_model",
+                "book/notebooks/fig6_table1_robot_experiment"]
+
+
+@pytest.mark.parametrize("rel", SUBSET_PAGES)
+def test_numbers_from_another_part_of_the_experiment_are_labelled(rel):
+    nb = nbformat.read(executed_quick(rel), as_version=4)
+    text = "\n".join("".join(v) if isinstance(v, list) else v
+                     for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+                     for k, v in o.get("data", {}).items() if k == "text/markdown")
+    assert "not Table I's numbers" in text

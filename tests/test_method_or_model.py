@@ -389,6 +389,7 @@ def test_the_answer_reads_every_outcome(perfect, cost, w2):
     a = M.Answer(cells, comps, 40)
     text = a.markdown()
     assert "25 %" in text and "47 %" in text and "17 %" in text
+    assert "of the study's 40 episodes" in text and "not Table I's numbers" in text
     assert "88 % of BBO's and 72 % of Ours' outcomes leave no cable in view" in text
     assert ("W2² as the objective" in text) == w2 and ("41 %" in text) == w2
     assert text.count("\n- ") == (3 if w2 else 2) and text.startswith("- **With the learned")

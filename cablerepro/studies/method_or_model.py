@@ -453,8 +453,10 @@ class Answer:
         learned, perfect = c["learned"], c["perfect"]
         lines = [
             f"- **With the learned forward model**, Ours lands within 125 paper units of "
-            f"$I_{{target}}$ in {_pct(self.share('ours'))} of {self.n_episodes} episodes and "
-            f"BBO in {_pct(self.share('bbo'))}: *Ours beats BBO* **{learned.verdict}** (going "
+            f"$I_{{target}}$ in {_pct(self.share('ours'))} of the study's {self.n_episodes} "
+            f"episodes (the robot experiment's first, at one training seed: not Table I's "
+            f"numbers) and BBO in {_pct(self.share('bbo'))}: *Ours beats BBO* "
+            f"**{learned.verdict}** (going "
             f"back to the target's joints: {_pct(self.share('target_joints'))}; the oracle, "
             f"which searches the simulator: {_pct(self.share('oracle'))}).",
             f"- **With the simulator itself as their model** and the paper's objective (the "
