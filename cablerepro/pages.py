@@ -105,10 +105,20 @@ def prose_words(nb: nbformat.NotebookNode) -> int:
         if cell.cell_type == "markdown":
             words += len(_FENCE.sub("", cell.source).split())
             continue
-        for out in cell.get("outputs", []) if cell.cell_type == "code" else []:
-            text = out.get("data", {}).get("text/markdown", "")
-            words += len(("".join(text) if isinstance(text, list) else text).split())
+        for text in markdown_outputs(cell):
+            words += len(text.split())
     return words
+
+
+def markdown_outputs(cell: nbformat.NotebookNode) -> list[str]:
+    """The Markdown a code cell wrote or glued (myst-nb keeps a glued value under a
+    papermill-prefixed type, e.g. "application/papermill.record/text/markdown")."""
+    out = []
+    for o in cell.get("outputs", []) if cell.cell_type == "code" else []:
+        for kind, v in o.get("data", {}).items():
+            if kind.endswith("text/markdown"):
+                out.append("".join(v) if isinstance(v, list) else v)
+    return out
 
 
 def reading_minutes(nb: nbformat.NotebookNode) -> float:

@@ -104,10 +104,7 @@ def test_main_page_tells_no_history(rel):
     """On the executed page: its prose and every sentence its code wrote."""
     nb = nbformat.read(executed_quick(rel), as_version=4)
     text = [c.source for c in nb.cells if c.cell_type == "markdown"]
-    for c in nb.cells:
-        for o in c.get("outputs", []) if c.cell_type == "code" else []:
-            v = o.get("data", {}).get("text/markdown", "")
-            text.append("".join(v) if isinstance(v, list) else v)
+    text += [t for c in nb.cells for t in pages.markdown_outputs(c)]
     assert history_in_prose("\n".join(text)) == []
 
 
@@ -117,10 +114,12 @@ def test_the_reading_time_counts_prose_and_glued_sentences_not_code_or_tables():
         nbformat.v4.new_code_cell("x = 1", outputs=[
             nbformat.v4.new_output("display_data", data={"text/markdown": "four five",
                                                           "text/html": "<table>six</table>"}),
+            nbformat.v4.new_output("display_data", data={
+                "application/papermill.record/text/markdown": "glued sentence"}),
             nbformat.v4.new_output("execute_result", data={"text/plain": "seven"})]),
     ])
-    assert pages.prose_words(nb) == 5
-    assert pages.reading_minutes(nb) == 5 / pages.WORDS_PER_MINUTE
+    assert pages.prose_words(nb) == 7
+    assert pages.reading_minutes(nb) == 7 / pages.WORDS_PER_MINUTE
 
 
 def _executed(rel: str, scale: str) -> Path:
@@ -174,7 +173,4 @@ SUBSET_PAGES = ["book/notebooks/fig3_gradient_vs_bbo", "book/notebooks/beyond_th
 @pytest.mark.parametrize("rel", SUBSET_PAGES)
 def test_numbers_from_another_part_of_the_experiment_are_labelled(rel):
     nb = nbformat.read(executed_quick(rel), as_version=4)
-    text = "\n".join("".join(v) if isinstance(v, list) else v
-                     for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-                     for k, v in o.get("data", {}).items() if k == "text/markdown")
-    assert "not Table I's numbers" in text
+    assert "not Table I's numbers" in "\n".join(t for c in nb.cells for t in pages.markdown_outputs(c))
