@@ -98,14 +98,10 @@ def text_problems(fig: Any, natural_px: int) -> list[str]:
     return out
 
 
-def install() -> None:
-    """Check every figure the running IPython shows as PNG (nothing outside IPython)."""
-    try:
-        from IPython import get_ipython
-    except ImportError:
-        return
-    ip = get_ipython()
-    if ip is None:
+def install(shell: Any = None) -> None:
+    """Check every figure the IPython `shell` shows as PNG (nothing without one;
+    `notebook.setup` passes the running shell)."""
+    if shell is None:
         return
     import matplotlib
     from matplotlib.figure import Figure
@@ -114,7 +110,7 @@ def install() -> None:
         # the inline backend registers its PNG printer when first loaded, which pyplot
         # otherwise leaves to the first figure
         import matplotlib_inline.backend_inline  # noqa: F401
-    formatter = ip.display_formatter.formatters["image/png"]
+    formatter = shell.display_formatter.formatters["image/png"]
     try:
         draw = formatter.lookup_by_type(Figure)
     except KeyError:  # figures are not shown as PNG here

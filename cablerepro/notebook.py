@@ -74,8 +74,11 @@ def setup(scale: str | Scale, seed: int | None = None, *, rig: str = "sim",
     import pandas as pd
 
     pd.set_option("display.max_colwidth", None)  # claims and captions are never cut off
-    readable.install()  # every table a page displays, in words and readable numbers
-    legible.install()  # every figure checked at the size the page shows it
+    from IPython import get_ipython
+
+    shell = get_ipython()  # None outside a kernel: tables and figures stay as they are
+    readable.install(shell)  # every table a page displays, in words and readable numbers
+    legible.install(shell)  # every figure checked at the size the page shows it
     if glue:
         from IPython.display import Markdown
         from myst_nb import glue as _glue

@@ -123,16 +123,11 @@ def readable_html(df) -> str:
     return readable(df).to_html()
 
 
-def install() -> None:
-    """Render every DataFrame the running IPython displays with `readable` (nothing outside
-    IPython)."""
-    try:
-        from IPython import get_ipython
-    except ImportError:
-        return
-    ip = get_ipython()
-    if ip is None:
+def install(shell: Any = None) -> None:
+    """Render every DataFrame the IPython `shell` displays with `readable` (nothing without
+    one; `notebook.setup` passes the running shell)."""
+    if shell is None:
         return
     import pandas as pd
 
-    ip.display_formatter.formatters["text/html"].for_type(pd.DataFrame, readable_html)
+    shell.display_formatter.formatters["text/html"].for_type(pd.DataFrame, readable_html)
