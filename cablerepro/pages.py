@@ -95,18 +95,20 @@ def notebook_sources(folder: str | Path = NOTEBOOK_DIR) -> list[Path]:
 #: Reading speed of a page's prose, in words per minute.
 WORDS_PER_MINUTE = 200
 _FENCE = re.compile(r"```.*?```", re.S)
+_TABLE_ROW = re.compile(r"^\s*\|.*\|\s*$", re.M)
 
 
 def prose_words(nb: nbformat.NotebookNode) -> int:
     """The words a reader reads on an executed page: its Markdown cells (fenced blocks
-    aside) and the Markdown its code wrote or glued into them; tables and code are not prose."""
+    aside) and the Markdown its code wrote or glued into them; tables (a Markdown table's
+    rows too) and code are not prose."""
     words = 0
     for cell in nb.cells:
         if cell.cell_type == "markdown":
-            words += len(_FENCE.sub("", cell.source).split())
+            words += len(_TABLE_ROW.sub("", _FENCE.sub("", cell.source)).split())
             continue
         for text in markdown_outputs(cell):
-            words += len(text.split())
+            words += len(_TABLE_ROW.sub("", text).split())
     return words
 
 

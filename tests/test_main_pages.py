@@ -115,7 +115,7 @@ def test_the_reading_time_counts_prose_and_glued_sentences_not_code_or_tables():
             nbformat.v4.new_output("display_data", data={"text/markdown": "four five",
                                                           "text/html": "<table>six</table>"}),
             nbformat.v4.new_output("display_data", data={
-                "application/papermill.record/text/markdown": "glued sentence"}),
+                "application/papermill.record/text/markdown": "glued sentence\n\n| a | b |\n|---|---|"}),
             nbformat.v4.new_output("execute_result", data={"text/plain": "seven"})]),
     ])
     assert pages.prose_words(nb) == 7
