@@ -14,6 +14,7 @@ as in the paper's source (book/specification.md, section Figures).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -111,6 +112,40 @@ def figure_arrays(number: int, scale: Scale, run: Any = None) -> tuple[FigureArr
     make = artifacts[number] if run is None else getattr(run, f"fig{number}")
     arrays, meta = store.load_npz(make(scale))
     return FigureArrays(arrays, f"Fig. {number}"), meta
+
+
+@dataclass(frozen=True)
+class Judged:
+    """Every claim of the paper judged on one robot experiment (`judged_claims`)."""
+
+    rows: Any  # the robot experiment's rows (Table I's)
+    images: dict
+    fits: dict  # the paper's unit fitted, per cost (`units.fit_both`)
+    table1: dict  # Table I's claims (`verdicts.claim_verdicts`)
+    figures: dict  # the figures' claims (`verdicts.figure_claims.judge_figures`)
+    seed_rows: Any  # the rows of the scale's training seed, which the figure pages plan with
+
+    def tally(self, prefix: str = "") -> str:
+        """The answer to "do the paper's claims hold?" (`verdicts.headline.tally_markdown`)."""
+        from .verdicts import headline
+
+        return headline.tally_markdown(self.table1, self.figures, prefix)
+
+
+def judged_claims(scale: Scale, run: Any = None, *, n_boot: int = 2000) -> Judged:
+    """Table I's and the figures' claims, judged as their pages judge them, on the robot
+    experiment of the simulator or of the rig run `run` (`rigrun.RigRun`)."""
+    from . import pipeline, units, verdicts
+    from .verdicts import figure_claims
+
+    df, images, _ = pipeline.evaluation_frame(scale) if run is None else run.evaluation_frame(scale)
+    fits = units.fit_both(df, n_boot=n_boot, seed=scale.seed)
+    table1 = verdicts.claim_verdicts(df, fits=fits, n_boot=n_boot, seed=scale.seed)
+    own = df[(df.model == "main") & (df.model_seed == scale.seed)]
+    figures = figure_claims.judge_figures(
+        images, own, fits["w2"].thresholds()[175.0],
+        {n: figure_arrays(n, scale, run=run)[0] for n in (3, 4, 5)}, seed=scale.seed)
+    return Judged(df, images, fits, table1, figures, own)
 
 
 def evaluation(scale: Scale) -> tuple[Any, dict, dict]:

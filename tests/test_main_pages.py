@@ -22,12 +22,13 @@ MAIN_PAGES = ["book/intro", "book/notebooks/summary"] + [
 #: Inline code a reader may type: the commands that build the book and run the study.
 COMMANDS = ("make ", "cablerepro ")
 _INLINE_CODE = re.compile(r"(?<![}\w`])`([^`\n]+)`")
+_ROLE = re.compile(r"\{[\w:-]+\}`[^`\n]*`")
 
 
 def code_in_prose(markdown: str) -> list[str]:
     """The inline code spans of `markdown` (roles such as {glue:text}`x` and fenced blocks
     aside) that are not commands."""
-    text = re.sub(r"```.*?```", "", markdown, flags=re.S)
+    text = _ROLE.sub("", re.sub(r"```.*?```", "", markdown, flags=re.S))
     return [c for c in _INLINE_CODE.findall(text) if not c.startswith(COMMANDS)]
 
 
@@ -36,7 +37,8 @@ _NAMES = re.compile(r"\b[\w-]+\.(?:json|pt|npz|py|yml|csv|ipynb)\b|\b[0-9a-f]{10
 
 def names_in_prose(markdown: str) -> list[str]:
     """File names and hashes in `markdown`, outside fenced blocks and commands."""
-    text = re.sub(r"```.*?```", "", markdown, flags=re.S)
+    text = _ROLE.sub(lambda m: m.group(0).split("`")[1], re.sub(r"```.*?```", "", markdown,
+                                                                 flags=re.S))
     text = _INLINE_CODE.sub(lambda m: "" if m.group(1).startswith(COMMANDS) else m.group(0), text)
     return _NAMES.findall(text)
 
@@ -69,8 +71,9 @@ def test_the_name_check_finds_files_and_hashes_outside_commands():
 
 def test_the_check_finds_identifiers_and_lets_roles_and_commands_pass():
     text = ("The model (`cablerepro.models`) uses {glue:text}`n_params:,.0f` weights; run "
-            "`make book`.\n```{code-cell}\nx = `not prose`\n```\n{doc}`page`")
-    assert code_in_prose(text) == ["cablerepro.models"]
+            "`make book`.\n```{code-cell}\nx = `not prose`\n```\n{doc}`page`, "
+            "{doc}`a page <there>` (Fig. 2), {doc}`another <here>` and `store.find`")
+    assert code_in_prose(text) == ["cablerepro.models", "store.find"]
 
 
 def _prose(path: Path) -> str:

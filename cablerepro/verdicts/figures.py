@@ -13,12 +13,13 @@ from . import DEFAULT_REL_EFFECT, DOES_NOT, HOLDS, UNDECIDED, Verdict, combine, 
 
 def forward_model_baselines(mse_model, mse_mean_image, mse_background, *, n_boot: int = 2000,
                             seed: int = 0, level: float = 0.95,
-                            rel_effect: float = DEFAULT_REL_EFFECT) -> dict:
-    """Fig. 2: is the model's validation MSE lower than that of the two images that need no
-    model, the mean training image and the all-background image?  Inputs: per-sample MSE
-    arrays over the same validation samples (paired bootstrap of the mean).  Returns
+                            rel_effect: float = DEFAULT_REL_EFFECT,
+                            measure: str = "validation MSE") -> dict:
+    """Fig. 2: is the model's MSE (`measure` names it) lower than that of the two images that
+    need no model, the mean image and the all-background image?  Inputs: per-sample MSE
+    arrays over the same samples (paired bootstrap of the mean).  Returns
     {"parts": [Verdict vs mean image, Verdict vs background], "verdict": combined}."""
-    parts = [compare(mse_model, other, stats.nanmean, "less", claim=f"validation MSE: model < {name}",
+    parts = [compare(mse_model, other, stats.nanmean, "less", claim=f"{measure}: model < {name}",
                      paired=True, n_boot=n_boot, seed=seed, level=level, rel_effect=rel_effect,
                      a_label="model", b_label=name)
              for name, other in (("mean image", mse_mean_image),

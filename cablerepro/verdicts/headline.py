@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from ..paper import table1_value
-from . import combine
+from . import DOES_NOT, HOLDS, PARTLY, UNDECIDED, combine
 from .table1 import CLAIM_TITLES, STAT_LABELS, TABLE1_CLAIMS, ClaimVerdict
 
 #: The cost of the headline verdicts.
@@ -95,3 +95,41 @@ def headline_markdown(claims: Mapping[str, ClaimVerdict], fit, page: str = TABLE
         cells[-1] = f"**{cells[-1]}**"
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out).strip("\n")
+
+
+#: Short names of the Table I claims (the answer's names of them).
+TABLE1_SHORT = {"gradient_local_minima": "gradient descent's predictions miss the target most",
+                "ours_predicts_better": "Ours predicts the robot's image better than BBO",
+                "ours_best_on_robot": "Ours lands the cable nearer the target than BBO"}
+#: How the answer words each verdict, for one claim and for several.
+_TALLY_WORDS = {HOLDS: ("holds", "hold"), PARTLY: ("holds partly", "hold partly"),
+                DOES_NOT: ("does not hold", "do not hold"), UNDECIDED: ("is undecided", "are undecided")}
+
+
+def tally_markdown(table1: Mapping[str, ClaimVerdict], figures: Mapping, prefix: str = "") -> str:
+    """The answer to "do the paper's claims hold?" in one paragraph: how many of its claims
+    (Table I's at the fitted W2² unit, `claim_verdicts`; the figures', `figure_claims`; the
+    book's own checks left out) come out each way, each named with a link to its page
+    (`prefix`: the path from the page that shows it to the pages' folder)."""
+    named: list[tuple[str, str]] = []
+    for name, _sentence, _parts in TABLE1_CLAIMS:
+        if name in table1:
+            named.append((table1[name].at_fitted.get(HEADLINE_COST, UNDECIDED),
+                          f"{{doc}}`{TABLE1_SHORT[name]} <{prefix}{TABLE1_PAGE}>` (Table I)"))
+    from .figure_claims import SHORT
+
+    for c in sorted(figures.values(), key=lambda c: c.figure):
+        if c.of_paper:
+            named.append((c.verdict, f"{{doc}}`{SHORT[c.name]} <{prefix}{c.page}>` (Fig. {c.figure})"))
+    if not named:
+        raise ValueError("no claim was decided")
+    groups = []
+    for verdict in (HOLDS, PARTLY, DOES_NOT, UNDECIDED):
+        these = [text for v, text in named if v == verdict]
+        if these:
+            word = _TALLY_WORDS[verdict][len(these) > 1]
+            groups.append(f"**{len(these)} {word}**: " + ", ".join(these))
+    claims = "claim" if len(named) == 1 else "claims"
+    return (f"Of the paper's {len(named)} {claims} judged here (Table I's at the fitted unit), "
+            + "; ".join(groups[:-1])
+            + ("; and " if len(groups) > 1 else "") + groups[-1] + ".")
