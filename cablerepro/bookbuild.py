@@ -24,9 +24,12 @@ from pathlib import Path
 
 import yaml
 
-from . import legible, pages
+from . import legible, pages, paths
 from .paths import ROOT
 from .rigrun import SIMULATOR, RigRun, resolved
+
+#: The file in the staged tree that names the cache folder its pages computed into.
+CACHE_RECORD = "cache-folder.txt"
 
 
 class NotebookCheckError(RuntimeError):
@@ -184,7 +187,15 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
         for problem in legible.page_problems(out):  # the page still builds; whoever builds it is told
             print(f"[book] {rel}: warning: {problem}", flush=True)
         done.append(out)
+    (dest / CACHE_RECORD).write_text(str(paths.cache_dir().resolve()) + "\n")
     return done
+
+
+def cache_of(scale: str, root: Path = ROOT) -> Path | None:
+    """The cache folder the pages of `scale` last executed in `_build` computed into (results
+    that are not committed are read from there), or None where they were not executed."""
+    record = root / "_build" / scale / "src" / CACHE_RECORD
+    return Path(record.read_text().strip()) if record.is_file() else None
 
 
 def build_html(src: Path, root: Path = ROOT) -> Path:

@@ -279,6 +279,15 @@ def evaluation_frame(scale: Scale, into: Path | None = None) -> tuple[pd.DataFra
     return pd.concat(frames, ignore_index=True), images, arrays
 
 
+def existing_evaluations(scale: Scale) -> list[Path] | None:
+    """The folders `evaluation_frame` reads where they already are (committed or cached), or
+    None when one is not made yet; nothing is computed."""
+    keys = [key(scale, EVAL_FIELDS)] + [key(scale, SEED_EVAL_FIELDS) + _seed_suffix(scale, s)
+                                        for s in further_seeds(scale)]
+    found = [store.find("evaluation", scale, k) for k in keys]
+    return None if any(f is None for f in found) else found
+
+
 def load_model(scale: Scale) -> tuple[Any, dict]:
     """(the forward model the planners of `scale` use, checkpoint meta): the scale's trained
     model, mirror-averaged when `scale.mirror_average` (`models.for_planning`)."""
