@@ -397,7 +397,7 @@ def test_paper_own_tests_reads_the_printed_table():
         col = "emd_mean" if stat == "emd_mean" else f"{stat}_mean"
         assert r["A value"] == paper.table1_value(pair, a, col)
         assert r["B value"] == paper.table1_value(pair, b, col)
-    row = f[(f.pair == "Target-Robot") & (f.statistic == "share w/n 125") & (f.A == "Ours")
+    row = f[(f.pair == "Target-Robot") & (f.statistic == "share within 125") & (f.A == "Ours")
             & (f.B == "BBO")].iloc[0]
     assert row["A − B"] == pytest.approx(2.0)
     assert row["SE independent"] == pytest.approx(np.hypot(5.3, 5.2))

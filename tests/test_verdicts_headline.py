@@ -68,7 +68,7 @@ def test_the_markdown_links_each_claim_and_refuses_a_w1_fit_or_nothing():
                          "<fig6_table1_robot_experiment>`: **holds** at the fitted unit, "
                          "**holds** over the range of units.")
     lines = md.splitlines()
-    assert lines[2].startswith("| part | paper | here |") and len(lines) == 6  # two parts
+    assert lines[2].startswith("| part | the paper | this study |") and len(lines) == 6  # two parts
     with pytest.raises(ValueError, match="w2 unit"):
         headline.headline_rows({}, units.UnitFit("w1", 1.0, 1.0, 1.0, 0.95, 1, 1, 1))
     with pytest.raises(ValueError, match="no Table I claim"):

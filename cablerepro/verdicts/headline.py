@@ -83,7 +83,7 @@ def headline_markdown(claims: Mapping[str, ClaimVerdict], fit, page: str = TABLE
     if not rows:
         raise ValueError("no Table I claim was decided")
     cols = ("statistic", "paper", "here", "difference (95 % interval)", "this part")
-    heads = ("part", "paper", "here", "difference (95 % interval)", "verdict")
+    heads = ("part", "the paper", "this study", "difference (95 % interval)", "verdict")
     out: list[str] = []
     for r in rows:
         if r["claim"]:

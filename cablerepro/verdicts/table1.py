@@ -149,8 +149,8 @@ def table1_side_by_side(df, cost: str = "w2", width_px: float | None = None, n_b
 
 # --------------------------------------------------------------------------- Table I claims
 
-STAT_LABELS = {"emd_mean": "mean EMD", "median": "median EMD", "w125": "share w/n 125",
-               "w175": "share w/n 175"}
+STAT_LABELS = {"emd_mean": "mean EMD", "median": "median EMD", "w125": "share within 125",
+               "w175": "share within 175"}
 STATS = ("emd_mean", "w125", "w175")
 
 #: The claims of section V-D about Table I, each decided on the comparison the paper makes:
