@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from . import legible, pages, paths
+from . import legible, pages, paths, store
 from .paths import ROOT
 from .rigrun import SIMULATOR, RigRun, resolved
 
@@ -187,7 +187,7 @@ def execute(scale: str, timeout: int, root: Path = ROOT, only: list[str] | None 
         for problem in legible.page_problems(out):  # the page still builds; whoever builds it is told
             print(f"[book] {rel}: warning: {problem}", flush=True)
         done.append(out)
-    (dest / CACHE_RECORD).write_text(str(paths.cache_dir().resolve()) + "\n")
+    store.atomic_write_bytes(dest / CACHE_RECORD, f"{paths.cache_dir().resolve()}\n".encode())
     return done
 
 
