@@ -119,7 +119,6 @@ class Judged:
     """Every claim of the paper judged on one robot experiment (`judged_claims`)."""
 
     rows: Any  # the robot experiment's rows (Table I's)
-    images: dict
     fits: dict  # the paper's unit fitted, per cost (`units.fit_both`)
     table1: dict  # Table I's claims (`verdicts.claim_verdicts`)
     figures: dict  # the figures' claims (`verdicts.figure_claims.judge_figures`)
@@ -145,7 +144,7 @@ def judged_claims(scale: Scale, run: Any = None, *, n_boot: int = 2000) -> Judge
     figures = figure_claims.judge_figures(
         images, own, fits["w2"].thresholds()[175.0],
         {n: figure_arrays(n, scale, run=run)[0] for n in (3, 4, 5)}, seed=scale.seed)
-    return Judged(df, images, fits, table1, figures, own)
+    return Judged(df, fits, table1, figures, own)
 
 
 def evaluation(scale: Scale) -> tuple[Any, dict, dict]:

@@ -123,6 +123,12 @@ def markdown_outputs(cell: nbformat.NotebookNode) -> list[str]:
     return out
 
 
+def page_text(nb: nbformat.NotebookNode) -> str:
+    """An executed page's prose and every sentence it writes or glues."""
+    text = [c.source for c in nb.cells if c.cell_type == "markdown"]
+    return "\n".join(text + [t for c in nb.cells for t in markdown_outputs(c)])
+
+
 def reading_minutes(nb: nbformat.NotebookNode) -> float:
     """How long the prose of an executed page takes to read at `WORDS_PER_MINUTE`."""
     return prose_words(nb) / WORDS_PER_MINUTE

@@ -114,18 +114,12 @@ def glued_numbers(nb: Any) -> dict[str, float]:
     return out
 
 
-def page_text(nb: Any) -> str:
-    """A page's prose and every sentence it glues or writes."""
-    text = [c.source for c in nb.cells if c.cell_type == "markdown"]
-    return "\n".join(text + [t for c in nb.cells for t in pages.markdown_outputs(c)])
-
-
 def unlabelled_numbers(nb: Any, canonical: Mapping[tuple, float],
                        parts: Mapping[str, Mapping[tuple, float]]) -> list[str]:
     """The numbers the executed page `nb` glues that are a part's Table I quantity (`parts`:
     {name: quantities}) and no quantity of Table I itself (`canonical`), when the page says
     nowhere that it quotes a part (`LABEL`): one line per number, naming its quantity."""
-    if LABEL in page_text(nb):
+    if LABEL in pages.page_text(nb):
         return []
     found = []
     table1 = [v for v in canonical.values() if math.isfinite(v)]

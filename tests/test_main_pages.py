@@ -106,9 +106,7 @@ def test_main_page_glued_sentences_name_no_code(rel):
 def test_main_page_tells_no_history(rel):
     """On the executed page: its prose and every sentence its code wrote."""
     nb = nbformat.read(executed_quick(rel), as_version=4)
-    text = [c.source for c in nb.cells if c.cell_type == "markdown"]
-    text += [t for c in nb.cells for t in pages.markdown_outputs(c)]
-    assert history_in_prose("\n".join(text)) == []
+    assert history_in_prose(pages.page_text(nb)) == []
 
 
 def test_the_reading_time_counts_prose_and_glued_sentences_not_code_or_tables():

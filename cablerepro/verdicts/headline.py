@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 from ..paper import table1_value
 from . import DOES_NOT, HOLDS, PARTLY, UNDECIDED, combine
+from .figure_claims import SHORT as FIGURE_SHORT
 from .table1 import CLAIM_TITLES, STAT_LABELS, TABLE1_CLAIMS, ClaimVerdict
 
 #: The cost of the headline verdicts.
@@ -116,11 +117,9 @@ def tally_markdown(table1: Mapping[str, ClaimVerdict], figures: Mapping, prefix:
         if name in table1:
             named.append((table1[name].at_fitted.get(HEADLINE_COST, UNDECIDED),
                           f"{{doc}}`{TABLE1_SHORT[name]} <{prefix}{TABLE1_PAGE}>` (Table I)"))
-    from .figure_claims import SHORT
-
     for c in sorted(figures.values(), key=lambda c: c.figure):
         if c.of_paper:
-            named.append((c.verdict, f"{{doc}}`{SHORT[c.name]} <{prefix}{c.page}>` (Fig. {c.figure})"))
+            named.append((c.verdict, f"{{doc}}`{FIGURE_SHORT[c.name]} <{prefix}{c.page}>` (Fig. {c.figure})"))
     if not named:
         raise ValueError("no claim was decided")
     groups = []
