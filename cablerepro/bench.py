@@ -231,6 +231,26 @@ def bench_mobbo(args) -> int:
     return 0
 
 
+# --- tpe: the planners' sampler against Optuna's own ----------------------------------------
+
+
+def bench_tpe(args) -> int:
+    """`cablerepro bench tpe`: `make_sampler`'s TPE against Optuna's `TPESampler`, same
+    settings and seed, on the planners' search spaces (`optimisers.tpe.compare_samplers`)."""
+    scale = get_scale(getattr(args, "scale", "full") or "full", getattr(args, "seed", None))
+    n = 1000
+    print(f"optuna {optuna.__version__}; {n} trials; seed {scale.seed}; "
+          f"settings {optimisers.study.TPE_SETTINGS}")
+    print(f"{'study':6s}{'Optuna ms/trial':>17s}{'cached ms/trial':>17s}{'ratio':>8s}  same trials")
+    for name, (stock, cached, same) in optimisers.tpe.compare_samplers(
+            n, scale.seed, optimisers.study.TPE_SETTINGS, scale.bbo_range,
+            scale.sigma2_robot).items():
+        print(f"{name:6s}{stock / n * 1e3:17.2f}{cached / n * 1e3:17.2f}{cached / stock:8.2f}  "
+              f"{'yes' if same else 'NO'}")
+    print("CPU seconds of this thread; the ratio is what compares on a shared machine")
+    return 0
+
+
 # --- evaluate: the robot experiment (section V-D) ------------------------------------------
 
 
@@ -457,6 +477,7 @@ BENCHMARKS = {
     "model": (bench_model, "forward-model decode ms per batch of 200 on one thread, per architecture"),
     "train": (bench_train, "full-scale training time to a validation-loss plateau"),
     "mobbo": (bench_mobbo, "model time vs Optuna sampler time in one 1000-trial MOBBO run"),
+    "tpe": (bench_tpe, "the planners' TPE sampler against Optuna's own: ms per trial, same trials"),
     "evaluate": (bench_evaluate, "time of the robot experiment, all methods"),
     "arm": (bench_arm, "the real rig's move on the emulated bus, and its hardware-error check"),
     "simplan": (bench_simplan, "rollouts per second and seconds per plan of bbo_sim and ours_sim"),

@@ -9,6 +9,8 @@ Modules, one concept each:
 - `gradient`: Adam through the model, the MSE and distance-transform losses;
 - `study`: Optuna (the seeded TPE sampler, journal storage and resume, the clock, the
   Pareto front);
+- `tpe`: that sampler, Optuna's TPE with its per-trial bookkeeping cached (the same
+  suggestions in less time);
 - `planners`: the `Planner` protocol, `PlanProblem`, `Plan`, the model planners
   (gradient, gradient_dt, bbo, ours) and the registry (`PLANNERS`, `get_planner`,
   `register`, and `plan`, a shortcut for the model planners);

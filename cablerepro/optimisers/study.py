@@ -12,7 +12,6 @@ from typing import Any
 import numpy as np
 import optuna
 import torch
-from optuna.samplers import TPESampler
 from optuna.storages import JournalStorage
 from optuna.storages.journal import JournalFileBackend
 from optuna.trial import FrozenTrial, TrialState
@@ -20,6 +19,7 @@ from optuna.trial import FrozenTrial, TrialState
 from .. import store
 from .checks import PlanInputError
 from .model_ops import PLAN_TORCH_THREADS
+from .tpe import CachedTPESampler
 
 # Every TPE argument, spelled out.  Arguments that Optuna 5 deprecates (consider_prior,
 # prior_weight, consider_magic_clip, consider_endpoints, gamma, weights,
@@ -42,9 +42,10 @@ TPE_FIXED_DEFAULTS: dict[str, Any] = {
 }
 
 
-def make_sampler(seed: int) -> TPESampler:
-    """TPE with every setting explicit (TPE_SETTINGS) and seeded."""
-    return TPESampler(seed=int(seed), **TPE_SETTINGS)
+def make_sampler(seed: int) -> CachedTPESampler:
+    """TPE with every setting explicit (TPE_SETTINGS) and seeded: Optuna's `TPESampler`
+    with its per-trial bookkeeping cached (`tpe.CachedTPESampler`, the same samples)."""
+    return CachedTPESampler(seed=int(seed), **TPE_SETTINGS)
 
 
 def resume_seed(seed: int, n_done: int) -> int:
