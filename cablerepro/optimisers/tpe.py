@@ -5,9 +5,11 @@ Before every trial Optuna's `TPESampler` rebuilds, from all earlier trials, the 
 arrays its Parzen estimators are fitted to (`_get_internal_repr`: one dictionary look-up
 and one conversion per trial and parameter) and checks every trial's constraints while it
 splits them into "below" and "above" (`_split_trials`).  Over a 1000-trial study that is
-half a million look-ups each, and it is a fifth of the sampler's time on the planners'
-studies.  A finished trial never changes, so `CachedTPESampler` converts each trial once
-and keeps the row; the split calls Optuna's own split of complete trials.  Everything that
+half a million look-ups each.  A finished trial never changes, so `CachedTPESampler`
+converts each trial once and keeps the row; the split calls Optuna's own split of complete
+trials.  While it samples, Optuna's log Phi (`_truncnorm._log_ndtr`, a Python call per
+number) is replaced by `log_ndtr`, which computes the same numbers from the same libm
+functions a whole array at a time.  Everything that
 makes a number (the split, the estimators, the candidates, the acquisition function, the
 random stream) is Optuna's, called in the same order on equal arrays, so the suggested
 parameters are identical to `TPESampler`'s (tests/test_tpe.py checks this on single- and
@@ -22,10 +24,12 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
+import optuna
 from optuna.distributions import BaseDistribution
 from optuna.samplers import TPESampler
 from optuna.samplers._tpe import _truncnorm
@@ -167,14 +171,10 @@ def compare_samplers(n_trials: int, seed: int, settings: dict[str, Any],
                      bbo_range: tuple[int, int], sigma2_range: tuple[float, float]
                      ) -> dict[str, tuple[float, float, bool]]:
     """Optuna's `TPESampler` and `CachedTPESampler` with `settings` (the planners':
-    `study.TPE_SETTINGS`) and `seed`, on
-    the planners' search spaces with a cheap objective: BBO (three integer joints in
-    `bbo_range`, one objective) and Ours (the joints and sigma^2 in `sigma2_range`, two).
+    `study.TPE_SETTINGS`) and `seed`, on the planners' search spaces with a cheap
+    objective: BBO (three integer joints in `bbo_range`, one objective) and Ours (the
+    joints and sigma^2 in `sigma2_range`, two).
     {study: (CPU seconds with Optuna's, with the cached one, whether every trial is equal)}."""
-    import time
-
-    import optuna
-
     lo, hi = bbo_range
     goal = np.array([-30.0, 40.0, 10.0])
 
