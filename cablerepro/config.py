@@ -127,7 +127,7 @@ QUICK = Scale(
     fig4_runs=6,
     fig4_starts=2,
     fig4_trials=40,
-).with_recipe("state", epochs=20, image_epochs=8, batch=16)  # its two stages on 340 pairs
+).with_recipe("state", epochs=24, image_epochs=4, batch=16)  # its two stages on 340 pairs
 
 # The paper's sizes.  12,000 pairs from two runs of 6,001 frames (one per core).  Fig. 4's
 # BBO budget is not stated in the paper: 300 trials per run keeps its 4 x 200 runs to

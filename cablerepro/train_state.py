@@ -6,8 +6,9 @@
    and from the estimated one (so that the dynamics learn to work from an estimate), each by
    the mean squared distance of its points in grid cells;
 2. the image (the last `image_epochs`): eq. 1's MSE of I_t+1 drawn from the estimated chain,
-   through the drawing (its reach, softness and blur learn here), with the points' loss kept
-   at a small weight so that the chain stays a chain.
+   the drawing's own parameters alone (its reach, each point's spread, gain and blur,
+   `StateForwardModel.drawing_parameters`) at `DRAW_LR`: the networks keep the points'
+   fit, and the drawing learns how far off the predicted chain is, point by point.
 
 The chain at t is estimated as a correction of the training chains' mean shape in the
 end-effector's frame (`StateForwardModel.set_rest_shape`).  Adam at the recipe's rate, a
@@ -34,7 +35,7 @@ from .models.drawing import MM_TO_CELLS, mm_to_cells
 from .models.registry import lr_factor
 from .threads import torch_threads
 
-POINT_WEIGHT_IN_IMAGE_STAGE = 1e-4  # the points' loss (cells^2) beside the image MSE
+DRAW_LR = 1e-2  # the image stage's peak rate (the drawing's few parameters)
 EVAL_BATCH = 512
 
 
@@ -71,14 +72,13 @@ def mirrored(batch: tuple[torch.Tensor, ...]) -> tuple[torch.Tensor, ...]:
 def losses(model, batch, stage: str) -> torch.Tensor:
     """The training loss of one batch in `stage` ("points" or "image")."""
     img_t, jt, jn, img_n, st, sn = batch
-    est = model.chain_t(model.encode(img_t, check=False), jt)
-    points = F.mse_loss(est, st)
     if stage == "points":
-        return (points + F.mse_loss(model.chain_next(st, jt, jn), sn)
+        est = model.chain_t(model.encode(img_t, check=False), jt)
+        return (F.mse_loss(est, st) + F.mse_loss(model.chain_next(st, jt, jn), sn)
                 + F.mse_loss(model.chain_next(est.detach(), jt, jn), sn))
-    nxt = model.chain_next(est, jt, jn)
-    image = F.mse_loss(model.draw(nxt), img_n)
-    return image + POINT_WEIGHT_IN_IMAGE_STAGE * (points + F.mse_loss(nxt, sn))
+    with torch.no_grad():  # the image stage learns the drawing alone
+        nxt = model.chain_next(model.chain_t(model.encode(img_t, check=False), jt), jt, jn)
+    return F.mse_loss(model.draw(nxt), img_n)
 
 
 def validate(model, data: tuple[torch.Tensor, ...]) -> dict:
@@ -131,7 +131,9 @@ def fit(train_pairs, val_pairs, scale, *, cfg, device: torch.device, progress: b
         for epoch in bar:
             stage = stages[epoch - 1]
             if stage != stage_of_opt:  # a fresh optimiser and schedule per stage
-                opt, stage_of_opt, step = torch.optim.Adam(model.parameters(), lr=rec.lr), stage, 0
+                params, peak = ((model.parameters(), rec.lr) if stage == "points"
+                                else (model.drawing_parameters(), DRAW_LR))
+                opt, stage_of_opt, step = torch.optim.Adam(params, lr=peak), stage, 0
                 steps = stages.count(stage) * per_epoch
             t0 = time.perf_counter()
             model.train()
@@ -145,7 +147,7 @@ def fit(train_pairs, val_pairs, scale, *, cfg, device: torch.device, progress: b
                     b = tuple(torch.where(flip.view(-1, *([1] * (x.dim() - 1))), m, x)
                               for x, m in zip(b, mirrored(b), strict=True))
                 for group in opt.param_groups:
-                    group["lr"] = rec.lr * lr_factor(rec.schedule, step, steps, per_epoch)
+                    group["lr"] = peak * lr_factor(rec.schedule, step, steps, per_epoch)
                 loss = losses(model, b, stage)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()

@@ -15,7 +15,13 @@ from cablerepro.config import QUICK
 from cablerepro.dataset import collect, load_dataset
 from cablerepro.imaging import GRID_H, GRID_SHAPE, GRID_W
 from cablerepro.models import StateConfig, StateForwardModel, build_model
-from cablerepro.models.drawing import draw_cable, draw_cable_local, end_effector_frame
+from cablerepro.models.drawing import (
+    draw_cable,
+    draw_cable_local,
+    draw_cable_spread,
+    end_effector_frame,
+    to_frame,
+)
 from cablerepro.models.registry import Recipe
 
 SMALL = QUICK.replace(model_arch="state")  # the quick scale's data and the recipe it gives
@@ -51,6 +57,31 @@ def test_the_local_drawing_equals_the_full_one_for_short_segments():
         draw_cable_local(pts, GRID_SHAPE, window=0)
 
 
+def test_the_spread_drawing_is_the_expected_image_of_an_uncertain_line():
+    """A straight chain whose line lies off by a normal error of spread s: the mean of many
+    sharp drawings of shifted copies is what `draw_cable_spread` draws at once; a tiny
+    spread draws the sharp band itself."""
+    x = torch.linspace(10.0, 40.0, 26)
+    line = torch.stack([x, torch.full_like(x, 20.3)], dim=-1).unsqueeze(0)
+    g = torch.Generator().manual_seed(5)
+    for spread in (0.4, 1.5):
+        shifts = torch.randn(4000, generator=g) * spread
+        copies = line.expand(4000, -1, -1) + torch.stack([torch.zeros(4000), shifts], -1)[:, None]
+        sharp = draw_cable_local(copies, GRID_SHAPE, softness=0.005, window=9).mean(0)
+        drawn = draw_cable_spread(line, GRID_SHAPE, torch.full((26,), spread), window=9)[0]
+        inner = slice(12, 38)  # columns away from the chain's ends
+        np.testing.assert_allclose(drawn[:, inner].numpy(), sharp[:, inner].numpy(), atol=0.03)
+    tiny = draw_cable_spread(line, GRID_SHAPE, torch.full((26,), 1e-3))[0]
+    band = draw_cable_local(line, GRID_SHAPE, softness=1e-3)[0]
+    np.testing.assert_allclose(tiny.numpy(), band.numpy(), atol=1e-3)
+    spread = torch.full((26,), 0.5, requires_grad=True)
+    pts = line.clone().requires_grad_(True)
+    draw_cable_spread(pts, GRID_SHAPE, spread).square().sum().backward()
+    assert spread.grad.abs().sum() > 0 and pts.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="one value per point"):
+        draw_cable_spread(line, GRID_SHAPE, torch.ones(5))
+
+
 @pytest.fixture(scope="module")
 def fresh():
     torch.manual_seed(0)
@@ -67,6 +98,52 @@ def test_both_chains_are_pinned_at_the_end_effector(fresh):
     assert ct.shape == cn.shape == (3, 26, 2)
     np.testing.assert_allclose(ct[:, 0], end_effector_frame(jt)[0], atol=1e-5)
     np.testing.assert_allclose(cn[:, 0], end_effector_frame(jn)[0], atol=1e-5)
+
+
+def test_the_dynamics_move_with_the_arm_away_from_the_walls(fresh):
+    """The same move seen from another place on the table gives the same chain, carried
+    rigidly: turning the base joint turns J_t, J_t+1 and the chain about the base alike."""
+    g = torch.Generator().manual_seed(6)
+    jt = torch.tensor([[0.5, 0.62, 0.55]])
+    jn = jt + (torch.rand(4, 3, generator=g) - 0.5) * 0.2
+    pos, axis = end_effector_frame(jt)
+    ct = chains(1, seed=6)
+    ct = ct - ct[:, :1] + pos.unsqueeze(1)  # a chain held at the end-effector
+    turn = torch.tensor([[0.05, 0.0, 0.0]])
+    pos2, axis2 = end_effector_frame(jt + turn)
+
+    def moved(pts: torch.Tensor) -> torch.Tensor:  # the rigid motion taking frame t to frame t'
+        u, v = to_frame(pos.expand(len(pts), -1), axis.expand(len(pts), -1), pts)
+        normal = torch.stack([-axis2[:, 1], axis2[:, 0]], dim=-1)
+        return (pos2.unsqueeze(1) + u.unsqueeze(-1) * axis2.unsqueeze(1)
+                + v.unsqueeze(-1) * normal.unsqueeze(1))
+
+    ct2 = moved(ct)
+    for c in (ct, ct2):  # far from the walls: their inputs are all "no wall near"
+        assert float(c[..., 0].min()) > 6 and float(c[..., 0].max()) < GRID_W - 6
+        assert float(c[..., 1].min()) > 6
+    with torch.no_grad():
+        a = fresh.chain_next(ct, jt, jn)
+        b = fresh.chain_next(ct2, jt + turn, jn + turn)
+    np.testing.assert_allclose(b.numpy(), moved(a).numpy(), atol=1e-4)
+    assert float((a - ct).abs().max()) > 0.1  # and it does move the chain
+
+
+def test_the_image_stage_learns_the_drawing_alone(fresh):
+    g = torch.Generator().manual_seed(7)
+    jt = torch.rand(4, 3, generator=g)
+    ct = chains(4, seed=7)
+    ct[:, 0] = end_effector_frame(jt)[0]
+    img = (torch.rand(4, 1, GRID_H, GRID_W, generator=g) > 0.9).float()
+    batch = (img, jt, jt.flip(0), img.flip(0), ct, ct.flip(0))
+    model = build_model("state")
+    train_state.losses(model, batch, "image").backward()
+    drawing = {id(p) for p in model.drawing_parameters()}
+    for name, p in model.named_parameters():
+        assert (p.grad is not None) == (id(p) in drawing), name
+    model.zero_grad(set_to_none=True)
+    train_state.losses(model, batch, "points").backward()
+    assert all(p.grad is None for p in model.drawing_parameters())
 
 
 def test_decode_shape_dtype_and_batch_independence(fresh):

@@ -141,6 +141,44 @@ def draw_cable(points: torch.Tensor, grid_shape: tuple[int, int], *,
 LOCAL_WINDOW = 5
 
 
+def _local_distances(points: torch.Tensor, grid_shape: tuple[int, int], window: int):
+    """For each segment of chains (B, P, 2), the `window` x `window` cells around its
+    midpoint: their distance d (B, S, win, win) to the segment, the position t in [0, 1] of
+    the nearest point along it, and each cell's flat index (B, S * win * win), ``H * W`` for
+    a cell off the grid.  Rows and columns are kept apart until the last step (a window is
+    the outer sum of its row and column offsets), so the full-size arrays are few."""
+    if points.ndim != 3 or points.shape[-1] != 2 or points.shape[1] < 2:
+        raise ValueError(f"points must have shape (B, P >= 2, 2), got {tuple(points.shape)}")
+    if not isinstance(window, int) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    h, w = grid_shape
+    b = points.shape[0]
+    a, e = points[:, :-1], points[:, 1:]  # (B, S, 2)
+    k = torch.arange(window, device=points.device) - (window - 1) // 2
+    base = torch.floor(0.5 * (a + e)).detach().long()  # the cell of each midpoint
+    col = base[..., 0, None, None] + k.view(1, 1, 1, -1)  # (B, S, 1, win)
+    row = base[..., 1, None, None] + k.view(1, 1, -1, 1)  # (B, S, win, 1)
+    ax, ay = a[..., 0, None, None], a[..., 1, None, None]
+    dx, dy = e[..., 0, None, None] - ax, e[..., 1, None, None] - ay
+    qx, qy = col.to(points.dtype) + 0.5 - ax, row.to(points.dtype) + 0.5 - ay
+    t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp(0, 1)
+    d = ((qx - t * dx).square() + (qy - t * dy).square()).clamp_min(1e-12).sqrt()
+    off = h * w  # the index of every cell off the grid: one spare cell, dropped
+    col_i = torch.where((col >= 0) & (col < w), col, off)
+    row_i = torch.where((row >= 0) & (row < h), row * w, off)
+    index = torch.where((col_i < off) & (row_i < off), row_i + col_i, off).reshape(b, -1)
+    return d, t, index
+
+
+def _brightest(points: torch.Tensor, grid_shape: tuple[int, int], index: torch.Tensor,
+               value: torch.Tensor) -> torch.Tensor:
+    """Each cell's brightest segment: values (B, S, win, win) at `index` -> images (B, H, W)."""
+    h, w = grid_shape
+    b = points.shape[0]
+    image = points.new_zeros(b, h * w + 1).scatter_reduce(1, index, value.reshape(b, -1), "amax")
+    return image[:, :-1].view(b, h, w)
+
+
 def draw_cable_local(points: torch.Tensor, grid_shape: tuple[int, int], *,
                      reach: float | torch.Tensor = DRAW_REACH_CELLS,
                      softness: float | torch.Tensor = DRAW_SOFTNESS_CELLS,
@@ -151,26 +189,28 @@ def draw_cable_local(points: torch.Tensor, grid_shape: tuple[int, int], *,
     Equal to `draw_cable` wherever every segment is shorter than ``window - 2 * (reach + 8 *
     softness)`` cells (the cell beyond lies where the sigmoid is below 3e-4).
     Differentiable in the points, the reach and the softness."""
-    if points.ndim != 3 or points.shape[-1] != 2 or points.shape[1] < 2:
-        raise ValueError(f"points must have shape (B, P >= 2, 2), got {tuple(points.shape)}")
-    if not isinstance(window, int) or window < 1:
-        raise ValueError(f"window must be a positive integer, got {window!r}")
-    h, w = grid_shape
-    b = points.shape[0]
-    a, e = points[:, :-1], points[:, 1:]  # (B, S, 2)
-    half = (window - 1) // 2
-    k = torch.arange(window, device=points.device) - half
-    base = torch.floor(0.5 * (a + e)).detach().long()  # the cell of each midpoint
-    col = (base[..., 0, None, None] + k.view(1, 1, 1, -1)).expand(-1, -1, window, window)
-    row = (base[..., 1, None, None] + k.view(1, 1, -1, 1)).expand(-1, -1, window, window)
-    cx, cy = col.to(points.dtype) + 0.5, row.to(points.dtype) + 0.5  # (B, S, win, win)
-    ax, ay = a[..., 0, None, None], a[..., 1, None, None]
-    dx, dy = e[..., 0, None, None] - ax, e[..., 1, None, None] - ay
-    qx, qy = cx - ax, cy - ay
-    t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp(0, 1)
-    d = ((qx - t * dx).square() + (qy - t * dy).square()).clamp_min(1e-12).sqrt()
-    inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-    value = torch.sigmoid((reach - d) / softness) * inside
-    index = (row.clamp(0, h - 1) * w + col.clamp(0, w - 1)).reshape(b, -1)
-    image = points.new_zeros(b, h * w).scatter_reduce(1, index, value.reshape(b, -1), "amax")
-    return image.view(b, h, w)
+    d, _, index = _local_distances(points, grid_shape, window)
+    return _brightest(points, grid_shape, index, torch.sigmoid((reach - d) / softness))
+
+
+def draw_cable_spread(points: torch.Tensor, grid_shape: tuple[int, int], spread: torch.Tensor,
+                      *, reach: float | torch.Tensor = DRAW_REACH_CELLS,
+                      gain: float | torch.Tensor = 1.0, window: int = LOCAL_WINDOW) -> torch.Tensor:
+    """The cable drawn where its points are uncertain: each cell the chance that a band of
+    half-width `reach` around the centre line covers it when the line lies off by a normal
+    error of standard deviation `spread` (cells, (P,) per point or (B, P); interpolated
+    along each segment), ``gain * (Phi((reach - d) / s) - Phi((-reach - d) / s))`` of the
+    distance d to the nearest segment; the brightest segment per cell, in the `window`
+    cells around each midpoint as `draw_cable_local`.  A small spread gives a sharp band
+    (`draw_cable_local` with a small softness); a large one the blurred image that an error
+    of that size calls for.  Differentiable in the points, the spread, the reach and the
+    gain."""
+    d, t, index = _local_distances(points, grid_shape, window)
+    s = spread if spread.dim() == 2 else spread.unsqueeze(0)
+    if s.shape[-1] != points.shape[1]:
+        raise ValueError(f"spread must hold one value per point ({points.shape[1]}), "
+                         f"got shape {tuple(spread.shape)}")
+    s = (s[:, :-1, None, None] * (1 - t) + s[:, 1:, None, None] * t).clamp_min(1e-3)
+    phi = torch.special.ndtr
+    return _brightest(points, grid_shape, index,
+                      gain * (phi((reach - d) / s) - phi((-reach - d) / s)))

@@ -6,16 +6,25 @@ from images and joints alone:
     encode (once per plan):  I_t -> a CNN's features of it
     decode (per candidate):  features, J_t -> the chain s_t (in the end-effector's frame
                              at J_t, its first point pinned there)
-                             s_t, J_t, J_t+1 -> the chain s_t+1 (an MLP, in the frame at
-                             J_t+1, a correction of the chain carried rigidly with the
+                             s_t, J_t, J_t+1 -> the chain s_t+1 (an MLP of what the
+                             table's physics depends on: the chain, the end-effector's
+                             path and the walls near it, all seen from the end-effector
+                             at J_t; a correction of the chain carried rigidly with the
                              end-effector)
-                             s_t+1 -> I_t+1 (`drawing.draw_cable_local`, with a learned
-                             reach, softness and blur)
+                             s_t+1 -> I_t+1 (`drawing.draw_cable_spread`, with a learned
+                             reach, spread per point and gain)
+
+The dynamics' inputs hold no absolute position or joint angle: a table seen from above has
+no preferred place or direction, so the same move of the end-effector relative to the chain
+gives the same result anywhere (except near the walls, which it is told about).  An MLP of
+the joints can learn that only from data, and overfits the paper's 10,000 pairs without it.
+The drawing spreads each point by a learned error, small at the end-effector and largest
+at the free end, so that the image is the expected one where the chain is uncertain.
 
 The chain at t depends on the code and J_t alone, so a plan (one code, one J_t) estimates
 it once; per candidate only the dynamics' MLP and the drawing run.  It trains in two
 stages (`train_state.fit`): the chains' points first (needs a dataset that records
-them), then the image through the drawing, with mirrored pairs.
+them), then the drawing's own parameters on the image, with mirrored pairs.
 """
 
 from __future__ import annotations
@@ -33,9 +42,8 @@ from .checks import ModelInputError, Sizes, shapes
 from .drawing import (
     CABLE_CELLS,
     DRAW_REACH_CELLS,
-    DRAW_SOFTNESS_CELLS,
     LOCAL_WINDOW,
-    draw_cable_local,
+    draw_cable_spread,
     end_effector_frame,
     joints_to_cells,
     to_frame,
@@ -45,6 +53,8 @@ from .registry import Architecture, Recipe, register
 
 N_POINTS = 26  # the simulator's chain: the end-effector and 25 link ends (`sim`)
 SCALE_CELLS = 10.0  # chain coordinates are given to the networks over this many cells
+WALL_CELLS = 5.0  # walls nearer than this (cells) are given to the dynamics, by distance
+SPREAD_CELLS = 0.3  # the drawing's spread of every point before it is learned
 
 
 @dataclass(frozen=True)
@@ -60,8 +70,8 @@ class StateConfig(Sizes):
     est_hidden: int = 256  # the MLP of [code, J_t] that places the chain at t
     dyn_hidden: int = 512  # the dynamics' MLP
     dyn_layers: int = 3  # its hidden layers
-    sweep_steps: int = 4  # poses between J_t and J_t+1 whose end-effector path it is given
-    blur: int = 3  # side of the learned blur of the drawn chain (1: none)
+    sweep_steps: int = 8  # poses between J_t and J_t+1 whose end-effector path it is given
+    blur: int = 1  # side of a learned blur of the drawn chain (1: none; the spreads do its work)
     window: int = LOCAL_WINDOW  # cells per side each segment is drawn in
 
     def __post_init__(self) -> None:
@@ -92,6 +102,13 @@ def _mlp(n_in: int, hidden: int, layers: int, n_out: int) -> nn.Sequential:
         mods[-1].weight.mul_(0.1)
         mods[-1].bias.zero_()
     return nn.Sequential(*mods)
+
+
+def _walls(points: torch.Tensor, width: int) -> torch.Tensor:
+    """Distances (..., 3) of points (..., 2) in grid cells to the walls at the left, right
+    (`width`) and far edges of the grid, over `WALL_CELLS` and clipped at 1 (no wall near)."""
+    d = torch.stack([points[..., 0], width - points[..., 0], points[..., 1]], dim=-1)
+    return d.clamp(max=WALL_CELLS) / WALL_CELLS
 
 
 def joint_features(joints01: torch.Tensor) -> torch.Tensor:
@@ -126,7 +143,7 @@ class StateForwardModel(ForwardModelBase):
         n = cfg.n_points - 1  # the free points (the first is the end-effector)
         self.est = _mlp(cfg.features + 2 * cfg.n_joints + 4, cfg.est_hidden, 2, 2 * n)
         n_path = cfg.sweep_steps + 1
-        dyn_in = 4 * n + 4 * cfg.n_joints + 2 * n_path + 4
+        dyn_in = 2 * n + 4 * n_path + 1 + 3 * (n + 1)
         self.dyn = _mlp(dyn_in, cfg.dyn_hidden, cfg.dyn_layers, 2 * n)
         # the chain's usual shape in the end-effector's frame, which the estimate corrects:
         # straight out of it until `set_rest_shape` gives the training chains' mean
@@ -134,10 +151,14 @@ class StateForwardModel(ForwardModelBase):
         u = torch.arange(1, cfg.n_points, dtype=torch.float32) * seg
         self.register_buffer("rest", torch.stack([u, torch.zeros_like(u)], -1))
         self.reach = nn.Parameter(torch.tensor(float(DRAW_REACH_CELLS)))
-        self.log_softness = nn.Parameter(torch.tensor(float(DRAW_SOFTNESS_CELLS)).log())
-        k = torch.zeros(1, 1, cfg.blur, cfg.blur)
-        k[0, 0, cfg.blur // 2, cfg.blur // 2] = 1.0
-        self.blur = nn.Parameter(k)  # starts as no blur
+        self.log_spread = nn.Parameter(torch.full((cfg.n_points,), SPREAD_CELLS).log())
+        self.gain = nn.Parameter(torch.tensor(1.0))
+        if cfg.blur > 1:
+            k = torch.zeros(1, 1, cfg.blur, cfg.blur)
+            k[0, 0, cfg.blur // 2, cfg.blur // 2] = 1.0
+            self.blur = nn.Parameter(k)  # starts as no blur
+        else:
+            self.register_parameter("blur", None)
         coords = torch.stack(torch.meshgrid(
             torch.linspace(-1, 1, cfg.grid_h), torch.linspace(-1, 1, cfg.grid_w), indexing="ij"))
         self.register_buffer("coords", coords.unsqueeze(0), persistent=False)
@@ -177,29 +198,47 @@ class StateForwardModel(ForwardModelBase):
 
     def chain_next(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
                    joints_next: torch.Tensor) -> torch.Tensor:
-        """The chain at t+1 (B, n_points, 2) from the chain at t and the command."""
-        cfg = self.config
-        b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
-        p_t, a_t = end_effector_frame(joints_t)
+        """The chain at t+1 (B, n_points, 2) from the chain at t and the command: the inputs
+        of `dynamics_inputs`, the output a correction (in the frame at J_t+1) of the chain
+        carried rigidly with the end-effector."""
+        x, carried = self.dynamics_inputs(chain_t, joints_t, joints_next)
+        b = x.shape[0]
         p_n, a_n = end_effector_frame(joints_next)
+        uv = carried + SCALE_CELLS * self.dyn(x).view(b, -1, 2)
+        return self._world(p_n.expand(b, -1), a_n.expand(b, -1), uv)
+
+    def dynamics_inputs(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
+                        joints_next: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """What the dynamics see, all in the end-effector's frame at J_t: the chain's free
+        points, the end-effector's path to J_t+1 (`sweep_steps` poses, the joints
+        interpolated as the servos move them together: position and heading), the largest
+        joint move (which sets the move's duration), and each point's and the end-effector's
+        distance to the three walls within `WALL_CELLS`.  -> (inputs (B, n_in), the free
+        points (B, n_points - 1, 2) in that frame)."""
+        cfg = self.config
+        p_t, a_t = end_effector_frame(joints_t)
         free = chain_t[:, 1:]
-        u_t, v_t = to_frame(p_t.expand(chain_t.shape[0], -1), a_t.expand(chain_t.shape[0], -1),
-                            free)  # the chain where the gripper held it
-        u_n, v_n = to_frame(p_n, a_n, free.expand(b, -1, -1))  # and seen from the new gripper
+        u, v = to_frame(p_t.expand(chain_t.shape[0], -1), a_t.expand(chain_t.shape[0], -1),
+                        free)  # per plan: the chain where the gripper held it
+        near = torch.cat([_walls(free, cfg.grid_w).flatten(1),
+                          _walls(p_t.unsqueeze(1), cfg.grid_w).flatten(1)
+                          .expand(chain_t.shape[0], -1)], dim=1)
+        b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
         s = torch.linspace(0, 1, cfg.sweep_steps + 2, dtype=joints_t.dtype,
                            device=joints_t.device)[1:].view(1, -1, 1)
         path_j = joints_t.unsqueeze(1) + s * (joints_next - joints_t).unsqueeze(1)
         px, py = joints_to_cells(path_j)  # (B, steps + 1, 4)
-        pu, pv = to_frame(p_n, a_n, torch.stack([px[..., 3], py[..., 3]], dim=-1)
-                          .expand(b, -1, -1))
-        carried = torch.stack([u_t, v_t], -1).expand(b, -1, -1)
-        x = torch.cat([carried.flatten(1) / SCALE_CELLS,
-                       torch.stack([u_n, v_n], -1).flatten(1) / SCALE_CELLS,
-                       joint_features(joints_t).expand(b, -1), joint_features(joints_next),
-                       torch.cat([pu, pv], 1) / SCALE_CELLS,
-                       (p_n - p_t) / SCALE_CELLS, a_n], dim=1)
-        uv = carried + SCALE_CELLS * self.dyn(x).view(b, -1, 2)
-        return self._world(p_n, a_n, uv)
+        heading = torch.stack([px[..., 3] - px[..., 2], py[..., 3] - py[..., 2]], dim=-1)
+        heading = heading / heading.norm(dim=-1, keepdim=True)
+        p_b, a_b = p_t.expand(b, -1), a_t.expand(b, -1)
+        pu, pv = to_frame(p_b, a_b, torch.stack([px[..., 3], py[..., 3]], dim=-1))
+        hu, hv = to_frame(torch.zeros_like(p_b), a_b, heading)
+        largest = (joints_next - joints_t).abs().amax(-1, keepdim=True).expand(b, -1)
+        carried = torch.stack([u, v], -1)
+        x = torch.cat([(carried.flatten(1) / SCALE_CELLS).expand(b, -1),
+                       torch.cat([pu, pv], 1) / SCALE_CELLS, hu, hv, 2.0 * largest,
+                       near.expand(b, -1)], dim=1)
+        return x, carried.expand(b, -1, -1)
 
     @staticmethod
     def _world(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
@@ -207,14 +246,20 @@ class StateForwardModel(ForwardModelBase):
         return torch.cat([pos.unsqueeze(1), pts], dim=1)
 
     def draw(self, chain: torch.Tensor) -> torch.Tensor:
-        """Chains (B, n_points, 2) -> images (B, 1, H, W) in [0, 1]."""
+        """Chains (B, n_points, 2) -> images (B, 1, H, W) in [0, 1]: each point spread by
+        its learned error (`drawing.draw_cable_spread`), then the learned blur."""
         cfg = self.config
-        img = draw_cable_local(chain, (cfg.grid_h, cfg.grid_w), reach=self.reach,
-                               softness=self.log_softness.exp(), window=cfg.window)
+        img = draw_cable_spread(chain, (cfg.grid_h, cfg.grid_w), self.log_spread.exp(),
+                                reach=self.reach, gain=self.gain, window=cfg.window)
         img = img.unsqueeze(1)
         if cfg.blur > 1:
             img = F.conv2d(img, self.blur, padding=cfg.blur // 2)
         return img.clamp(0.0, 1.0)
+
+    def drawing_parameters(self) -> list[nn.Parameter]:
+        """The drawing's own parameters: what the image stage of training learns."""
+        return [self.reach, self.log_spread, self.gain] + ([self.blur] if self.blur is not None
+                                                           else [])
 
     def _decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor) -> torch.Tensor:
         return self.draw(self.chain_next(self.chain_t(code, joints_t), joints_t, joints_next))
@@ -224,5 +269,5 @@ register(Architecture(
     "state", StateForwardModel, StateConfig,
     "the cable as a chain of points: estimated from I_t and J_t, moved by an MLP of the "
     "command, drawn on the grid (`StateForwardModel`)",
-    recipe=Recipe(epochs=30, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=8),
+    recipe=Recipe(epochs=44, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4),
     keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs")))
