@@ -6,7 +6,7 @@
    and from the estimated one (so that the dynamics learn to work from an estimate), each by
    the mean squared distance of its points in grid cells;
 2. the image (the last `image_epochs`): eq. 1's MSE of I_t+1 drawn from the estimated chain,
-   the drawing's own parameters alone (its reach, each point's spread, gain and blur,
+   the drawing's own parameters alone (its reach, each point's spread, its gain and any blur,
    `StateForwardModel.drawing_parameters`) at `DRAW_LR`: the networks keep the points'
    fit, and the drawing learns how far off the predicted chain is, point by point.
 

@@ -164,9 +164,8 @@ def _local_distances(points: torch.Tensor, grid_shape: tuple[int, int], window: 
     t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp(0, 1)
     d = ((qx - t * dx).square() + (qy - t * dy).square()).clamp_min(1e-12).sqrt()
     off = h * w  # the index of every cell off the grid: one spare cell, dropped
-    col_i = torch.where((col >= 0) & (col < w), col, off)
-    row_i = torch.where((row >= 0) & (row < h), row * w, off)
-    index = torch.where((col_i < off) & (row_i < off), row_i + col_i, off).reshape(b, -1)
+    inside = ((col >= 0) & (col < w)) & ((row >= 0) & (row < h))
+    index = torch.where(inside, row * w + col, off).reshape(b, -1)
     return d, t, index
 
 

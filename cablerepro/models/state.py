@@ -45,7 +45,6 @@ from .drawing import (
     LOCAL_WINDOW,
     draw_cable_spread,
     end_effector_frame,
-    joints_to_cells,
     to_frame,
     to_world,
 )
@@ -227,11 +226,9 @@ class StateForwardModel(ForwardModelBase):
         s = torch.linspace(0, 1, cfg.sweep_steps + 2, dtype=joints_t.dtype,
                            device=joints_t.device)[1:].view(1, -1, 1)
         path_j = joints_t.unsqueeze(1) + s * (joints_next - joints_t).unsqueeze(1)
-        px, py = joints_to_cells(path_j)  # (B, steps + 1, 4)
-        heading = torch.stack([px[..., 3] - px[..., 2], py[..., 3] - py[..., 2]], dim=-1)
-        heading = heading / heading.norm(dim=-1, keepdim=True)
+        path, heading = end_effector_frame(path_j)  # (B, steps + 1, 2) each
         p_b, a_b = p_t.expand(b, -1), a_t.expand(b, -1)
-        pu, pv = to_frame(p_b, a_b, torch.stack([px[..., 3], py[..., 3]], dim=-1))
+        pu, pv = to_frame(p_b, a_b, path)
         hu, hv = to_frame(torch.zeros_like(p_b), a_b, heading)
         largest = (joints_next - joints_t).abs().amax(-1, keepdim=True).expand(b, -1)
         carried = torch.stack([u, v], -1)
@@ -247,7 +244,8 @@ class StateForwardModel(ForwardModelBase):
 
     def draw(self, chain: torch.Tensor) -> torch.Tensor:
         """Chains (B, n_points, 2) -> images (B, 1, H, W) in [0, 1]: each point spread by
-        its learned error (`drawing.draw_cable_spread`), then the learned blur."""
+        its learned error (`drawing.draw_cable_spread`), then the learned blur where the
+        configuration has one."""
         cfg = self.config
         img = draw_cable_spread(chain, (cfg.grid_h, cfg.grid_w), self.log_spread.exp(),
                                 reach=self.reach, gain=self.gain, window=cfg.window)
