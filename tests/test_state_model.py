@@ -82,10 +82,12 @@ def test_the_spread_drawing_is_the_expected_image_of_an_uncertain_line():
         draw_cable_spread(line, GRID_SHAPE, torch.ones(5))
 
 
-@pytest.fixture(scope="module")
-def fresh():
+@pytest.fixture(scope="module", params=[4, 0], ids=["sub-steps", "one MLP"])
+def fresh(request):
+    """An untrained model of either dynamics: the sub-steps (the default) or one MLP of the
+    whole move (`dyn_steps=0`, the earlier design, which its checkpoint still loads as)."""
     torch.manual_seed(0)
-    return build_model("state").eval()
+    return build_model("state", StateConfig(dyn_steps=request.param)).eval()
 
 
 def test_both_chains_are_pinned_at_the_end_effector(fresh):
@@ -185,6 +187,10 @@ def test_the_config_and_recipe_refuse_bad_values():
         StateConfig(blur=2)
     with pytest.raises(ValueError, match="enc_channels"):
         StateConfig(enc_channels=())
+    with pytest.raises(ValueError, match="dyn_steps"):
+        StateConfig(dyn_steps=-1)
+    with pytest.raises(ValueError, match="latent"):
+        StateConfig(latent=0)
     with pytest.raises(ValueError, match="image_epochs"):
         Recipe(epochs=4, lr=1e-3, image_epochs=4)
     assert models.recipe(SMALL).image_epochs is not None  # the state model trains in stages
@@ -276,3 +282,15 @@ def test_a_checkpoint_gives_the_same_decode(trained, tmp_path, small_data):
     with torch.no_grad():
         np.testing.assert_array_equal(model.decode(model.encode(img), jt, jn).numpy(),
                                       loaded.decode(loaded.encode(img), jt, jn).numpy())
+
+
+def test_a_configuration_saved_before_the_sub_steps_is_the_one_mlp_design():
+    saved = StateConfig(dyn_steps=0, dyn_hidden=512).to_dict()
+    del saved["dyn_steps"], saved["latent"]  # what such a checkpoint's header holds
+    cfg = StateConfig.from_dict(saved)
+    assert cfg == StateConfig(dyn_steps=0, dyn_hidden=512)
+    model = build_model("state", cfg)
+    assert hasattr(model, "dyn") and not hasattr(model, "step")
+    assert StateConfig.from_dict(StateConfig().to_dict()) == StateConfig()  # a new one as saved
+    sub = build_model("state")
+    assert hasattr(sub, "step") and hasattr(sub, "settle") and not hasattr(sub, "dyn")

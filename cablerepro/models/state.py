@@ -6,11 +6,12 @@ from images and joints alone:
     encode (once per plan):  I_t -> a CNN's features of it
     decode (per candidate):  features, J_t -> the chain s_t (in the end-effector's frame
                              at J_t, its first point pinned there)
-                             s_t, J_t, J_t+1 -> the chain s_t+1 (an MLP of what the
+                             s_t, J_t, J_t+1 -> the chain s_t+1 (the move in a few equal
+                             sub-steps of the joints, each one shared MLP of what the
                              table's physics depends on: the chain, the end-effector's
-                             path and the walls near it, all seen from the end-effector
-                             at J_t; a correction of the chain carried rigidly with the
-                             end-effector)
+                             next pose and the walls near it, all seen from the
+                             end-effector, and a vector the sub-steps pass on; then one
+                             MLP for the slide to rest, `chain_steps`)
                              s_t+1 -> I_t+1 (`drawing.draw_cable_spread`, with a learned
                              reach, spread per point and gain)
 
@@ -18,6 +19,11 @@ The dynamics' inputs hold no absolute position or joint angle: a table seen from
 no preferred place or direction, so the same move of the end-effector relative to the chain
 gives the same result anywhere (except near the walls, which it is told about).  An MLP of
 the joints can learn that only from data, and overfits the paper's 10,000 pairs without it.
+A small step of the end-effector moves the chain more simply than a whole move does, and
+every sub-step of every pair trains the same MLP: from the true chain at t, 4 sub-steps
+missed the chain at t+1 by 14.9 mm where one MLP of the whole move (`dyn_steps=0`, the
+earlier design, given the whole path at once) missed by 17.8 mm, both after 40 epochs on
+the paper's 10,000 pairs.
 The drawing spreads each point by a learned error, small at the end-effector and largest
 at the free end, so that the image is the expected one where the chain is uncertain.
 
@@ -54,6 +60,7 @@ N_POINTS = 26  # the simulator's chain: the end-effector and 25 link ends (`sim`
 SCALE_CELLS = 10.0  # chain coordinates are given to the networks over this many cells
 WALL_CELLS = 5.0  # walls nearer than this (cells) are given to the dynamics, by distance
 SPREAD_CELLS = 0.3  # the drawing's spread of every point before it is learned
+STEP_CELLS = 3.0  # a sub-step's output moves a point by this many cells per unit
 
 
 @dataclass(frozen=True)
@@ -67,22 +74,27 @@ class StateConfig(Sizes):
     enc_channels: tuple[int, ...] = (16, 32, 64)  # a CNN of I_t: 4 x 4 stride-2 convolutions
     features: int = 256  # the code: I_t's features
     est_hidden: int = 256  # the MLP of [code, J_t] that places the chain at t
-    dyn_hidden: int = 512  # the dynamics' MLP
+    dyn_hidden: int = 384  # the dynamics' MLP (of one sub-step, where `dyn_steps` > 0)
     dyn_layers: int = 3  # its hidden layers
-    sweep_steps: int = 8  # poses between J_t and J_t+1 whose end-effector path it is given
+    dyn_steps: int = 4  # sub-steps of the move the dynamics take (0: one MLP of the whole move)
+    latent: int = 32  # what the sub-steps carry besides the points (the chain's motion)
+    sweep_steps: int = 8  # poses of the end-effector's path a one-MLP dynamics is given
     blur: int = 1  # side of a learned blur of the drawn chain (1: none; the spreads do its work)
     window: int = LOCAL_WINDOW  # cells per side each segment is drawn in
 
     def __post_init__(self) -> None:
         name = type(self).__name__
         for f in ("grid_h", "grid_w", "n_joints", "features", "est_hidden", "dyn_hidden",
-                  "dyn_layers", "sweep_steps", "blur", "window"):
+                  "dyn_layers", "latent", "sweep_steps", "blur", "window"):
             v = getattr(self, f)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name}.{f} must be a positive integer, got {v!r}")
         if isinstance(self.n_points, bool) or not isinstance(self.n_points, int) \
                 or self.n_points < 2:
             raise ValueError(f"{name}.n_points must be an integer >= 2, got {self.n_points!r}")
+        if isinstance(self.dyn_steps, bool) or not isinstance(self.dyn_steps, int) \
+                or self.dyn_steps < 0:
+            raise ValueError(f"{name}.dyn_steps must be an integer >= 0, got {self.dyn_steps!r}")
         if self.blur % 2 == 0:
             raise ValueError(f"{name}.blur must be odd, got {self.blur!r}")
         ch = tuple(self.enc_channels)
@@ -90,6 +102,14 @@ class StateConfig(Sizes):
             raise ValueError(f"{name}.enc_channels must be one to five positive integers, "
                              f"got {ch!r}")
         object.__setattr__(self, "enc_channels", ch)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StateConfig:
+        """As `Sizes.from_dict`; a configuration saved before the sub-step dynamics existed
+        (no "dyn_steps") is the one-MLP design it was made with, at its sizes then."""
+        if "dyn_steps" not in d:
+            d = {"dyn_hidden": 512, **d, "dyn_steps": 0}
+        return super().from_dict(d)
 
 
 def _mlp(n_in: int, hidden: int, layers: int, n_out: int) -> nn.Sequential:
@@ -141,9 +161,13 @@ class StateForwardModel(ForwardModelBase):
         self.feat = nn.Linear(c_in * h * w, cfg.features)
         n = cfg.n_points - 1  # the free points (the first is the end-effector)
         self.est = _mlp(cfg.features + 2 * cfg.n_joints + 4, cfg.est_hidden, 2, 2 * n)
-        n_path = cfg.sweep_steps + 1
-        dyn_in = 2 * n + 4 * n_path + 1 + 3 * (n + 1)
-        self.dyn = _mlp(dyn_in, cfg.dyn_hidden, cfg.dyn_layers, 2 * n)
+        if cfg.dyn_steps:  # one MLP per sub-step, shared by all of them, and one of the rest
+            step_in = 2 * n + 4 + 2 + 3 * (n + 1) + cfg.latent
+            self.step = _mlp(step_in, cfg.dyn_hidden, cfg.dyn_layers, 2 * n + cfg.latent)
+            self.settle = _mlp(2 * n + cfg.latent + 3 * n + 1, cfg.dyn_hidden, 2, 2 * n)
+        else:
+            dyn_in = 2 * n + 4 * (cfg.sweep_steps + 1) + 1 + 3 * (n + 1)
+            self.dyn = _mlp(dyn_in, cfg.dyn_hidden, cfg.dyn_layers, 2 * n)
         # the chain's usual shape in the end-effector's frame, which the estimate corrects:
         # straight out of it until `set_rest_shape` gives the training chains' mean
         seg = CABLE_CELLS / (cfg.n_points - 1)
@@ -197,9 +221,12 @@ class StateForwardModel(ForwardModelBase):
 
     def chain_next(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
                    joints_next: torch.Tensor) -> torch.Tensor:
-        """The chain at t+1 (B, n_points, 2) from the chain at t and the command: the inputs
-        of `dynamics_inputs`, the output a correction (in the frame at J_t+1) of the chain
-        carried rigidly with the end-effector."""
+        """The chain at t+1 (B, n_points, 2) from the chain at t and the command: by
+        `dyn_steps` sub-steps (`chain_steps`), or where that is 0 by one MLP of the inputs of
+        `dynamics_inputs`, whose output corrects (in the frame at J_t+1) the chain carried
+        rigidly with the end-effector."""
+        if self.config.dyn_steps:
+            return self.chain_steps(chain_t, joints_t, joints_next)
         x, carried = self.dynamics_inputs(chain_t, joints_t, joints_next)
         b = x.shape[0]
         p_n, a_n = end_effector_frame(joints_next)
@@ -237,6 +264,49 @@ class StateForwardModel(ForwardModelBase):
                        near.expand(b, -1)], dim=1)
         return x, carried.expand(b, -1, -1)
 
+    def chain_steps(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
+                    joints_next: torch.Tensor) -> torch.Tensor:
+        """The move in `dyn_steps` equal sub-steps of the joints (as the servos move them
+        together), one shared MLP per sub-step and a last one for the slide to rest.
+
+        A sub-step sees, from the end-effector where it starts: the chain's free points, where
+        the end-effector goes (position and heading), the move's largest joint change (its
+        speed), which sub-step it is, each point's and the end-effector's distance to the
+        walls, and a vector the sub-steps pass on (what the points do not say: how the chain
+        is moving).  It moves each point by its output and the chain's first point with the
+        end-effector.  The last MLP sees the chain from the end-effector at J_t+1, that vector
+        and the walls, and corrects the points for the slide after the motion.  A small
+        step of the end-effector moves the chain in a simpler way than a whole move does,
+        and every sub-step of every pair trains the same MLP."""
+        cfg = self.config
+        k_steps, n = cfg.dyn_steps, cfg.n_points - 1
+        b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
+        s = torch.linspace(0, 1, k_steps + 1, dtype=joints_t.dtype,
+                           device=joints_t.device).view(1, -1, 1)
+        pos, axis = end_effector_frame(joints_t.unsqueeze(1)
+                                       + s * (joints_next - joints_t).unsqueeze(1))
+        pos, axis = pos.expand(b, -1, -1), axis.expand(b, -1, -1)
+        speed = 2.0 * (joints_next - joints_t).abs().amax(-1, keepdim=True).expand(b, -1)
+        free, memory = chain_t[:, 1:].expand(b, -1, -1), chain_t.new_zeros(b, cfg.latent)
+        for k in range(1, k_steps + 1):
+            p0, a0, p1 = pos[:, k - 1], axis[:, k - 1], pos[:, k]
+            u, v = to_frame(p0, a0, free)
+            pu, pv = to_frame(p0, a0, p1.unsqueeze(1))
+            hu, hv = to_frame(torch.zeros_like(p0), a0, axis[:, k].unsqueeze(1))
+            x = torch.cat([torch.cat([u, v], 1) / SCALE_CELLS, pu, pv, hu, hv, speed,
+                           torch.full_like(speed, k / k_steps), _walls(free, cfg.grid_w).flatten(1),
+                           _walls(p1, cfg.grid_w), memory], dim=1)
+            out = self.step(x)
+            du, dv = out[:, :2 * n].view(b, n, 2).unbind(-1)
+            free = to_world(p0, a0, u + STEP_CELLS * du, v + STEP_CELLS * dv)
+            memory = memory + out[:, 2 * n:]
+        p1, a1 = pos[:, -1], axis[:, -1]
+        u, v = to_frame(p1, a1, free)
+        x = torch.cat([torch.cat([u, v], 1) / SCALE_CELLS, memory,
+                       _walls(free, cfg.grid_w).flatten(1), speed], dim=1)
+        du, dv = self.settle(x).view(b, n, 2).unbind(-1)
+        return self._world(p1, a1, torch.stack([u + SCALE_CELLS * du, v + SCALE_CELLS * dv], -1))
+
     @staticmethod
     def _world(pos: torch.Tensor, axis: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
         pts = to_world(pos, axis, uv[..., 0], uv[..., 1])
@@ -267,5 +337,5 @@ register(Architecture(
     "state", StateForwardModel, StateConfig,
     "the cable as a chain of points: estimated from I_t and J_t, moved by an MLP of the "
     "command, drawn on the grid (`StateForwardModel`)",
-    recipe=Recipe(epochs=44, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4),
+    recipe=Recipe(epochs=64, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4),
     keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs")))
