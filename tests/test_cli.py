@@ -172,7 +172,7 @@ def test_the_default_paths_are_keyed_by_what_made_them(tmp_path, monkeypatch):
 
 def test_ablation_checkpoint_arguments_are_checked_before_any_work(tmp_path, capsys):
     from cablerepro.cli import main
-    from cablerepro.studies.ablation import parse_checkpoints
+    from cablerepro.studies.ablation import checkpoint_rows, parse_checkpoints
 
     ck = tmp_path / "kin.pt"
     ck.write_bytes(b"x")
@@ -181,9 +181,14 @@ def test_ablation_checkpoint_arguments_are_checked_before_any_work(tmp_path, cap
     assert parse_checkpoints([f"kin={ck}"]) == [("kin", [ck])]
     assert parse_checkpoints([f"kin={ck}", f"kin={ck},{ck2}"]) == [
         ("kin", [ck]), ("kin, ensemble of 2", [ck, ck2])]
-    for bad, why in (("kin", "ARCH=PATH"), ("=x", "ARCH=PATH"), (f"cnn={ck}", "unknown architecture"),
-                     ("kin=/no/such/file.pt", "no file"), (f"kin={ck},", "ARCH=PATH"),
-                     (f"kin={ck},/no/such.pt", "no file")):
+    assert parse_checkpoints([f"kin={ck}", f"kin, one block={ck2}"]) == [
+        ("kin", [ck]), ("kin, one block", [ck2])]
+    assert "earlier design of kin" in checkpoint_rows(parse_checkpoints([f"kin, old={ck}"]))[0][
+        "change"]
+    for bad, why in (("kin", "takes ARCH"), ("=x", "takes ARCH"), (f"cnn={ck}", "unknown architecture"),
+                     ("kin=/no/such/file.pt", "no file"), (f"kin={ck},", "takes ARCH"),
+                     (f"kin={ck},/no/such.pt", "no file"), (f"kin,={ck}", "takes ARCH"),
+                     (f"kin, two={ck},{ck2}", "one file"), (f"cnn, x={ck}", "unknown")):
         with pytest.raises(ValueError, match=why):
             parse_checkpoints([bad])
     with pytest.raises(ValueError, match="twice"):

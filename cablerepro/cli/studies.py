@@ -64,10 +64,11 @@ def add_ablation(sub) -> None:
                    help="write the table under this name (default: the file's top level)")
     p.add_argument("--arch", nargs="+", default=None, choices=sorted(models.ARCHITECTURES),
                    help="train these architectures at their default sizes")
-    p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH=PATH[,PATH...]",
+    p.add_argument("--checkpoint", nargs="+", default=None, metavar="ARCH[, LABEL]=PATH[,PATH...]",
                    help="measure these trained checkpoints (same split) instead of training; "
                    "several files joined by commas make one row, their ensemble (the mean "
-                   "prediction)")
+                   "prediction); a label after the architecture names a row of an earlier "
+                   "design of it")
     p.add_argument("--mirror-average", nargs="+", default=None, metavar="ARCH",
                    help="also measure these rows (of --checkpoint or --arch) mirror-averaged: "
                    "the mean of the prediction and the mirror of the mirrored pair's "

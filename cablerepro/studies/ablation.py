@@ -62,20 +62,25 @@ def ablation_variants() -> list[dict]:
 
 
 def parse_checkpoints(items: list[str]) -> list[tuple[str, list[Path]]]:
-    """`ARCH=PATH[,PATH...]` items -> (row name, files): one file makes the row ARCH, several
+    """`ARCH[, LABEL]=PATH[,PATH...]` items -> (row name, files): one file makes the row ARCH
+    (or "ARCH, LABEL": an earlier design of the architecture beside its current one), several
     the row "ARCH, ensemble of N" (their `models.Ensemble`); a clear error for a bad item, an
     unknown architecture, a row named twice or a missing file."""
     out: list[tuple[str, list[Path]]] = []
     for item in items:
-        arch, sep, given = item.partition("=")
+        head, sep, given = item.partition("=")
+        arch, comma, label = (x.strip() for x in head.partition(","))
         given = given.split(",") if given else []
-        if not sep or not arch or not given or not all(given):
-            raise ValueError(f"--checkpoint takes ARCH=PATH[,PATH...], got {item!r}")
+        if not sep or not arch or not given or not all(given) or comma and not label:
+            raise ValueError(f"--checkpoint takes ARCH[, LABEL]=PATH[,PATH...], got {item!r}")
         files = [Path(f) for f in given]
         if arch not in models.ARCHITECTURES:
             raise ValueError(f"--checkpoint {item!r}: unknown architecture {arch!r}; "
                              f"choose one of {sorted(models.ARCHITECTURES)}")
-        name = arch if len(files) == 1 else f"{arch}, ensemble of {len(files)}"
+        if label and len(files) > 1:
+            raise ValueError(f"--checkpoint {item!r}: a labelled row takes one file")
+        name = (f"{arch}, {label}" if label else arch if len(files) == 1
+                else f"{arch}, ensemble of {len(files)}")
         if name in {n for n, _ in out}:
             raise ValueError(f"--checkpoint names the row {name!r} twice")
         for f in files:
@@ -89,8 +94,10 @@ def checkpoint_rows(checkpoints: list[tuple[str, list[Path]]]) -> list[dict]:
     """The variants that measure the checkpoints of `parse_checkpoints`."""
     rows = []
     for name, files in checkpoints:
-        arch = name.split(",")[0]
-        change = (models.get(arch).description if len(files) == 1 else
+        arch, _, label = name.partition(", ")
+        change = (models.get(arch).description if len(files) == 1 and not label
+                  else f"an earlier design of {arch} ({label}): {files[0].name}"
+                  if len(files) == 1 else
                   f"the mean prediction of {len(files)} {arch} models trained alike (other "
                   f"seeds): {', '.join(f.name for f in files)}")
         rows.append({"variant": name, "change": change,
