@@ -35,3 +35,19 @@ def test_an_architecture_with_a_scaling_section_gets_its_all_pairs_row_on_its_cu
     # without a scaling section the state model's row makes no curve
     del ablation["scalingA-state-22000"]
     assert "state" not in set(tables.scaling_curves(ablation).arch)
+
+
+def test_a_scaling_section_measured_mirror_averaged_makes_a_curve_of_its_own():
+    full = section("state", 9999, 0.006)
+    full["rows"].append({**full["rows"][0], "variant": "state, mirror-averaged", "val_mse": 0.0058})
+    scaled = section("state", 22000, 0.0055)
+    scaled["rows"].append({**scaled["rows"][0], "variant": "state, mirror-averaged",
+                           "val_mse": 0.0051})
+    c = tables.scaling_curves({"full": full, "scalingA-state-22000": scaled})
+    plain, mirrored = c[c.arch == "state"], c[c.arch == "state, mirror-averaged"]
+    assert list(plain.val_mse) == [0.006, 0.0055]
+    assert list(mirrored.n_train) == [9999, 22000] and list(mirrored.val_mse) == [0.0058, 0.0051]
+    # a scaling section without the mirror-averaged row: the all-pairs one makes no curve
+    scaled["rows"].pop()
+    assert set(tables.scaling_curves({"full": full, "scalingA-state-22000": scaled}).arch) == {
+        "state"}

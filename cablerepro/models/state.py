@@ -272,8 +272,8 @@ class StateForwardModel(ForwardModelBase):
         A sub-step sees, from the end-effector where it starts: the chain's free points, where
         the end-effector goes (position and heading), the move's largest joint change (its
         speed), which sub-step it is, each point's and the end-effector's distance to the
-        walls, and a vector the sub-steps pass on (what the points do not say: how the chain
-        is moving).  It moves each point by its output and the chain's first point with the
+        walls, and a vector the sub-steps pass on (room for what the points do not say, such
+        as how the chain is moving).  It moves each point by its output and the chain's first point with the
         end-effector.  The last MLP sees the chain from the end-effector at J_t+1, that vector
         and the walls, and corrects the points for the slide after the motion.  A small
         step of the end-effector moves the chain in a simpler way than a whole move does,

@@ -164,14 +164,19 @@ def scaling_curves(ablation: dict) -> pd.DataFrame:
               for p in ablation.get("scaling", {}).get("points", [])]
     for name, sec in sorted(ablation.items()):
         if name.startswith("scaling") and isinstance(sec, dict) and sec.get("rows"):
-            points.append(point(sec["rows"][0]["arch"], sec, sec["rows"][0]))
+            arch = sec["rows"][0]["arch"]
+            points.append(point(arch, sec, sec["rows"][0]))
+            for r in sec["rows"][1:]:  # the same model mirror-averaged: a curve of its own
+                if r["variant"] == f"{arch}, mirror-averaged":
+                    points.append(point(r["variant"], sec, r))
     # the paper architecture's rows of the screen and at all pairs, and the all-pairs row of
-    # every other architecture that has a curve
+    # every other architecture (or its mirror-averaged row) that has a curve
     curved = {p["arch"] for p in points}
     for sec in (ablation, ablation.get("full", {})):
         for r in sec.get("rows", []) if isinstance(sec, dict) else []:
-            if r["variant"] == r.get("arch", r["variant"]) and (
-                    r["variant"] == "paper" or sec is not ablation and r["variant"] in curved):
+            plain = r["variant"] == r.get("arch", r["variant"])
+            if plain and r["variant"] == "paper" or sec is not ablation and r["variant"] in curved \
+                    and (plain or r["variant"] == f"{r.get('arch')}, mirror-averaged"):
                 points.append(point(r["variant"], sec, r))
     curve = ["arch", "noise", "collection"]
     if not points:
