@@ -77,7 +77,7 @@ class StateConfig(Sizes):
     dyn_hidden: int = 384  # the dynamics' MLP (of one sub-step, where `dyn_steps` > 0)
     dyn_layers: int = 3  # its hidden layers
     dyn_steps: int = 4  # sub-steps of the move the dynamics take (0: one MLP of the whole move)
-    latent: int = 32  # what the sub-steps carry besides the points (the chain's motion)
+    latent: int = 32  # the vector the sub-steps carry besides the points
     sweep_steps: int = 8  # poses of the end-effector's path a one-MLP dynamics is given
     blur: int = 1  # side of a learned blur of the drawn chain (1: none; the spreads do its work)
     window: int = LOCAL_WINDOW  # cells per side each segment is drawn in
@@ -128,6 +128,14 @@ def _walls(points: torch.Tensor, width: int) -> torch.Tensor:
     (`width`) and far edges of the grid, over `WALL_CELLS` and clipped at 1 (no wall near)."""
     d = torch.stack([points[..., 0], width - points[..., 0], points[..., 1]], dim=-1)
     return d.clamp(max=WALL_CELLS) / WALL_CELLS
+
+
+def _near_walls(free: torch.Tensor, end: torch.Tensor, width: int) -> torch.Tensor:
+    """`_walls` of the chain's free points (B, P, 2) and of the end-effector (B, 2), flat
+    (B, 3 (P + 1)), each batch of one broadcast to the other's size."""
+    b = max(free.shape[0], end.shape[0])
+    return torch.cat([_walls(free, width).flatten(1).expand(b, -1),
+                      _walls(end, width).expand(b, -1)], dim=1)
 
 
 def joint_features(joints01: torch.Tensor) -> torch.Tensor:
@@ -246,9 +254,7 @@ class StateForwardModel(ForwardModelBase):
         free = chain_t[:, 1:]
         u, v = to_frame(p_t.expand(chain_t.shape[0], -1), a_t.expand(chain_t.shape[0], -1),
                         free)  # per plan: the chain where the gripper held it
-        near = torch.cat([_walls(free, cfg.grid_w).flatten(1),
-                          _walls(p_t.unsqueeze(1), cfg.grid_w).flatten(1)
-                          .expand(chain_t.shape[0], -1)], dim=1)
+        near = _near_walls(free, p_t, cfg.grid_w)
         b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
         s = torch.linspace(0, 1, cfg.sweep_steps + 2, dtype=joints_t.dtype,
                            device=joints_t.device)[1:].view(1, -1, 1)
@@ -273,11 +279,10 @@ class StateForwardModel(ForwardModelBase):
         the end-effector goes (position and heading), the move's largest joint change (its
         speed), which sub-step it is, each point's and the end-effector's distance to the
         walls, and a vector the sub-steps pass on (room for what the points do not say, such
-        as how the chain is moving).  It moves each point by its output and the chain's first point with the
-        end-effector.  The last MLP sees the chain from the end-effector at J_t+1, that vector
-        and the walls, and corrects the points for the slide after the motion.  A small
-        step of the end-effector moves the chain in a simpler way than a whole move does,
-        and every sub-step of every pair trains the same MLP."""
+        as how the chain is moving).  It moves each point by its output, and the chain's first
+        point with the end-effector.  The last MLP sees the chain from the end-effector at
+        J_t+1, that vector and the walls, and corrects the points for the slide after the
+        motion (the module text says why sub-steps)."""
         cfg = self.config
         k_steps, n = cfg.dyn_steps, cfg.n_points - 1
         b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
@@ -294,8 +299,8 @@ class StateForwardModel(ForwardModelBase):
             pu, pv = to_frame(p0, a0, p1.unsqueeze(1))
             hu, hv = to_frame(torch.zeros_like(p0), a0, axis[:, k].unsqueeze(1))
             x = torch.cat([torch.cat([u, v], 1) / SCALE_CELLS, pu, pv, hu, hv, speed,
-                           torch.full_like(speed, k / k_steps), _walls(free, cfg.grid_w).flatten(1),
-                           _walls(p1, cfg.grid_w), memory], dim=1)
+                           torch.full_like(speed, k / k_steps), _near_walls(free, p1, cfg.grid_w),
+                           memory], dim=1)
             out = self.step(x)
             du, dv = out[:, :2 * n].view(b, n, 2).unbind(-1)
             free = to_world(p0, a0, u + STEP_CELLS * du, v + STEP_CELLS * dv)
