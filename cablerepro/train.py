@@ -31,7 +31,7 @@ import torch.nn.functional as F
 from .config import Scale
 from .models import ModelConfig, build_model, get, recipe, save_checkpoint, train_batch
 from .models.averages import mirror_batch
-from .models.registry import lr_factor
+from .models.registry import clipped_step, lr_factor
 from .threads import torch_threads
 
 MIN_REL_IMPROVEMENT = 1e-3  # a validation loss must beat the best by 0.1 % to count
@@ -194,7 +194,7 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
             t0 = time.perf_counter()
             model.train()
             order = torch.randperm(n_train, generator=gen).to(dev)
-            total = 0.0
+            total, clipped = 0.0, 0
             for i in range(0, n_train, batch):
                 idx = order[i:i + batch]
                 img_t, jt, jn, img_n = (t[idx] for t in train_t)
@@ -208,13 +208,14 @@ def fit(train_pairs: PairsLike, val_pairs: PairsLike, scale: Scale, *,
                 loss = F.mse_loss(model(img_t, jt, jn, check=False), img_n)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
-                opt.step()
+                clipped += clipped_step(opt, rec.clip)
                 step += 1
                 total += float(loss.detach()) * len(idx)
             train_loss = total / n_train
             val_loss = evaluate(model, val_t)
             history.append({"epoch": epoch, "train_loss": train_loss, "val_loss": val_loss,
-                            "seconds": time.perf_counter() - t0})
+                            "seconds": time.perf_counter() - t0,
+                            **({} if rec.clip is None else {"clipped": clipped / per_epoch})})
             if val_loss < best * (1 - MIN_REL_IMPROVEMENT):
                 best, best_epoch, bad = val_loss, epoch, 0
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}

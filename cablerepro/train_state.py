@@ -32,7 +32,7 @@ from .imaging import GRID_W
 from .models import build_model, recipe, train_batch
 from .models.averages import mirror_batch
 from .models.drawing import MM_TO_CELLS, mm_to_cells
-from .models.registry import lr_factor
+from .models.registry import clipped_step, lr_factor
 from .threads import torch_threads
 
 DRAW_LR = 1e-2  # the image stage's peak rate (the drawing's few parameters)
@@ -138,7 +138,7 @@ def fit(train_pairs, val_pairs, scale, *, cfg, device: torch.device, progress: b
             t0 = time.perf_counter()
             model.train()
             order = torch.randperm(n_train, generator=gen).to(device)
-            total = 0.0
+            total, clipped = 0.0, 0
             for i in range(0, n_train, batch):
                 idx = order[i:i + batch]
                 b = tuple(t[idx] for t in train_t)
@@ -151,12 +151,13 @@ def fit(train_pairs, val_pairs, scale, *, cfg, device: torch.device, progress: b
                 loss = losses(model, b, stage)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
-                opt.step()
+                clipped += clipped_step(opt, rec.clip)
                 step += 1
                 total += float(loss.detach()) * len(idx)
             v = validate(model, val_t)
             history.append({"epoch": epoch, "stage": stage, "train_loss": total / n_train, **v,
-                            "seconds": time.perf_counter() - t0})
+                            "seconds": time.perf_counter() - t0,
+                            **({} if rec.clip is None else {"clipped": clipped / per_epoch})})
             if v["val_loss"] < best:
                 best, best_epoch = v["val_loss"], epoch
                 best_state = {k: x.detach().clone() for k, x in model.state_dict().items()}

@@ -34,7 +34,9 @@ class Recipe:
     batch mirrored about the base's axis when `mirror`, in minibatches of `batch` (None: the
     scale's `batch_size`).  `image_epochs` (None: one stage): a model of the cable's state
     trains in two stages, the chain's points for the first ``epochs - image_epochs`` epochs,
-    then the image through its drawing for the last `image_epochs` (`train_state`)."""
+    then the image through its drawing for the last `image_epochs` (`train_state`).
+    `clip` (None: none): the largest norm of a step's gradient, over all parameters; a larger
+    one is scaled down to it before Adam's step (`torch.nn.utils.clip_grad_norm_`)."""
 
     epochs: int
     lr: float
@@ -43,6 +45,7 @@ class Recipe:
     mirror: bool = True
     batch: int | None = None
     image_epochs: int | None = None
+    clip: float | None = None
 
     def __post_init__(self) -> None:
         def positive(name: str, v, optional: bool = False) -> None:
@@ -60,6 +63,11 @@ class Recipe:
                              f"({self.epochs}) for the points' stage")
         if isinstance(self.lr, bool) or not isinstance(self.lr, (int, float)) or not self.lr > 0:
             raise ValueError(f"a recipe's lr must be a positive number, got {self.lr!r}")
+        if self.clip is not None and (isinstance(self.clip, bool)
+                                      or not isinstance(self.clip, (int, float))
+                                      or not math.isfinite(self.clip) or not self.clip > 0):
+            raise ValueError(f"a recipe's clip must be a positive number or None, got "
+                             f"{self.clip!r}")
         if self.schedule not in SCHEDULES:
             raise ValueError(f"a recipe's schedule must be one of {SCHEDULES}, got "
                              f"{self.schedule!r}")
@@ -76,6 +84,17 @@ def lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
         return (step + 1) / warmup
     t = (step - warmup) / max(1, steps - warmup)
     return 0.5 * (1 + math.cos(math.pi * min(1.0, t)))
+
+
+def clipped_step(opt, clip: float | None) -> bool:
+    """Adam's step of `opt` after the gradient of all its parameters is scaled down to the
+    norm `clip` where larger (`Recipe.clip`; None: as it is) -> whether it was."""
+    over = False
+    if clip is not None:
+        params = [p for g in opt.param_groups for p in g["params"] if p.grad is not None]
+        over = float(nn.utils.clip_grad_norm_(params, clip)) > clip
+    opt.step()
+    return over
 
 
 RECIPE_FIELDS = tuple(f.name for f in dataclasses.fields(Recipe))

@@ -342,5 +342,9 @@ register(Architecture(
     "state", StateForwardModel, StateConfig,
     "the cable as a chain of points: estimated from I_t and J_t, moved by an MLP of the "
     "command, drawn on the grid (`StateForwardModel`)",
-    recipe=Recipe(epochs=64, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4),
-    keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs")))
+    # clip: the points' gradient (loss in cells squared, batch 64) had a median norm of 40-50
+    # and a 99th percentile near 100 after the first epochs on the paper's data; 100 caps the
+    # rare large steps only (unclipped, the same recipe diverged once on 45,999 pairs).
+    recipe=Recipe(epochs=64, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4,
+                  clip=100.0),
+    keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs", "clip")))
