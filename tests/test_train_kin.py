@@ -13,7 +13,7 @@ from cablerepro import kinematics, models, paths
 from cablerepro import train as T
 from cablerepro.config import FULL, QUICK
 from cablerepro.models import KinConfig, KinematicForwardModel
-from cablerepro.models.registry import lr_factor
+from cablerepro.models.registry import Recipe, clipped_step, lr_factor, recipe_key_values
 from cablerepro.rigfactory import make_rig
 from cablerepro.studies import ablation as A
 
@@ -82,6 +82,41 @@ def test_lr_schedule():
     assert np.all(np.diff(warm) > 0)
     decay = [lr_factor("cosine", s, 100, 10) for s in range(10, 100)]
     assert decay[0] == pytest.approx(1.0) and decay[-1] < 0.01 and np.all(np.diff(decay) < 0)
+
+
+def test_clipped_step_bounds_the_gradient_norm_only_when_larger():
+    def one_step(grad: list[float], clip):
+        w = torch.nn.Parameter(torch.zeros(len(grad)))
+        opt = torch.optim.SGD([w], lr=1.0)
+        w.grad = torch.tensor(grad)
+        return clipped_step(opt, clip), -w.detach()
+
+    over, step = one_step([30.0, 40.0], 10.0)  # norm 50: scaled to 10
+    assert over and torch.allclose(step, torch.tensor([6.0, 8.0]))
+    over, step = one_step([3.0, 4.0], 10.0)  # norm 5: as it is
+    assert not over and torch.allclose(step, torch.tensor([3.0, 4.0]))
+    over, step = one_step([300.0, 400.0], None)  # no bound
+    assert not over and torch.allclose(step, torch.tensor([300.0, 400.0]))
+    for bad in (0, -1.0, float("inf"), float("nan"), True, "1"):
+        with pytest.raises(ValueError, match="clip must be a positive number"):
+            Recipe(epochs=2, lr=1e-3, clip=bad)
+
+
+def test_a_clipped_recipe_records_its_share_of_clipped_steps_and_changes_the_key():
+    tr, va = fake_pairs(64, 0), fake_pairs(16, 1)
+    scale = KIN_QUICK.replace(batch_size=32).with_recipe("kin", epochs=2)
+    _, plain = T.fit(tr, va, scale, device="cpu", progress=False, seed=0)
+    assert all("clipped" not in e for e in plain["history"])
+    tight = scale.with_recipe("kin", clip=1e-6)  # every step's gradient is larger
+    _, rec = T.fit(tr, va, tight, device="cpu", progress=False, seed=0)
+    assert [e["clipped"] for e in rec["history"]] == [1.0, 1.0]
+    _, rec = T.fit(tr, va, scale.with_recipe("kin", clip=1e9), device="cpu", progress=False,
+                   seed=0)
+    assert [e["clipped"] for e in rec["history"]] == [0.0, 0.0]
+    assert rec["history"][-1]["val_loss"] == pytest.approx(plain["history"][-1]["val_loss"])
+    keys = recipe_key_values
+    assert "kin_clip" not in keys(scale) and keys(tight)["kin_clip"] == 1e-6
+    assert recipe_key_values(QUICK.replace(model_arch="state"))["state_clip"] == 100.0
 
 
 @dataclasses.dataclass
