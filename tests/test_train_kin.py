@@ -114,8 +114,8 @@ def test_a_clipped_recipe_records_its_share_of_clipped_steps_and_changes_the_key
                    seed=0)
     assert [e["clipped"] for e in rec["history"]] == [0.0, 0.0]
     assert rec["history"][-1]["val_loss"] == pytest.approx(plain["history"][-1]["val_loss"])
-    keys = recipe_key_values
-    assert "kin_clip" not in keys(scale) and keys(tight)["kin_clip"] == 1e-6
+    assert "kin_clip" not in recipe_key_values(scale)
+    assert recipe_key_values(tight)["kin_clip"] == 1e-6
     assert recipe_key_values(QUICK.replace(model_arch="state"))["state_clip"] == 100.0
 
 

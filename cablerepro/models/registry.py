@@ -36,7 +36,7 @@ class Recipe:
     trains in two stages, the chain's points for the first ``epochs - image_epochs`` epochs,
     then the image through its drawing for the last `image_epochs` (`train_state`).
     `clip` (None: none): the largest norm of a step's gradient, over all parameters; a larger
-    one is scaled down to it before Adam's step (`torch.nn.utils.clip_grad_norm_`)."""
+    one is scaled down to it before Adam's step (`clipped_step`)."""
 
     epochs: int
     lr: float
@@ -87,8 +87,8 @@ def lr_factor(schedule: str, step: int, steps: int, warmup: int) -> float:
 
 
 def clipped_step(opt, clip: float | None) -> bool:
-    """Adam's step of `opt` after the gradient of all its parameters is scaled down to the
-    norm `clip` where larger (`Recipe.clip`; None: as it is) -> whether it was."""
+    """The step of optimiser `opt` after the gradient of all its parameters is scaled down to
+    the norm `clip` where larger (`Recipe.clip`; None: as it is) -> whether it was."""
     over = False
     if clip is not None:
         params = [p for g in opt.param_groups for p in g["params"] if p.grad is not None]
