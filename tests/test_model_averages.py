@@ -20,6 +20,7 @@ from cablerepro.models import (
     MirrorAveraged,
     ModelConfig,
     ModelInputError,
+    build_model,
     is_forward_model,
     load_checkpoint,
     save_checkpoint,
@@ -28,8 +29,14 @@ from cablerepro.models import (
 from cablerepro.optimisers.model_ops import Context
 from cablerepro.studies import ablation as A
 
+
+def state_model(seed: int = 0):
+    torch.manual_seed(seed)
+    return build_model("state")
+
+
 MAKERS = {"paper": lambda: ForwardModel(ModelConfig()), "kin": kin_model, "unet": unet_model,
-          "frame": frame_model}
+          "frame": frame_model, "state": state_model}
 
 
 @pytest.mark.parametrize("arch", sorted(MAKERS))
@@ -61,6 +68,29 @@ def test_one_code_broadcasts_over_the_candidates_and_the_joints_get_a_gradient(a
     j = jn.clone().requires_grad_(True)
     m.decode(code, jt[:1], j).square().mean().backward()
     assert j.grad is not None and bool(torch.isfinite(j.grad).all()) and float(j.grad.abs().sum()) > 0
+
+
+def test_the_state_model_decodes_both_halves_in_one_batch_with_the_same_numbers(monkeypatch):
+    """The state model's mirror-averaged decode runs both halves as one batch
+    (`_decode_mirror_pair`), never its plain decode twice, and gives what two decodes give;
+    an architecture without that path decodes twice; a bad mirrored code is named."""
+    inner = state_model(3).eval()
+    m = MirrorAveraged(inner)
+    img, jt, jn = batch(7)
+    with torch.inference_mode():
+        code = m.encode(img[:1])
+        two = 0.5 * (inner.decode(code[0], jt[:1], jn)
+                     + inner.decode(code[1], 1 - jt[:1], 1 - jn).flip(-1))
+        monkeypatch.setattr(inner, "_decode", lambda *a, **k: pytest.fail("decoded singly"))
+        one = m.decode(code, jt[:1], jn)
+    torch.testing.assert_close(one, two, rtol=0, atol=1e-5)
+    with pytest.raises(ModelInputError, match="code must be"):
+        m.decode((code[0], torch.zeros(1, 3)), jt[:1], jn)
+    with pytest.raises(ModelInputError, match="mirrored_code has batch size 2"):
+        m.decode((code[0], code[1].expand(2, -1)), jt[:1], jn)
+    paper = ForwardModel(ModelConfig())
+    assert paper._decode_mirror_pair(paper.encode(img[:1]), paper.encode(img[:1]), jt[:1],
+                                     jn) is None
 
 
 def test_over_a_mirror_symmetric_set_averaging_never_raises_the_error():

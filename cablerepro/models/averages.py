@@ -40,8 +40,9 @@ class MirrorAveraged(nn.Module):
     convexity of the squared error, over a mirror-symmetric set of pairs f_sym's MSE is at
     most the mean of f's and its mirror's, which is f's own: averaging never costs accuracy
     in expectation, and gains where f has not learned the symmetry exactly.  The price is a
-    second decode per candidate (twice the decode time) and a second encode per plan; the
-    weights are f's, untouched.
+    second decode per candidate (twice the decode time, less where f's architecture decodes
+    both halves as one batch: `ForwardModelBase.decode_mirror_averaged`) and a second encode
+    per plan; the weights are f's, untouched.
 
     It answers to the same `encode` / `decode` / `forward`, broadcasts a batch-1 code and
     J_t as f does, and is differentiable in J_t+1 (the gradient planners work through it).
@@ -79,6 +80,9 @@ class MirrorAveraged(nn.Module):
             raise ModelInputError("a mirror-averaged model's code is the pair (code, mirrored "
                                   f"code) from its encode(), got {got}")
         plain, mirrored = code
+        if isinstance(self.inner, ForwardModelBase):  # both halves in one batch where it can
+            return self.inner.decode_mirror_averaged(plain, mirrored, joints_t, joints_next,
+                                                     check=check)
         a = self.inner.decode(plain, joints_t, joints_next, check=check)
         b = self.inner.decode(mirrored, 1 - joints_t, 1 - joints_next, check=check)
         return 0.5 * (a + b.flip(-1))

@@ -86,6 +86,33 @@ class ForwardModelBase(nn.Module):
             parts.append(self._decode(c, jt, jn, **options))
         return parts[0] if len(parts) == 1 else torch.cat(parts)
 
+    def decode_mirror_averaged(self, code, mirrored_code, joints_t: torch.Tensor,
+                               joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+        """(code of I_t, code of I_t flipped left-right, J_t, J_t+1) -> the mean of the
+        prediction and the mirror of the mirrored pair's, 1/2 [f(I_t, J_t, J_t+1) + M f(M I_t,
+        1 - J_t, 1 - J_t+1)] (`models.MirrorAveraged`), broadcast and differentiable as
+        `decode`.  Two decodes, unless the architecture's `_decode_mirror_pair` does both
+        halves as one batch (the same numbers, in less time)."""
+        if check:
+            for c in (code, mirrored_code):
+                self.check_code(c)
+            check_joint_batch(joints_t, self.config, "joints_t")
+            check_joint_batch(joints_next, self.config, "joints_next")
+            common_batch(code=self.code_batch(code), mirrored_code=self.code_batch(mirrored_code),
+                         joints_t=joints_t.shape[0], joints_next=joints_next.shape[0])
+        both = self._decode_mirror_pair(code, mirrored_code, joints_t, joints_next)
+        if both is not None:
+            return both
+        plain = self.decode(code, joints_t, joints_next, check=False)
+        mirrored = self.decode(mirrored_code, 1 - joints_t, 1 - joints_next, check=False)
+        return 0.5 * (plain + mirrored.flip(-1))
+
+    def _decode_mirror_pair(self, code, mirrored_code, joints_t: torch.Tensor,
+                            joints_next: torch.Tensor) -> torch.Tensor | None:
+        """`decode_mirror_averaged` in one batch of both halves; None where an architecture
+        does not (the default: two decodes)."""
+        return None
+
     def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
                 joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
         """f_theta(I_t, J_t, J_t+1) (eq. 1): (B,1,H,W), (B,3), (B,3) -> (B,1,H,W)."""

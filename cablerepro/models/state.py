@@ -81,6 +81,8 @@ class StateConfig(Sizes):
     sweep_steps: int = 8  # poses of the end-effector's path a one-MLP dynamics is given
     blur: int = 1  # side of a learned blur of the drawn chain (1: none; the spreads do its work)
     window: int = LOCAL_WINDOW  # cells per side each segment is drawn in
+    canonical: bool = False  # the dynamics see every move from one side (`chain_next`)
+    mirror_estimate: bool = False  # the chain at t averaged with its mirror's (`chain_t`)
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -95,6 +97,9 @@ class StateConfig(Sizes):
         if isinstance(self.dyn_steps, bool) or not isinstance(self.dyn_steps, int) \
                 or self.dyn_steps < 0:
             raise ValueError(f"{name}.dyn_steps must be an integer >= 0, got {self.dyn_steps!r}")
+        for f in ("canonical", "mirror_estimate"):
+            if not isinstance(getattr(self, f), bool):
+                raise ValueError(f"{name}.{f} must be True or False, got {getattr(self, f)!r}")
         if self.blur % 2 == 0:
             raise ValueError(f"{name}.blur must be odd, got {self.blur!r}")
         ch = tuple(self.enc_channels)
@@ -106,10 +111,11 @@ class StateConfig(Sizes):
     @classmethod
     def from_dict(cls, d: dict) -> StateConfig:
         """As `Sizes.from_dict`; a configuration saved before the sub-step dynamics existed
-        (no "dyn_steps") is the one-MLP design it was made with, at its sizes then."""
+        (no "dyn_steps") is the one-MLP design it was made with, at its sizes then; one saved
+        before the mirror switches existed has them off, as it was made."""
         if "dyn_steps" not in d:
             d = {"dyn_hidden": 512, **d, "dyn_steps": 0}
-        return super().from_dict(d)
+        return super().from_dict({"canonical": False, "mirror_estimate": False, **d})
 
 
 def _mlp(n_in: int, hidden: int, layers: int, n_out: int) -> nn.Sequential:
@@ -209,17 +215,34 @@ class StateForwardModel(ForwardModelBase):
     # --- the three parts --------------------------------------------------------------------
     def _encode(self, image_t: torch.Tensor) -> torch.Tensor:
         b = image_t.shape[0]
-        x = self.cnn(torch.cat([image_t, self.coords.expand(b, -1, -1, -1)], dim=1))
-        return F.silu(self.feat(x.flatten(1)))
+        if self.config.mirror_estimate:  # the features of I_t and of its mirror image, side by side
+            image_t = torch.cat([image_t, image_t.flip(-1)])
+        x = self.cnn(torch.cat([image_t, self.coords.expand(len(image_t), -1, -1, -1)], dim=1))
+        code = F.silu(self.feat(x.flatten(1)))
+        return torch.cat([code[:b], code[b:]], dim=1) if self.config.mirror_estimate else code
+
+    def mirror_chain(self, chain: torch.Tensor) -> torch.Tensor:
+        """Chains (..., 2) in grid cells mirrored about the base's axis, as images flip
+        left-right and joints J become 1 - J (`models.averages.mirror_batch`)."""
+        return torch.stack([self.config.grid_w - chain[..., 0], chain[..., 1]], dim=-1)
 
     def check_code(self, code) -> None:
-        f = self.config.features
+        f = self.config.features * (2 if self.config.mirror_estimate else 1)
         if not (isinstance(code, torch.Tensor) and code.dim() == 2 and code.shape[1] == f
                 and code.shape[0] >= 1):
             raise ModelInputError(f"code must be (B, {f}) from encode(), got {shapes(code)}")
 
     def chain_t(self, code: torch.Tensor, joints_t: torch.Tensor) -> torch.Tensor:
-        """The chain at t (B, n_points, 2) in grid cells from I_t's code and J_t."""
+        """The chain at t (B, n_points, 2) in grid cells from I_t's code and J_t; where the
+        configuration says `mirror_estimate`, the mean of the estimate and the mirror of the
+        mirrored image's (once per plan, so it costs a candidate nothing)."""
+        if self.config.mirror_estimate:
+            plain, mirrored = code.chunk(2, dim=1)
+            return 0.5 * (self._chain_t(plain, joints_t)
+                          + self.mirror_chain(self._chain_t(mirrored, 1 - joints_t)))
+        return self._chain_t(code, joints_t)
+
+    def _chain_t(self, code: torch.Tensor, joints_t: torch.Tensor) -> torch.Tensor:
         pos, axis = end_effector_frame(joints_t)
         b = max(code.shape[0], joints_t.shape[0])
         x = torch.cat([code.expand(b, -1), joint_features(joints_t).expand(b, -1),
@@ -232,7 +255,29 @@ class StateForwardModel(ForwardModelBase):
         """The chain at t+1 (B, n_points, 2) from the chain at t and the command: by
         `dyn_steps` sub-steps (`chain_steps`), or where that is 0 by one MLP of the inputs of
         `dynamics_inputs`, whose output corrects (in the frame at J_t+1) the chain carried
-        rigidly with the end-effector."""
+        rigidly with the end-effector.
+
+        Where the configuration says `canonical`, a move whose end-effector ends to the
+        right of its link at J_t (seen from the end-effector, looking out along the link) is
+        mirrored first (chain, J_t and J_t+1: `mirror_chain`, 1 - J), moved, and its result
+        mirrored back: the dynamics learn and predict the moves to one side only, and their
+        prediction is exactly mirror-symmetric, at no cost per candidate."""
+        if not self.config.canonical:
+            return self._chain_next(chain_t, joints_t, joints_next)
+        b = max(chain_t.shape[0], joints_t.shape[0], joints_next.shape[0])
+        chain_t, joints_t = chain_t.expand(b, -1, -1), joints_t.expand(b, -1)
+        joints_next = joints_next.expand(b, -1)
+        p_t, a_t = end_effector_frame(joints_t)
+        _, side = to_frame(p_t, a_t, end_effector_frame(joints_next)[0].unsqueeze(1))
+        flip = side < 0  # (B, 1); the mirror turns the side's sign
+        chain_t = torch.where(flip.unsqueeze(-1), self.mirror_chain(chain_t), chain_t)
+        joints_t = torch.where(flip, 1 - joints_t, joints_t)
+        joints_next = torch.where(flip, 1 - joints_next, joints_next)
+        out = self._chain_next(chain_t, joints_t, joints_next)
+        return torch.where(flip.unsqueeze(-1), self.mirror_chain(out), out)
+
+    def _chain_next(self, chain_t: torch.Tensor, joints_t: torch.Tensor,
+                    joints_next: torch.Tensor) -> torch.Tensor:
         if self.config.dyn_steps:
             return self.chain_steps(chain_t, joints_t, joints_next)
         x, carried = self.dynamics_inputs(chain_t, joints_t, joints_next)
@@ -336,6 +381,20 @@ class StateForwardModel(ForwardModelBase):
 
     def _decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor) -> torch.Tensor:
         return self.draw(self.chain_next(self.chain_t(code, joints_t), joints_t, joints_next))
+
+    def _decode_mirror_pair(self, code, mirrored_code, joints_t: torch.Tensor,
+                            joints_next: torch.Tensor) -> torch.Tensor:
+        """Both halves of a mirror-averaged decode as one batch of 2B: the chains at t (once
+        per plan each), the dynamics and the drawing of all 2B, then the mean of the first B
+        images and the mirror of the last B; the same numbers as two decodes, with every
+        small operation of the dynamics run once instead of twice."""
+        b = max(code.shape[0], mirrored_code.shape[0], joints_t.shape[0], joints_next.shape[0])
+        plain = self.chain_t(code, joints_t).expand(b, -1, -1)
+        mirrored = self.chain_t(mirrored_code, 1 - joints_t).expand(b, -1, -1)
+        jt, jn = joints_t.expand(b, -1), joints_next.expand(b, -1)
+        images = self.draw(self.chain_next(torch.cat([plain, mirrored]),
+                                           torch.cat([jt, 1 - jt]), torch.cat([jn, 1 - jn])))
+        return 0.5 * (images[:b] + images[b:].flip(-1))
 
 
 register(Architecture(
