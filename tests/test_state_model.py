@@ -82,12 +82,15 @@ def test_the_spread_drawing_is_the_expected_image_of_an_uncertain_line():
         draw_cable_spread(line, GRID_SHAPE, torch.ones(5))
 
 
-@pytest.fixture(scope="module", params=[4, 0], ids=["sub-steps", "one MLP"])
+@pytest.fixture(scope="module", params=[{}, {"dyn_steps": 0},
+                                        {"canonical": True, "mirror_estimate": True}],
+                ids=["sub-steps", "one MLP", "mirror-symmetric"])
 def fresh(request):
     """An untrained model of either dynamics: the sub-steps (the default) or one MLP of the
-    whole move (`dyn_steps=0`, the earlier design, which its checkpoint still loads as)."""
+    whole move (`dyn_steps=0`, the earlier design, which its checkpoint still loads as); and
+    the sub-steps made mirror-symmetric (moves to one side, the estimate averaged)."""
     torch.manual_seed(0)
-    return build_model("state", StateConfig(dyn_steps=request.param)).eval()
+    return build_model("state", StateConfig(**request.param)).eval()
 
 
 def test_both_chains_are_pinned_at_the_end_effector(fresh):
@@ -191,9 +194,69 @@ def test_the_config_and_recipe_refuse_bad_values():
         StateConfig(dyn_steps=-1)
     with pytest.raises(ValueError, match="latent"):
         StateConfig(latent=0)
+    for f in ("canonical", "mirror_estimate"):
+        with pytest.raises(ValueError, match=f"{f} must be True or False"):
+            StateConfig(**{f: 1})
     with pytest.raises(ValueError, match="image_epochs"):
         Recipe(epochs=4, lr=1e-3, image_epochs=4)
     assert models.recipe(SMALL).image_epochs is not None  # the state model trains in stages
+
+
+def _mirror_gap(model, seed: int = 7) -> tuple[float, float, float]:
+    """How far `model` is from mirror-symmetric on random pairs: the largest difference
+    between its prediction and the mirror of its prediction for the mirrored pair, of the
+    chain at t, of the chain at t+1 from the same (mirrored) chain at t, and of I_t+1."""
+    g = torch.Generator().manual_seed(seed)
+    img = (torch.rand(6, 1, GRID_H, GRID_W, generator=g) > 0.9).float()
+    jt, jn = torch.rand(6, 3, generator=g), torch.rand(6, 3, generator=g)
+    with torch.no_grad():
+        ct = model.chain_t(model.encode(img), jt)
+        ct_m = model.mirror_chain(model.chain_t(model.encode(img.flip(-1)), 1 - jt))
+        cn = model.chain_next(ct, jt, jn)
+        cn_m = model.mirror_chain(model.chain_next(model.mirror_chain(ct), 1 - jt, 1 - jn))
+        im, im_m = model(img, jt, jn), model(img.flip(-1), 1 - jt, 1 - jn).flip(-1)
+    return (float((ct - ct_m).abs().max()), float((cn - cn_m).abs().max()),
+            float((im - im_m).abs().max()))
+
+
+def test_the_mirror_symmetric_configuration_is_exactly_symmetric():
+    """`canonical` makes the dynamics mirror-symmetric, `mirror_estimate` the chain at t;
+    both together the whole prediction.  A model without them is not (so the check can
+    fail), and the mirror of a chain is its own inverse."""
+    torch.manual_seed(0)
+    plain = _mirror_gap(build_model("state").eval())
+    assert min(plain) > 1e-3
+    canon = _mirror_gap(build_model("state", StateConfig(canonical=True)).eval())
+    assert canon[1] < 1e-4 and canon[0] > 1e-3
+    est = _mirror_gap(build_model("state", StateConfig(mirror_estimate=True)).eval())
+    assert est[0] < 1e-4 and est[1] > 1e-3
+    both = _mirror_gap(build_model("state", StateConfig(canonical=True,
+                                                        mirror_estimate=True)).eval())
+    assert max(both) < 1e-4
+    c = chains(3)
+    m = build_model("state")
+    np.testing.assert_allclose(m.mirror_chain(m.mirror_chain(c)), c, atol=1e-5)
+
+
+def test_canonical_dynamics_mirror_only_the_moves_to_one_side():
+    """The moves that end left of the link are the dynamics' own (as the default model
+    moves them); only those to the right are mirrored, moved and mirrored back."""
+    torch.manual_seed(0)
+    base = build_model("state").eval()
+    canon = build_model("state", StateConfig(canonical=True)).eval()
+    canon.load_state_dict(base.state_dict())
+    g = torch.Generator().manual_seed(8)
+    jt, jn = torch.rand(40, 3, generator=g), torch.rand(40, 3, generator=g)
+    ct = chains(40)
+    ct[:, 0] = end_effector_frame(jt)[0]
+    p_t, a_t = end_effector_frame(jt)
+    _, side = to_frame(p_t, a_t, end_effector_frame(jn)[0].unsqueeze(1))
+    left = side[:, 0] >= 0
+    assert 5 < int(left.sum()) < 35  # both kinds of move are there
+    with torch.no_grad():
+        a, b = canon.chain_next(ct, jt, jn), base.chain_next(ct, jt, jn)
+    np.testing.assert_allclose(a[left], b[left], atol=1e-5)
+    assert float((a[~left] - b[~left]).abs().max()) > 1e-3
 
 
 def test_mirrored_pairs_mirror_the_chains_with_the_arm():
