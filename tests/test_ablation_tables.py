@@ -51,3 +51,22 @@ def test_a_scaling_section_measured_mirror_averaged_makes_a_curve_of_its_own():
     scaled["rows"].pop()
     assert set(tables.scaling_curves({"full": full, "scalingA-state-22000": scaled}).arch) == {
         "state"}
+
+
+def test_an_earlier_design_keeps_a_curve_of_its_own():
+    """A labelled earlier design's scaling rows and its all-pairs row make its own curve, apart
+    from the architecture's current design."""
+    full = section("state", 9999, 0.006)
+    full["rows"] += [{**full["rows"][0], "variant": "state, old", "val_mse": 0.0061},
+                     {**full["rows"][0], "variant": "state, old, mirror-averaged",
+                      "val_mse": 0.0058}]
+    old = section("state", 46000, 0.0055, variant="state, old")
+    old["rows"].append({**old["rows"][0], "variant": "state, old, mirror-averaged",
+                        "val_mse": 0.0051})
+    new = section("state", 46000, 0.0053)
+    c = tables.scaling_curves({"full": full, "scalingA-state-46000": new,
+                               "scalingA-state-old-46000": old})
+    assert list(c[c.arch == "state"].val_mse) == [0.006, 0.0053]
+    assert list(c[c.arch == "state, old"].val_mse) == [0.0061, 0.0055]
+    assert list(c[c.arch == "state, old, mirror-averaged"].val_mse) == [0.0058, 0.0051]
+    assert "state, mirror-averaged" not in set(c.arch)

@@ -148,7 +148,9 @@ def scaling_curves(ablation: dict) -> pd.DataFrame:
     """One row per (arch, noise, collection, n_train): the validation MSE against the number
     of training pairs, from the kin screen's scaling points, the "scaling*" sections, the
     paper architecture's rows in the screen and at all pairs, and the all-pairs row of every
-    other architecture with a "scaling*" section; sorted along each curve."""
+    other design with a "scaling*" section; sorted along each curve.  A curve is named by
+    its rows' variant: the architecture, or a labelled earlier design of it ("state, 384
+    wide"), each with its mirror-averaged rows as a curve of its own."""
     import pandas as pd
 
     collections = Collections(ablation)
@@ -164,19 +166,18 @@ def scaling_curves(ablation: dict) -> pd.DataFrame:
               for p in ablation.get("scaling", {}).get("points", [])]
     for name, sec in sorted(ablation.items()):
         if name.startswith("scaling") and isinstance(sec, dict) and sec.get("rows"):
-            arch = sec["rows"][0]["arch"]
-            points.append(point(arch, sec, sec["rows"][0]))
+            design = sec["rows"][0]["variant"]  # the architecture, or a labelled earlier design
+            points.append(point(design, sec, sec["rows"][0]))
             for r in sec["rows"][1:]:  # the same model mirror-averaged: a curve of its own
-                if r["variant"] == f"{arch}, mirror-averaged":
+                if r["variant"] == f"{design}, mirror-averaged":
                     points.append(point(r["variant"], sec, r))
     # the paper architecture's rows of the screen and at all pairs, and the all-pairs row of
-    # every other architecture (or its mirror-averaged row) that has a curve
+    # every other design (or its mirror-averaged row) that has a curve
     curved = {p["arch"] for p in points}
     for sec in (ablation, ablation.get("full", {})):
         for r in sec.get("rows", []) if isinstance(sec, dict) else []:
-            plain = r["variant"] == r.get("arch", r["variant"])
-            if plain and r["variant"] == "paper" or sec is not ablation and r["variant"] in curved \
-                    and (plain or r["variant"] == f"{r.get('arch')}, mirror-averaged"):
+            if r["variant"] == "paper" == r.get("arch", "paper") or sec is not ablation \
+                    and r["variant"] in curved:
                 points.append(point(r["variant"], sec, r))
     curve = ["arch", "noise", "collection"]
     if not points:
