@@ -487,3 +487,27 @@ def test_pairs_to_reach_comes_out_each_way():
                 ([5, 5], [0.1, 0.2])):
         with pytest.raises(ValueError):
             A.pairs_to_reach(*bad)
+
+
+def test_a_config_keyed_architecture_is_rekeyed_by_its_default_design(monkeypatch):
+    """The state model's keys hold its default configuration's hash: another default design
+    gives another key, and no other architecture's key holds one."""
+    import dataclasses
+
+    from cablerepro import pipeline
+    from cablerepro.models import StateConfig, registry
+
+    state = FULL.replace(model_arch="state")
+    before = pipeline.key(state, pipeline.MODEL_FIELDS)
+    assert recipe_key_values(state)["state_config"] == StateConfig().key()
+    for arch in ("paper", "kin", "unet", "frame"):
+        assert not any(k.endswith("_config")
+                       for k in recipe_key_values(FULL.replace(model_arch=arch)))
+
+    @dataclasses.dataclass(frozen=True)
+    class Wider(StateConfig):
+        dyn_hidden: int = 512
+
+    monkeypatch.setitem(registry.ARCHITECTURES, "state",
+                        dataclasses.replace(registry.ARCHITECTURES["state"], config=Wider))
+    assert pipeline.key(state, pipeline.MODEL_FIELDS) != before

@@ -106,7 +106,10 @@ class Architecture:
     and configuration classes, what it is, and its `recipe` (None: the scale's own).
     `keyed`: the recipe fields that every cache key of the architecture holds, under the
     name ``<arch>_<field>``; any other recipe field enters the key only where it differs
-    from the registered value (so a field added to a recipe keeps every existing key)."""
+    from the registered value (so a field added to a recipe keeps every existing key).
+    `config_keyed`: every cache key of the architecture also holds the short hash of its
+    default configuration (``<arch>_config``), so a change of its default design (a size, a
+    switch) makes new keys rather than finding the weights of the old one."""
 
     name: str
     model: type[nn.Module]
@@ -114,6 +117,7 @@ class Architecture:
     description: str
     recipe: Recipe | None = None
     keyed: tuple[str, ...] = field(default=())
+    config_keyed: bool = False
 
 
 #: name -> Architecture, in the order registered (paper, kin, unet, frame).
@@ -203,13 +207,14 @@ def unused_fields(scale) -> frozenset[str]:
 def recipe_key_values(scale) -> dict[str, Any]:
     """The recipe of `scale.model_arch` as a cache key holds it: ``<arch>_<field>`` for the
     architecture's keyed fields and for any other field that differs from the registered
-    value, an unset (None) field left out; nothing for an architecture without a recipe
-    (the scale's own fields are keyed as they are)."""
+    value, an unset (None) field left out, and its default configuration's short hash as
+    ``<arch>_config`` where its registration says `config_keyed`; nothing for an
+    architecture without a recipe (the scale's own fields are keyed as they are)."""
     a = get(scale.model_arch)
     if a.recipe is None:
         return {}
     r = recipe(scale)
-    out = {}
+    out = {f"{a.name}_config": a.config().key()} if a.config_keyed else {}
     for name in RECIPE_FIELDS:
         v = getattr(r, name)
         if v is not None and (name in a.keyed or v != getattr(a.recipe, name)):
