@@ -74,7 +74,7 @@ class StateConfig(Sizes):
     enc_channels: tuple[int, ...] = (16, 32, 64)  # a CNN of I_t: 4 x 4 stride-2 convolutions
     features: int = 256  # the code: I_t's features
     est_hidden: int = 256  # the MLP of [code, J_t] that places the chain at t
-    dyn_hidden: int = 384  # the dynamics' MLP (of one sub-step, where `dyn_steps` > 0)
+    dyn_hidden: int = 256  # the dynamics' MLPs (384 before: more accurate, too slow mirror-averaged)
     dyn_layers: int = 3  # its hidden layers
     dyn_steps: int = 4  # sub-steps of the move the dynamics take (0: one MLP of the whole move)
     latent: int = 32  # the vector the sub-steps carry besides the points
@@ -406,4 +406,5 @@ register(Architecture(
     # rare large steps only (unclipped, the same recipe diverged once on 45,999 pairs).
     recipe=Recipe(epochs=64, lr=2e-3, schedule="cosine", mirror=True, batch=64, image_epochs=4,
                   clip=100.0),
-    keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs", "clip")))
+    keyed=("epochs", "lr", "schedule", "mirror", "batch", "image_epochs", "clip"),
+    config_keyed=True))
