@@ -82,6 +82,43 @@ def test_the_spread_drawing_is_the_expected_image_of_an_uncertain_line():
         draw_cable_spread(line, GRID_SHAPE, torch.ones(5))
 
 
+def dense_spread(points: torch.Tensor, spread: torch.Tensor, reach: float, gain: float):
+    """`draw_cable_spread` the slow way: every cell against every segment, Phi written out."""
+    a, e = points[:, :-1, None, :], points[:, 1:, None, :]  # (B, S, 1, 2)
+    ys, xs = torch.meshgrid(torch.arange(GRID_H) + 0.5, torch.arange(GRID_W) + 0.5,
+                            indexing="ij")
+    q = torch.stack([xs, ys], dim=-1).view(1, 1, -1, 2)  # (1, 1, H * W, 2)
+    v = e - a
+    t = (((q - a) * v).sum(-1) / (v * v).sum(-1).clamp_min(1e-6)).clamp(0, 1)
+    d = (q - a - t[..., None] * v).norm(dim=-1)
+    s = spread[:, :-1, None] * (1 - t) + spread[:, 1:, None] * t
+    phi = lambda x: 0.5 * (1 + torch.erf(x / 2 ** 0.5))  # noqa: E731
+    value = gain * (phi((reach - d) / s) - phi((-reach - d) / s))
+    return value.amax(dim=1).view(-1, GRID_H, GRID_W)
+
+
+def test_the_spread_drawing_equals_the_dense_one_also_off_the_grid():
+    """Each cell's value and its gradient as the dense drawing gives them, for chains on the
+    grid, across its edges and wholly off it (where the local drawing clamps its windows)."""
+    pts = chains(24, seed=3)
+    pts[:4] += torch.tensor([GRID_W + 30.0, 0.0])  # wholly off, to the right
+    pts[4:8] -= torch.tensor([0.0, GRID_H + 30.0])  # wholly off, above
+    pts[8:12] -= torch.tensor([GRID_W + 40.0, 0.0])  # wholly off, to the left
+    pts[12:16] -= torch.tensor([8.0, 0.0])  # across the left edge
+    spread = torch.rand(24, 26, generator=torch.Generator().manual_seed(4)) * 0.2 + 0.02
+    got, ref = [], []
+    for draw, out in ((lambda p: draw_cable_spread(p, GRID_SHAPE, spread, reach=0.6, gain=0.9),
+                       got),
+                      (lambda p: dense_spread(p, spread, 0.6, 0.9), ref)):
+        p = pts.clone().requires_grad_(True)
+        image = draw(p)
+        (image * torch.linspace(-1, 1, image.numel()).view_as(image)).sum().backward()
+        out += [image.detach(), p.grad]
+    np.testing.assert_allclose(got[0].numpy(), ref[0].numpy(), atol=1e-5)
+    np.testing.assert_allclose(got[1].numpy(), ref[1].numpy(), atol=1e-4)
+    assert got[0][:12].abs().max() < 1e-6 and (got[0][12:].amax(dim=(1, 2)) > 0.5).sum() >= 10
+
+
 @pytest.fixture(scope="module", params=[{}, {"dyn_steps": 0},
                                         {"canonical": True, "mirror_estimate": True}],
                 ids=["sub-steps", "one MLP", "mirror-symmetric"])

@@ -144,38 +144,47 @@ LOCAL_WINDOW = 5
 def _local_distances(points: torch.Tensor, grid_shape: tuple[int, int], window: int):
     """For each segment of chains (B, P, 2), the `window` x `window` cells around its
     midpoint: their distance d (B, S, win, win) to the segment, the position t in [0, 1] of
-    the nearest point along it, and each cell's flat index (B, S * win * win), ``H * W`` for
-    a cell off the grid.  Rows and columns are kept apart until the last step (a window is
-    the outer sum of its row and column offsets), so the full-size arrays are few."""
+    the nearest point along it, and each cell's flat index (B, S * win * win) in the grid
+    padded by `window` cells on every side (`_brightest` cuts the grid out of it).
+
+    A window that would reach past the padding lies wholly off the grid; it is moved to the
+    padding's edge, where it still lies off the grid, so every index is valid and no cell
+    needs a test.  Rows and columns are kept apart until the distances (a window is the
+    outer sum of its row and column offsets), so the full-size arrays are few."""
     if points.ndim != 3 or points.shape[-1] != 2 or points.shape[1] < 2:
         raise ValueError(f"points must have shape (B, P >= 2, 2), got {tuple(points.shape)}")
     if not isinstance(window, int) or window < 1:
         raise ValueError(f"window must be a positive integer, got {window!r}")
     h, w = grid_shape
-    b = points.shape[0]
+    b, pad, c = points.shape[0], window, (window - 1) // 2
     a, e = points[:, :-1], points[:, 1:]  # (B, S, 2)
-    k = torch.arange(window, device=points.device) - (window - 1) // 2
-    base = torch.floor(0.5 * (a + e)).detach().long()  # the cell of each midpoint
-    col = base[..., 0, None, None] + k.view(1, 1, 1, -1)  # (B, S, 1, win)
-    row = base[..., 1, None, None] + k.view(1, 1, -1, 1)  # (B, S, win, 1)
+    mid = torch.floor(0.5 * (a + e)).detach()  # the cell of each midpoint
+    col0 = mid[..., 0].clamp(c - pad, w + pad - window + c) - c  # the window's first column
+    row0 = mid[..., 1].clamp(c - pad, h + pad - window + c) - c
+    k = torch.arange(window, dtype=points.dtype, device=points.device) + 0.5  # cell centres
     ax, ay = a[..., 0, None, None], a[..., 1, None, None]
     dx, dy = e[..., 0, None, None] - ax, e[..., 1, None, None] - ay
-    qx, qy = col.to(points.dtype) + 0.5 - ax, row.to(points.dtype) + 0.5 - ay
+    qx = (col0[..., None, None] - ax) + k.view(1, 1, 1, -1)  # (B, S, 1, win)
+    qy = (row0[..., None, None] - ay) + k.view(1, 1, -1, 1)  # (B, S, win, 1)
     t = ((qx * dx + qy * dy) / (dx * dx + dy * dy).clamp_min(1e-6)).clamp(0, 1)
-    d = ((qx - t * dx).square() + (qy - t * dy).square()).clamp_min(1e-12).sqrt()
-    off = h * w  # the index of every cell off the grid: one spare cell, dropped
-    inside = ((col >= 0) & (col < w)) & ((row >= 0) & (row < h))
-    index = torch.where(inside, row * w + col, off).reshape(b, -1)
-    return d, t, index
+    ex, ey = torch.addcmul(qx, t, -dx), torch.addcmul(qy, t, -dy)
+    d = torch.addcmul(ex * ex, ey, ey).clamp_min(1e-12).sqrt()
+    kk = torch.arange(window, device=points.device)
+    wp = w + 2 * pad
+    cells = (kk.view(-1, 1) * wp + kk.view(1, -1)).view(1, 1, -1)  # a window's offsets
+    first = ((row0 + pad) * wp + (col0 + pad)).long()  # (B, S): each window's first cell
+    return d, t, (first.unsqueeze(-1) + cells).view(b, -1)
 
 
 def _brightest(points: torch.Tensor, grid_shape: tuple[int, int], index: torch.Tensor,
-               value: torch.Tensor) -> torch.Tensor:
-    """Each cell's brightest segment: values (B, S, win, win) at `index` -> images (B, H, W)."""
+               value: torch.Tensor, window: int) -> torch.Tensor:
+    """Each cell's brightest segment: values (B, S, win, win) at `index` of the grid padded
+    by `window` cells (`_local_distances`) -> images (B, H, W), a view of the padded one."""
     h, w = grid_shape
-    b = points.shape[0]
-    image = points.new_zeros(b, h * w + 1).scatter_reduce(1, index, value.reshape(b, -1), "amax")
-    return image[:, :-1].view(b, h, w)
+    b, pad = points.shape[0], window
+    image = points.new_zeros(b, (h + 2 * pad) * (w + 2 * pad))
+    image = image.scatter_reduce(1, index, value.reshape(b, -1), "amax")
+    return image.view(b, h + 2 * pad, w + 2 * pad)[:, pad:pad + h, pad:pad + w]
 
 
 def draw_cable_local(points: torch.Tensor, grid_shape: tuple[int, int], *,
@@ -189,7 +198,7 @@ def draw_cable_local(points: torch.Tensor, grid_shape: tuple[int, int], *,
     softness)`` cells (the cell beyond lies where the sigmoid is below 3e-4).
     Differentiable in the points, the reach and the softness."""
     d, _, index = _local_distances(points, grid_shape, window)
-    return _brightest(points, grid_shape, index, torch.sigmoid((reach - d) / softness))
+    return _brightest(points, grid_shape, index, torch.sigmoid((reach - d) / softness), window)
 
 
 def draw_cable_spread(points: torch.Tensor, grid_shape: tuple[int, int], spread: torch.Tensor,
@@ -209,7 +218,13 @@ def draw_cable_spread(points: torch.Tensor, grid_shape: tuple[int, int], spread:
     if s.shape[-1] != points.shape[1]:
         raise ValueError(f"spread must hold one value per point ({points.shape[1]}), "
                          f"got shape {tuple(spread.shape)}")
-    s = (s[:, :-1, None, None] * (1 - t) + s[:, 1:, None, None] * t).clamp_min(1e-3)
-    phi = torch.special.ndtr
-    return _brightest(points, grid_shape, index,
-                      gain * (phi((reach - d) / s) - phi((-reach - d) / s)))
+    # Phi(x) = (1 + erf(x / sqrt 2)) / 2: the spread is scaled by sqrt 2 per point (small)
+    # and interpolated along each segment, so each cell takes two erfs and few passes.
+    s = s * _SQRT2
+    s0 = s[:, :-1, None, None]
+    inv = torch.addcmul(s0, s[:, 1:, None, None] - s0, t).clamp_min(1e-3 * _SQRT2).reciprocal()
+    value = torch.erf((reach - d) * inv) - torch.erf((-reach - d) * inv)
+    return _brightest(points, grid_shape, index, (0.5 * gain) * value, window)
+
+
+_SQRT2 = 2.0 ** 0.5
