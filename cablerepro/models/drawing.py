@@ -183,7 +183,7 @@ def _brightest(points: torch.Tensor, grid_shape: tuple[int, int], index: torch.T
     h, w = grid_shape
     b, pad = points.shape[0], window
     image = points.new_zeros(b, (h + 2 * pad) * (w + 2 * pad))
-    image = image.scatter_reduce(1, index, value.reshape(b, -1), "amax")
+    image.scatter_reduce_(1, index, value.reshape(b, -1), "amax")  # in place: no copy of it
     return image.view(b, h + 2 * pad, w + 2 * pad)[:, pad:pad + h, pad:pad + w]
 
 
