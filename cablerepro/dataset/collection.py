@@ -23,6 +23,7 @@ from ..imaging import GRID_SHAPE
 from ..kinematics import N_JOINTS, random_target
 from ..rig import Observation, Rig, SnapshotRig
 from ..rigfactory import make_rig
+from ..simd import pinned_children, wide_kernels_active
 from ..store import atomic_write_bytes, npz_bytes, package_versions
 from .files import (
     _TAG_RESET,
@@ -377,8 +378,10 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
     `scale.n_chains` chains of `scale.frames_per_chain` frames; chain c starts from
     `rig.reset(reset_seed(seed, c))` and the target after frame k is
     `random_target(target_rng(seed, c, k))`.  Simulated chains run in up to `workers`
-    processes (default: all cores); the real rig runs its chains one after another in this
-    process.  `rig` is 'sim', 'real' (`rig_options` holds 'calibration' and the options of
+    processes (default: all cores), which keep numpy to its AVX2 kernels so that a CPU with
+    AVX-512 collects the same dataset (`cablerepro.simd`; one chain runs in this process
+    only where numpy here does so already); the real rig runs its chains one after another
+    in this process.  `rig` is 'sim', 'real' (`rig_options` holds 'calibration' and the options of
     `cablerepro.real.open_rig`) or 'module:factory' for another `Rig`.  `shard_frames`
     (default `SHARD_FRAMES`) and `rgb_frames` (default `RGB_FRAMES`) default to the existing
     directory's when continuing.  Returns the path.
@@ -470,7 +473,7 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             n_workers = min(workers or os.cpu_count() or 1, len(tasks))
             if not tasks:  # every shard was there; only the final record was missing
                 pass
-            elif rig == "real" or n_workers <= 1:
+            elif rig == "real" or n_workers <= 1 and not (rig == "sim" and wide_kernels_active()):
                 shared = _open_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
                 try:
                     for task in tasks:
@@ -479,8 +482,9 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
                 finally:
                     if shared is not None:
                         shared.close()
-            else:
-                _run_parallel(tasks, n_workers, on_message)
+            else:  # simulated chains in processes that keep numpy to AVX2's kernels
+                with pinned_children():
+                    _run_parallel(tasks, n_workers, on_message)
         finally:
             bar.close()
         if _verify_and_adopt(path, manifest):  # a worker's last record may not have arrived

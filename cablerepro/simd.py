@@ -1,0 +1,55 @@
+"""numpy's vectorised kernels held at one instruction set where the simulator runs long.
+
+numpy picks, when it is imported, the widest kernels the CPU has for each of its functions.
+Its AVX-512 kernels of some functions (sin, cos, exp and others) round a few results in
+the last bit otherwise than its AVX2 ones, and a collection chain of 6,000 simulated moves
+turns such a bit into another cable within tens of moves.  Measured on the book's full
+collection: on a CPU with AVX-512 the dataset came out a second draw (another data key);
+the same collection on the same CPU with numpy's AVX-512 targets disabled gave the book's
+dataset bit for bit.  So the simulated chains run in processes started with those targets
+disabled (`pinned_children`), and in the calling process only where numpy there uses none
+of them (`wide_kernels_active`).  The choice can only be made before numpy is imported,
+which is why it is made for new processes.  CPUs without AVX2, and other architectures,
+are not covered: a collection there may still be a second draw.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+#: numpy's own variable: the dispatch targets a process must not use, read at import.
+ENV = "NPY_DISABLE_CPU_FEATURES"
+
+#: numpy's dispatch targets above x86-64-v3 (AVX2, FMA).  A name the CPU or the numpy build
+#: does not know is ignored by numpy (with an ImportWarning, hidden by default).
+WIDE_TARGETS = ("X86_V4", "AVX512_ICL", "AVX512_SPR")
+
+
+def wide_kernels_active() -> bool:
+    """Whether numpy in this process dispatches to any of `WIDE_TARGETS` (False where numpy
+    does not say: an older or newer build without the table)."""
+    try:
+        from numpy._core import _multiarray_umath as umath
+        features = umath.__cpu_features__
+    except (ImportError, AttributeError):
+        return False
+    return any(features.get(t, False) for t in WIDE_TARGETS)
+
+
+@contextlib.contextmanager
+def pinned_children() -> Iterator[None]:
+    """Processes started inside this block (spawned, so that they import numpy afresh) use
+    none of `WIDE_TARGETS`; targets the environment disables already stay disabled.  The
+    environment is restored afterwards, also after an error."""
+    before = os.environ.get(ENV)
+    have = (before or "").replace(",", " ").split()
+    os.environ[ENV] = " ".join([*have, *(t for t in WIDE_TARGETS if t not in have)])
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = before
