@@ -49,9 +49,10 @@ def test_mirroring_the_pair_mirrors_the_prediction_exactly(arch):
         mirrored = m(img.flip(-1), 1 - jt, 1 - jn)
         plain = inner(img, jt, jn)
         plain_mirrored = inner(img.flip(-1), 1 - jt, 1 - jn)
-    torch.testing.assert_close(mirrored, out.flip(-1), rtol=0, atol=1e-6)
+    # exact but for float32 rounding, which differs with the CPU's kernels (up to 1.1e-6 seen)
+    torch.testing.assert_close(mirrored, out.flip(-1), rtol=0, atol=1e-5)
     assert not torch.allclose(plain_mirrored, plain.flip(-1), atol=1e-4)  # f alone is not so
-    torch.testing.assert_close(out, 0.5 * (plain + plain_mirrored.flip(-1)), rtol=0, atol=1e-6)
+    torch.testing.assert_close(out, 0.5 * (plain + plain_mirrored.flip(-1)), rtol=0, atol=1e-5)
     assert float(out.min()) >= 0 and float(out.max()) <= 1
     assert m.arch == inner.arch and m.config is inner.config and is_forward_model(m)
 
@@ -91,6 +92,54 @@ def test_the_state_model_decodes_both_halves_in_one_batch_with_the_same_numbers(
     paper = ForwardModel(ModelConfig())
     assert paper._decode_mirror_pair(paper.encode(img[:1]), paper.encode(img[:1]), jt[:1],
                                      jn) is None
+
+
+def test_the_state_model_averaged_as_points_is_symmetric_and_draws_the_mixture_once(
+        monkeypatch):
+    """combine='points': the midpoint chain of the pair's prediction and the mirrored pair's
+    mirrored back, drawn once with the spread sqrt(s^2 + d^2 / 4); exactly mirror-equivariant,
+    broadcast, differentiable in J_t+1, and not the mean of the two images."""
+    inner = state_model(5).eval()
+    m = MirrorAveraged(inner, combine="points")
+    img, jt, jn = batch(6)
+    with torch.inference_mode():
+        out = m(img, jt, jn)
+        mirrored = m(img.flip(-1), 1 - jt, 1 - jn)
+        images = MirrorAveraged(inner)(img, jt, jn)
+        a = inner.chain_next(inner.chain_t(inner.encode(img), jt), jt, jn)
+        b = inner.mirror_chain(inner.chain_next(inner.chain_t(inner.encode(img.flip(-1)), 1 - jt),
+                                                1 - jt, 1 - jn))
+        spread = (inner.log_spread.exp() ** 2 + ((a - b) ** 2).sum(-1) / 4).sqrt()
+        by_hand = inner.draw(0.5 * (a + b), spread)
+    assert out.shape == (6, 1, *img.shape[2:]) and out.dtype == torch.float32
+    torch.testing.assert_close(out, by_hand, rtol=0, atol=1e-5)
+    torch.testing.assert_close(mirrored, out.flip(-1), rtol=0, atol=1e-5)
+    assert float((out - images).abs().max()) > 1e-3  # another image than the mean of two
+    assert float((spread - inner.log_spread.detach().exp()).min()) >= 0
+    with torch.no_grad():
+        code = m.encode(img[:1])
+        one = m.decode(code, jt[:1], jn)
+        full = m(img[:1].expand(6, -1, -1, -1), jt[:1].expand(6, -1), jn)
+        monkeypatch.setattr(inner, "_decode", lambda *a, **k: pytest.fail("decoded singly"))
+        m.decode(code, jt[:1], jn)
+    torch.testing.assert_close(one, full, rtol=0, atol=1e-5)
+    j = jn.clone().requires_grad_(True)
+    m.decode(code, jt[:1], j).square().mean().backward()
+    assert j.grad is not None and bool(torch.isfinite(j.grad).all()) and float(j.grad.abs().sum()) > 0
+
+
+@pytest.mark.parametrize("arch", ["paper", "unet"])
+def test_only_a_model_of_points_is_averaged_as_points(arch):
+    with pytest.raises(ValueError, match="predicts images"):
+        MirrorAveraged(MAKERS[arch](), combine="points")
+    with pytest.raises(ValueError, match="predicts images"):
+        MirrorAveraged(Ensemble([state_model(0), state_model(1)]), combine="points")
+    with pytest.raises(ValueError, match="combine must be one of"):
+        MirrorAveraged(state_model(), combine="chains")
+    inner = MAKERS[arch]()
+    img, jt, jn = batch(1)
+    with pytest.raises(ValueError, match="predicts images, not points"):
+        inner.decode_mirror_averaged(inner.encode(img), inner.encode(img), jt, jn, points=True)
 
 
 def test_over_a_mirror_symmetric_set_averaging_never_raises_the_error():

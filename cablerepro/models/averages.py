@@ -44,6 +44,11 @@ class MirrorAveraged(nn.Module):
     both halves as one batch: `ForwardModelBase.decode_mirror_averaged`) and a second encode
     per plan; the weights are f's, untouched.
 
+    `combine="points"` averages a model that predicts points (the state model's chains)
+    as points and draws the mean once (`ForwardModelBase.decode_mirror_averaged`): as
+    exactly mirror-equivariant, half the drawing, but no longer the mean of the two images,
+    so the convexity bound above does not hold for it (the Fig. 2 page measures it).
+
     It answers to the same `encode` / `decode` / `forward`, broadcasts a batch-1 code and
     J_t as f does, and is differentiable in J_t+1 (the gradient planners work through it).
     The code is the pair (f's code of I_t, f's code of M I_t).  `arch` and `config` are f's;
@@ -51,13 +56,21 @@ class MirrorAveraged(nn.Module):
 
     decode_broadcasts = True
     mirror_averaged = True
+    COMBINES = ("images", "points")
 
-    def __init__(self, inner: nn.Module) -> None:
+    def __init__(self, inner: nn.Module, combine: str = "images") -> None:
         super().__init__()
         if not is_forward_model(inner) or isinstance(inner, MirrorAveraged):
             raise TypeError("MirrorAveraged wraps one of cablerepro.models' forward models or "
                             f"an Ensemble of them, got {type(inner).__name__}")
+        if combine not in self.COMBINES:
+            raise ValueError(f"combine must be one of {self.COMBINES}, got {combine!r}")
+        if combine == "points" and not getattr(inner, "predicts_points", False):
+            raise ValueError(f"combine='points' needs a model that predicts points (the state "
+                             f"architecture); {type(inner).__name__} of {inner.arch!r} "
+                             "predicts images: combine='images'")
         self.inner = inner
+        self.combine = combine
 
     @property
     def arch(self) -> str:
@@ -74,7 +87,8 @@ class MirrorAveraged(nn.Module):
 
     def decode(self, code: tuple, joints_t: torch.Tensor, joints_next: torch.Tensor, *,
                check: bool = True) -> torch.Tensor:
-        """(code pair, J_t, J_t+1) -> the mean of f's prediction and its mirror's (B, 1, H, W)."""
+        """(code pair, J_t, J_t+1) -> the mean of f's prediction and its mirror's (B, 1, H, W),
+        as images or as points (`combine`)."""
         if check and not (isinstance(code, tuple) and len(code) == 2):
             got = (f"a {len(code)}-tuple" if isinstance(code, tuple) else type(code).__name__)
             raise ModelInputError("a mirror-averaged model's code is the pair (code, mirrored "
@@ -82,7 +96,8 @@ class MirrorAveraged(nn.Module):
         plain, mirrored = code
         if isinstance(self.inner, ForwardModelBase):  # both halves in one batch where it can
             return self.inner.decode_mirror_averaged(plain, mirrored, joints_t, joints_next,
-                                                     check=check)
+                                                     check=check,
+                                                     points=self.combine == "points")
         a = self.inner.decode(plain, joints_t, joints_next, check=check)
         b = self.inner.decode(mirrored, 1 - joints_t, 1 - joints_next, check=check)
         return 0.5 * (a + b.flip(-1))

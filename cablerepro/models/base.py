@@ -32,6 +32,7 @@ class ForwardModelBase(nn.Module):
     every decode, batch-1 inputs expanded to each chunk."""
 
     decode_broadcasts = True  # a batch-1 code and J_t broadcast over B candidates
+    predicts_points: ClassVar[bool] = False  # a mirror average may combine its points
     arch: ClassVar[str]
     chunking: ClassVar[str | None] = None
     config: Any
@@ -87,12 +88,18 @@ class ForwardModelBase(nn.Module):
         return parts[0] if len(parts) == 1 else torch.cat(parts)
 
     def decode_mirror_averaged(self, code, mirrored_code, joints_t: torch.Tensor,
-                               joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
+                               joints_next: torch.Tensor, *, check: bool = True,
+                               points: bool = False) -> torch.Tensor:
         """(code of I_t, code of I_t flipped left-right, J_t, J_t+1) -> the mean of the
         prediction and the mirror of the mirrored pair's, 1/2 [f(I_t, J_t, J_t+1) + M f(M I_t,
         1 - J_t, 1 - J_t+1)] (`models.MirrorAveraged`), broadcast and differentiable as
         `decode`.  Two decodes, unless the architecture's `_decode_mirror_pair` does both
-        halves as one batch (the same numbers, in less time)."""
+        halves as one batch (the same numbers, in less time).  `points`: the two predictions
+        averaged as points and drawn once (`_decode_mirror_points`), for an architecture that
+        `predicts_points`; a clear error for one that does not."""
+        if points and not self.predicts_points:
+            raise ValueError(f"the {self.arch!r} architecture predicts images, not points: "
+                             "its mirror average combines images (points=False)")
         if check:
             for c in (code, mirrored_code):
                 self.check_code(c)
@@ -100,6 +107,8 @@ class ForwardModelBase(nn.Module):
             check_joint_batch(joints_next, self.config, "joints_next")
             common_batch(code=self.code_batch(code), mirrored_code=self.code_batch(mirrored_code),
                          joints_t=joints_t.shape[0], joints_next=joints_next.shape[0])
+        if points:
+            return self._decode_mirror_points(code, mirrored_code, joints_t, joints_next)
         both = self._decode_mirror_pair(code, mirrored_code, joints_t, joints_next)
         if both is not None:
             return both
@@ -112,6 +121,12 @@ class ForwardModelBase(nn.Module):
         """`decode_mirror_averaged` in one batch of both halves; None where an architecture
         does not (the default: two decodes)."""
         return None
+
+    def _decode_mirror_points(self, code, mirrored_code, joints_t: torch.Tensor,
+                              joints_next: torch.Tensor) -> torch.Tensor:
+        """`decode_mirror_averaged` with `points`: what an architecture that
+        `predicts_points` implements."""
+        raise NotImplementedError
 
     def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
                 joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:

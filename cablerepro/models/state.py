@@ -160,6 +160,7 @@ class StateForwardModel(ForwardModelBase):
 
     arch = "state"
     chunking = None
+    predicts_points = True  # its mirror average may be combined as points
 
     def __init__(self, config: StateConfig | None = None) -> None:
         super().__init__()
@@ -362,12 +363,13 @@ class StateForwardModel(ForwardModelBase):
         pts = to_world(pos, axis, uv[..., 0], uv[..., 1])
         return torch.cat([pos.unsqueeze(1), pts], dim=1)
 
-    def draw(self, chain: torch.Tensor) -> torch.Tensor:
+    def draw(self, chain: torch.Tensor, spread: torch.Tensor | None = None) -> torch.Tensor:
         """Chains (B, n_points, 2) -> images (B, 1, H, W) in [0, 1]: each point spread by
-        its learned error (`drawing.draw_cable_spread`), then the learned blur where the
-        configuration has one."""
+        its learned error (`drawing.draw_cable_spread`; `spread` (B, n_points) in cells
+        instead where given), then the learned blur where the configuration has one."""
         cfg = self.config
-        img = draw_cable_spread(chain, (cfg.grid_h, cfg.grid_w), self.log_spread.exp(),
+        img = draw_cable_spread(chain, (cfg.grid_h, cfg.grid_w),
+                                self.log_spread.exp() if spread is None else spread,
                                 reach=self.reach, gain=self.gain, window=cfg.window)
         img = img.unsqueeze(1)
         if cfg.blur > 1:
@@ -382,19 +384,42 @@ class StateForwardModel(ForwardModelBase):
     def _decode(self, code, joints_t: torch.Tensor, joints_next: torch.Tensor) -> torch.Tensor:
         return self.draw(self.chain_next(self.chain_t(code, joints_t), joints_t, joints_next))
 
-    def _decode_mirror_pair(self, code, mirrored_code, joints_t: torch.Tensor,
-                            joints_next: torch.Tensor) -> torch.Tensor:
-        """Both halves of a mirror-averaged decode as one batch of 2B: the chains at t (once
-        per plan each), the dynamics and the drawing of all 2B, then the mean of the first B
-        images and the mirror of the last B; the same numbers as two decodes, with every
-        small operation of the dynamics run once instead of twice."""
+    def _pair_next(self, code, mirrored_code, joints_t: torch.Tensor,
+                   joints_next: torch.Tensor) -> torch.Tensor:
+        """The chains at t+1 of both halves of a mirror average as one batch (2B, n_points,
+        2): the pair's B, then the mirrored pair's B (not mirrored back); the chains at t
+        once per plan each, every small operation of the dynamics once instead of twice."""
         b = max(code.shape[0], mirrored_code.shape[0], joints_t.shape[0], joints_next.shape[0])
         plain = self.chain_t(code, joints_t).expand(b, -1, -1)
         mirrored = self.chain_t(mirrored_code, 1 - joints_t).expand(b, -1, -1)
         jt, jn = joints_t.expand(b, -1), joints_next.expand(b, -1)
-        images = self.draw(self.chain_next(torch.cat([plain, mirrored]),
-                                           torch.cat([jt, 1 - jt]), torch.cat([jn, 1 - jn])))
+        return self.chain_next(torch.cat([plain, mirrored]), torch.cat([jt, 1 - jt]),
+                               torch.cat([jn, 1 - jn]))
+
+    def _decode_mirror_pair(self, code, mirrored_code, joints_t: torch.Tensor,
+                            joints_next: torch.Tensor) -> torch.Tensor:
+        """Both halves of a mirror-averaged decode as one batch of 2B (`_pair_next`), all
+        2B drawn, then the mean of the first B images and the mirror of the last B; the same
+        numbers as two decodes, in less time."""
+        images = self.draw(self._pair_next(code, mirrored_code, joints_t, joints_next))
+        b = images.shape[0] // 2
         return 0.5 * (images[:b] + images[b:].flip(-1))
+
+    def _decode_mirror_points(self, code, mirrored_code, joints_t: torch.Tensor,
+                              joints_next: torch.Tensor) -> torch.Tensor:
+        """The mirror average combined as points and drawn once: the pair's chain at t+1 and
+        the mirrored pair's, mirrored back, are two guesses at each point; each is drawn as a
+        normal error of the learned spread s about its point, so their even mixture has the
+        variance s^2 + d^2 / 4 about the midpoint (d the two guesses' distance, along the
+        line joining them; the drawing's spread is one value per point, so it takes it in
+        every direction).  The chain of midpoints is drawn with the spread
+        sqrt(s^2 + d^2 / 4): B chains drawn instead of 2B.  Mirror-equivariant exactly, as
+        the mean of images is; not the same image (a mixture drawn as one band)."""
+        both = self._pair_next(code, mirrored_code, joints_t, joints_next)
+        b = both.shape[0] // 2
+        plain, back = both[:b], self.mirror_chain(both[b:])
+        spread = (self.log_spread.exp() ** 2 + ((plain - back) ** 2).sum(-1) / 4).sqrt()
+        return self.draw(0.5 * (plain + back), spread)
 
 
 register(Architecture(
