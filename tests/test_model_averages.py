@@ -223,6 +223,40 @@ def test_an_ablation_row_measures_the_averaged_checkpoint(tmp_path, monkeypatch)
     assert rows["kin, mirror-averaged"]["val_mse"] != rows["kin"]["val_mse"]
 
 
+def test_an_ablation_row_measures_the_state_model_averaged_as_points(tmp_path, monkeypatch):
+    tr, va = fake_pairs(16, 0), fake_pairs(24, 1)
+    _fake_dataset(monkeypatch, tr, va)
+    inner = state_model(4).eval()
+    ck = save_checkpoint(inner, tmp_path / "state.pt", data_key=T.pairs_key(tr, va))
+    variants = A.variants_for([f"state={ck}"], None, ["state"], ["state"])
+    names = ["state", "state, mirror-averaged", "state, mirror-averaged as points"]
+    assert [v["variant"] for v in variants] == names
+    out = A.ablation(KIN_QUICK, "unused", tmp_path / "a.json", section="full", floor=0.002,
+                     variants=variants)
+    rows = {r["variant"]: r for r in json.loads(out.read_text())["full"]["rows"]}
+    data = T.tensors(va, torch.device("cpu"))
+    points, images = rows[names[2]], rows[names[1]]
+    assert points["val_mse"] == pytest.approx(T.evaluate(MirrorAveraged(inner, "points"), data))
+    assert images["val_mse"] == pytest.approx(T.evaluate(MirrorAveraged(inner), data))
+    assert points["val_mse"] != images["val_mse"]
+    assert points["mirror_average"] == "points" and images["mirror_average"] is True
+    assert points["decode_ms_per_200"] > 0
+    # measured once: a rerun keeps all three rows, each by what made it
+    monkeypatch.setattr(A, "time_decoder", lambda *a, **k: pytest.fail("measured again"))
+    again = {r["variant"]: r for r in json.loads(A.ablation(
+        KIN_QUICK, "unused", tmp_path / "a.json", section="full", floor=0.002,
+        variants=variants).read_text())["full"]["rows"]}
+    assert again[names[2]] == {**points, "decode_x_paper": None}
+
+
+def test_only_the_rows_of_a_model_of_points_are_averaged_as_points():
+    with pytest.raises(ValueError, match="--mirror-points paper: that architecture predicts "
+                                         "images"):
+        A.mirror_rows([{"variant": "paper", "change": "x", "checkpoint": "p.pt"}], [], ["paper"])
+    with pytest.raises(ValueError, match="--mirror-points state: no such row"):
+        A.mirror_rows([{"variant": "paper", "change": "x", "checkpoint": "p.pt"}], [], ["state"])
+
+
 def test_the_cli_refuses_to_average_a_row_it_was_not_given():
     with pytest.raises(ValueError, match="--mirror-average unet: no such row"):
         A.mirror_rows([{"variant": "kin", "change": "x", "checkpoint": "k.pt"}], ["unet"])

@@ -22,7 +22,8 @@ def _run_ablation(args) -> int:
         print(ablation.record_unseen_floor(out, args.section or "unseen-state", seed=scale.seed))
         return 0
     try:
-        variants = ablation.variants_for(args.checkpoint, args.arch, args.mirror_average)
+        variants = ablation.variants_for(args.checkpoint, args.arch, args.mirror_average,
+                                         args.mirror_points)
         data = Path(args.data) if args.data else pipeline.dataset(scale, progress=not args.quiet)
         extra = (pipeline.extra_dataset(scale, args.extra_chains, progress=not args.quiet)
                  if args.extra_chains else None)
@@ -73,6 +74,10 @@ def add_ablation(sub) -> None:
                    help="also measure these rows (of --checkpoint or --arch) mirror-averaged: "
                    "the mean of the prediction and the mirror of the mirrored pair's "
                    "(models.MirrorAveraged)")
+    p.add_argument("--mirror-points", nargs="+", default=None, metavar="ARCH",
+                   help="also measure these rows (of an architecture that predicts points: "
+                   "state) mirror-averaged as points: the mean of the predicted chain and the "
+                   "mirror of the mirrored pair's, drawn once (MirrorAveraged, combine='points')")
     p.add_argument("--n-train", type=int, default=None, help="use only the first N training pairs")
     p.add_argument("--extra-chains", type=int, default=None, metavar="N",
                    help="append N further chains collected with the next seed to the training "

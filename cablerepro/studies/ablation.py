@@ -105,33 +105,51 @@ def checkpoint_rows(checkpoints: list[tuple[str, list[Path]]]) -> list[dict]:
     return rows
 
 
-def mirror_rows(variants: list[dict] | None, archs: list[str]) -> list[dict] | None:
+def mirror_rows(variants: list[dict] | None, archs: list[str],
+                points: list[str] | None = None) -> list[dict] | None:
     """`variants` and, after each row of an architecture in `archs`, the same made
-    mirror-averaged (`models.MirrorAveraged`); a clear error for an architecture that has no
-    row."""
-    if not archs:
+    mirror-averaged (`models.MirrorAveraged`), and after each of one in `points`, the same
+    mirror-averaged as points (`combine="points"`); a clear error for an architecture that
+    has no row, or whose model predicts images where `points` names it."""
+    points = list(points or [])
+    if not archs and not points:
         return variants
     have = [v["variant"] for v in variants or []]
-    missing = [a for a in archs if a not in {h.split(",")[0] for h in have}]
-    if missing:
-        raise ValueError(f"--mirror-average {' '.join(missing)}: no such row; it averages rows "
-                         f"given by --checkpoint or --arch ({', '.join(have) or 'none given'})")
+    for flag, named in (("--mirror-average", archs), ("--mirror-points", points)):
+        missing = [a for a in named if a not in {h.split(",")[0] for h in have}]
+        if missing:
+            raise ValueError(f"{flag} {' '.join(missing)}: no such row; it averages rows given "
+                             f"by --checkpoint or --arch ({', '.join(have) or 'none given'})")
+    images = [a for a in points if not getattr(models.get(a).model, "predicts_points", False)]
+    if images:
+        raise ValueError(f"--mirror-points {' '.join(images)}: that architecture predicts "
+                         "images, not points; use --mirror-average")
     out = []
     for v in variants:
         out.append(v)
-        if v["variant"].split(",")[0] in archs:
+        arch = v["variant"].split(",")[0]
+        if arch in archs:
             out.append({**v, "variant": f"{v['variant']}, mirror-averaged", "mirror_average": True,
                         "change": f"{v['variant']}'s weights, each prediction averaged with the "
                         "mirror of its prediction for the mirrored pair (the rig's symmetry, "
                         "exact; twice the decode)"})
+        if arch in points:
+            out.append({**v, "variant": f"{v['variant']}, mirror-averaged as points",
+                        "mirror_average": "points",
+                        "change": f"{v['variant']}'s weights, each predicted chain averaged with "
+                        "the mirror of its chain for the mirrored pair and drawn once, spread "
+                        "by the two chains' distance (exact symmetry; twice the dynamics, one "
+                        "drawing)"})
     return out
 
 
 def variants_for(checkpoints: list[str] | None = None, archs: list[str] | None = None,
-                 mirror_average: list[str] | None = None) -> list[dict] | None:
+                 mirror_average: list[str] | None = None,
+                 mirror_points: list[str] | None = None) -> list[dict] | None:
     """The rows `cablerepro ablation` measures: the checkpoints named (ARCH=PATH[,PATH...])
     or the architectures named, trained at their default sizes, each of `mirror_average`'s
-    also mirror-averaged; None (the screen, `ablation_variants`) when neither is named."""
+    also mirror-averaged, each of `mirror_points`'s also mirror-averaged as points; None
+    (the screen, `ablation_variants`) when neither is named."""
     parsed = parse_checkpoints(checkpoints or [])
     if parsed and archs:
         raise ValueError("give --checkpoint or --arch, not both")
@@ -141,7 +159,7 @@ def variants_for(checkpoints: list[str] | None = None, archs: list[str] | None =
     elif archs:
         variants = [{"variant": a, "change": models.get(a).description,
                      "scale": {"model_arch": a}, "config": None} for a in archs]
-    return mirror_rows(variants, mirror_average or [])
+    return mirror_rows(variants, mirror_average or [], mirror_points)
 
 
 def checkpoint_batch(meta: dict) -> int | None:
@@ -331,8 +349,9 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
             made_by = {"recipe": recipe_key(vs)}
         config = v["config"].to_dict() if v.get("config") is not None else None
         weights = (made_by, config)  # the same weights, mirror-averaged or not
-        mirrored = bool(v.get("mirror_average"))
+        mirrored = v.get("mirror_average") or False  # True, "points" (as points) or False
         made_by = {**made_by, "mirror_average": mirrored}
+        combine = "points" if mirrored == "points" else "images"
         old_row = done.get(v["variant"])
         if (old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items())
                 and (config is None or old_row.get("config") == config)):
@@ -341,7 +360,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                 loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu")[0]
                           for f in files]
                 model = loaded[0] if len(loaded) == 1 else Ensemble(loaded)
-                model = MirrorAveraged(model) if mirrored else model
+                model = MirrorAveraged(model, combine) if mirrored else model
                 write_example(ex_path, settings, val_pairs, ex_index, v["variant"],
                               _validation_predictions(model, _take(val_pairs, ex_index))[:, 0])
             continue
@@ -363,7 +382,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
             history, source = rec["history"], {}
         last = (weights, model, rec, history, source)
         if mirrored:  # the trained weights, averaged with their own mirror image at use
-            model = MirrorAveraged(model)
+            model = MirrorAveraged(model, combine)
         pred = _validation_predictions(model, val_pairs)
         write_example(ex_path, settings, val_pairs, ex_index, v["variant"], pred[ex_index, 0])
         # a checkpoint's (or a mirror-averaged model's) MSE from the same predictions (one
