@@ -88,14 +88,18 @@ def bench_model(args=None) -> int:
     m = 200 candidates against one encoded I_t, on one CPU thread (median of repeated runs
     after a warm-up, all in this one run), and their ratios.  Default sizes, freshly
     initialised (the time does not depend on the weights), each also mirror-averaged
-    (`models.MirrorAveraged`); `--data CHECKPOINT` adds a trained checkpoint's row.  Target
-    for the model the book uses: <= 25 ms."""
+    (`models.MirrorAveraged`), one that predicts points also mirror-averaged as points;
+    `--data CHECKPOINT` adds a trained checkpoint's row.  Target for the model the book
+    uses: <= 25 ms."""
     batch = 200
     rows: list[tuple[str, torch.nn.Module]] = []
     for arch in ARCHITECTURES:
         torch.manual_seed(0)
-        rows.append((arch, build_model(arch).eval()))
-        rows.append((f"{arch}, mirror-averaged", MirrorAveraged(rows[-1][1]).eval()))
+        net = build_model(arch).eval()
+        rows += [(arch, net), (f"{arch}, mirror-averaged", MirrorAveraged(net).eval())]
+        if net.predicts_points:
+            rows.append((f"{arch}, mirror-averaged as points",
+                         MirrorAveraged(net, combine="points").eval()))
     path = getattr(args, "data", None) if args is not None else None
     if path:
         net, meta = load_checkpoint(path, device="cpu")
