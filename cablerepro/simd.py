@@ -16,7 +16,9 @@ are not covered: a collection there may still be a second draw.
 from __future__ import annotations
 
 import contextlib
+import multiprocessing as mp
 import os
+import warnings
 from collections.abc import Iterator
 
 #: numpy's own variable: the dispatch targets a process must not use, read at import.
@@ -36,6 +38,22 @@ def wide_kernels_active() -> bool:
     except (ImportError, AttributeError):
         return False
     return any(features.get(t, False) for t in WIDE_TARGETS)
+
+
+def move_to_a_worker() -> bool:
+    """Whether simulation in this process should run in a process of `pinned_children`
+    instead: numpy here uses one of `WIDE_TARGETS`.  A daemonic process (a Dask worker, say)
+    may start none; there it runs here, with a warning that its results may differ from
+    those made elsewhere."""
+    if not wide_kernels_active():
+        return False
+    if mp.current_process().daemon:
+        warnings.warn(f"numpy in this daemonic process uses AVX-512 kernels and it may start "
+                      f"no process without them, so what it simulates may differ from a run "
+                      f"elsewhere: start it with {ENV}={' '.join(WIDE_TARGETS)!r} "
+                      "(cablerepro.simd)", stacklevel=2)
+        return False
+    return True
 
 
 @contextlib.contextmanager

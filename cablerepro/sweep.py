@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 from . import paths, pipeline, store
 from .config import Scale
 from .paper import TABLE1_METHODS, TABLE1_THRESHOLDS
+from .simd import pinned_children
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -255,9 +256,12 @@ def connect(client=None, scheduler: str | None = None, n_workers: int | None = N
         with Client(scheduler) as c:
             yield c
         return
-    with LocalCluster(n_workers=n_workers or os.cpu_count() or 1,
-                      threads_per_worker=threads_per_worker, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster, Client(cluster) as c:
+    # its workers (also one restarted after a crash) keep numpy to AVX2's kernels, as the
+    # collection's own workers do (`cablerepro.simd`): they are daemonic and start none
+    with pinned_children(), LocalCluster(
+            n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=threads_per_worker,
+            processes=True, host="127.0.0.1", dashboard_address=None) as cluster, \
+            Client(cluster) as c:
         yield c
 
 

@@ -50,6 +50,8 @@ def test_a_dataset_without_states_still_loads(tmp_path, monkeypatch):
         return out
 
     monkeypatch.setattr(collection_mod._ShardBuffer, "arrays", without_states)
+    # one chain in this process, where the patch applies (not a worker's, as with AVX-512)
+    monkeypatch.setattr(collection_mod, "move_to_a_worker", lambda: False)
     ds = load_dataset(collect(SMALL.replace(n_chains=1, frames_per_chain=20), 5, tmp_path / "old",
                               workers=1, progress=False))
     assert ds.states is None and len(ds) == 20

@@ -60,7 +60,7 @@ def test_a_one_worker_simulated_collection_runs_in_this_process_only_without_wid
         raise RuntimeError("parallel path taken")
 
     monkeypatch.delenv(simd.ENV, raising=False)
-    monkeypatch.setattr(collection, "wide_kernels_active", lambda: wide)
+    monkeypatch.setattr(collection, "move_to_a_worker", lambda: wide)
     monkeypatch.setattr(collection, "_run_parallel", parallel)
     scale = QUICK.replace(n_chains=1, frames_per_chain=3, n_val_pairs=1)
     if wide:
@@ -71,3 +71,19 @@ def test_a_one_worker_simulated_collection_runs_in_this_process_only_without_wid
     else:
         ds.collect(scale, 0, tmp_path / "d", workers=1, progress=False)
         assert calls == []
+
+
+def test_a_process_moves_its_simulation_to_a_worker_only_where_it_uses_wide_kernels(
+        monkeypatch):
+    monkeypatch.setattr(simd, "wide_kernels_active", lambda: False)
+    assert simd.move_to_a_worker() is False
+    monkeypatch.setattr(simd, "wide_kernels_active", lambda: True)
+    assert simd.move_to_a_worker() is True
+
+    class Daemonic:
+        daemon = True
+
+    monkeypatch.setattr(simd.mp, "current_process", lambda: Daemonic())
+    with pytest.warns(UserWarning, match="may differ from a run elsewhere: start it with "
+                                         "NPY_DISABLE_CPU_FEATURES="):
+        assert simd.move_to_a_worker() is False

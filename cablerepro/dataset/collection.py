@@ -23,7 +23,7 @@ from ..imaging import GRID_SHAPE
 from ..kinematics import N_JOINTS, random_target
 from ..rig import Observation, Rig, SnapshotRig
 from ..rigfactory import make_rig
-from ..simd import pinned_children, wide_kernels_active
+from ..simd import move_to_a_worker, pinned_children
 from ..store import atomic_write_bytes, npz_bytes, package_versions
 from .files import (
     _TAG_RESET,
@@ -378,14 +378,12 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
     `scale.n_chains` chains of `scale.frames_per_chain` frames; chain c starts from
     `rig.reset(reset_seed(seed, c))` and the target after frame k is
     `random_target(target_rng(seed, c, k))`.  Simulated chains run in up to `workers`
-    processes (default: all cores), which keep numpy to its AVX2 kernels so that a CPU with
-    AVX-512 collects the same dataset (`cablerepro.simd`; one chain runs in this process
-    only where numpy here does so already); the real rig runs its chains one after another
-    in this process.  `rig` is 'sim', 'real' (`rig_options` holds 'calibration' and the options of
-    `cablerepro.real.open_rig`) or 'module:factory' for another `Rig`.  `shard_frames`
-    (default `SHARD_FRAMES`) and `rgb_frames` (default `RGB_FRAMES`) default to the existing
-    directory's when continuing.  Returns the path.
-    """
+    processes (default: all cores) that keep numpy to AVX2's kernels, so that a CPU with
+    AVX-512 collects the same dataset (`simd.move_to_a_worker`); the real rig runs its chains
+    one after another in this process.  `rig` is 'sim', 'real' (`rig_options` holds
+    'calibration' and the options of `cablerepro.real.open_rig`) or 'module:factory' for
+    another `Rig`.  `shard_frames` (default `SHARD_FRAMES`) and `rgb_frames` (default
+    `RGB_FRAMES`) default to the existing directory's when continuing.  Returns the path."""
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     seed = int(seed)
@@ -473,7 +471,7 @@ def collect(scale: Scale, seed: int, out: str | Path, rig: str = "sim",
             n_workers = min(workers or os.cpu_count() or 1, len(tasks))
             if not tasks:  # every shard was there; only the final record was missing
                 pass
-            elif rig == "real" or n_workers <= 1 and not (rig == "sim" and wide_kernels_active()):
+            elif rig == "real" or n_workers <= 1 and not (rig == "sim" and move_to_a_worker()):
                 shared = _open_rig(rig, rig_options, scale.sim_noise) if rig == "real" else None
                 try:
                     for task in tasks:
