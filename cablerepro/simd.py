@@ -8,7 +8,7 @@ collection: on a CPU with AVX-512 the dataset came out a second draw (another da
 the same collection on the same CPU with numpy's AVX-512 targets disabled gave the book's
 dataset bit for bit.  So the simulated chains run in processes started with those targets
 disabled (`pinned_children`), and in the calling process only where numpy there uses none
-of them (`wide_kernels_active`).  The choice can only be made before numpy is imported,
+of them (`move_to_a_worker`).  The choice can only be made before numpy is imported,
 which is why it is made for new processes.  CPUs without AVX2, and other architectures,
 are not covered: a collection there may still be a second draw.
 """

@@ -97,9 +97,6 @@ class ForwardModelBase(nn.Module):
         halves as one batch (the same numbers, in less time).  `points`: the two predictions
         averaged as points and drawn once (`_decode_mirror_points`), for an architecture that
         `predicts_points`; a clear error for one that does not."""
-        if points and not self.predicts_points:
-            raise ValueError(f"the {self.arch!r} architecture predicts images, not points: "
-                             "its mirror average combines images (points=False)")
         if check:
             for c in (code, mirrored_code):
                 self.check_code(c)
@@ -125,8 +122,9 @@ class ForwardModelBase(nn.Module):
     def _decode_mirror_points(self, code, mirrored_code, joints_t: torch.Tensor,
                               joints_next: torch.Tensor) -> torch.Tensor:
         """`decode_mirror_averaged` with `points`: what an architecture that
-        `predicts_points` implements."""
-        raise NotImplementedError
+        `predicts_points` implements; the others refuse it by name."""
+        raise ValueError(f"the {self.arch!r} architecture predicts images, not points: its "
+                         "mirror average combines images (points=False)")
 
     def forward(self, image_t: torch.Tensor, joints_t: torch.Tensor,
                 joints_next: torch.Tensor, *, check: bool = True) -> torch.Tensor:
