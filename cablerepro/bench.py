@@ -31,6 +31,7 @@ from .models import (
     decode_repeats,
     for_planning,
     load_checkpoint,
+    mirror_label,
     save_checkpoint,
     time_decoder,
 )
@@ -176,7 +177,7 @@ def _benchmark_model(scale: Scale, path: str | None = None) -> tuple[torch.nn.Mo
     mirror-averaged where the scale's planners use it so (`models.for_planning`)."""
     if path is None:
         path = str(pipeline.existing_model(scale))
-    how = ", mirror-averaged" if scale.mirror_average else ""
+    how = f", {mirror_label(scale.mirror_average)}" if scale.mirror_average else ""
     if path is not None and Path(path).is_file():
         model, _ = load_checkpoint(path, device="cpu")
         which = f"trained checkpoint {path}{how}"

@@ -48,10 +48,11 @@ class Scale:
     grad_lr: float = 0.02  # Adam step size on normalised joints
     # the planners (and the figures that plan) use the forward model mirror-averaged
     # (`models.MirrorAveraged`: the mean of its prediction and its left-right mirror's): the
-    # same weights, a lower validation MSE, twice the decode time (Fig. 2 page).  None or
-    # False plans with the model as trained; either is left out of the keys (a switch of
-    # `OFF_BY_DEFAULT`).
-    mirror_average: bool | None = None
+    # same weights, a lower validation MSE, twice the decode time (Fig. 2 page).  "points"
+    # averages a model that predicts points (the state model's chains) as points and draws
+    # the mean once (`models.MirrorAveraged`, combine="points").  None or False plans with
+    # the model as trained; either is left out of the keys (a switch of `OFF_BY_DEFAULT`).
+    mirror_average: bool | str | None = None
     # --- robot experiment (section 5) ---
     n_episodes: int = 150
     episode_steps: int = 6  # random steps before planning

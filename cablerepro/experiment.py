@@ -153,7 +153,8 @@ def _write_episode(folder: Path, index: int, result: dict) -> None:
 _MODEL = None
 
 
-def _init_worker(model_path: str, threads: int, mirror_average: bool | None = None) -> None:
+def _init_worker(model_path: str, threads: int,
+                 mirror_average: bool | str | None = None) -> None:
     import torch
 
     from .models import for_planning, keep_freed_memory, load_checkpoint

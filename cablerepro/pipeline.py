@@ -164,9 +164,12 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     from .experiment import evaluate
     from .models import get
 
-    get(arch)  # an unknown architecture is refused by name
+    spec = get(arch)  # an unknown architecture is refused by name
     if arch == scale.model_arch:
         raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
+    if scale.mirror_average == "points" and not getattr(spec.model, "predicts_points", False):
+        raise ValueError(f"mirror_average='points' needs a model that predicts points; "
+                         f"{arch!r} predicts images (mirror_average=True averages its images)")
     other = scale.replace(model_arch=arch)
     ckpt = model(other, into=into, progress=progress)
 
@@ -178,15 +181,24 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
 
 
+def existing_arch_evaluations(scale: Scale, arch: str) -> list[Path]:
+    """Every `arch_evaluation` of `arch` already made (committed, else cached), one per way
+    its planners used the model: the scale's own `mirror_average` first, then averaged as
+    points (`Scale.mirror_average` "points"), then as trained; [] where none was run (the
+    book shows a comparison only where it was run; each folder's config.json tells which)."""
+    found = []
+    for mirror in dict.fromkeys((scale.mirror_average or None, "points", None)):
+        other = scale.replace(model_arch=arch, mirror_average=mirror)
+        path = store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
+        if path is not None:
+            found.append(path)
+    return found
+
+
 def existing_arch_evaluation(scale: Scale, arch: str) -> Path | None:
-    """Where `arch_evaluation(scale, arch)` already is (committed, else cached), else the
-    same run planned with the model as trained where the scale mirror-averages it (its
-    config.json tells which), or None: the book shows the comparison only where it was run."""
-    for other in (scale.replace(model_arch=arch), scale.replace(model_arch=arch, mirror_average=None)):
-        found = store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
-        if found is not None:
-            return found
-    return None
+    """The first of `existing_arch_evaluations(scale, arch)`, or None."""
+    found = existing_arch_evaluations(scale, arch)
+    return found[0] if found else None
 
 
 def as_trained_evaluations(scale: Scale) -> list[Path]:
@@ -477,13 +489,13 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     models of the Fig. 2 page, trained with `cablerepro train --arch`, and their Table I runs,
     `cablerepro evaluate --compare-arch`, which `reproduce` does not make), and the
     evaluations that planned with the model as trained where the scale mirror-averages it
-    (or the other way round): Table I's comparison of the two."""
+    (or the other way round, or averaged otherwise): Table I's comparison of the two."""
     def comparison(entry: dict) -> bool:
         config = entry.get("config") or {}
         arch = config.get("model_arch", "paper")
-        mirrored = bool(config.get("mirror_average"))
+        planned = config.get("mirror_average") or None  # None, True or "points"
         return (entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
-                or entry.get("kind") == "evaluation" and mirrored != bool(scale.mirror_average))
+                or entry.get("kind") == "evaluation" and planned != (scale.mirror_average or None))
 
     return set(produced) | {n for n, e in manifest.items()
                             if e.get("scale") != scale.name or comparison(e)}

@@ -394,12 +394,18 @@ def test_reproduce_keeps_other_scales_and_the_comparison_models_and_drops_the_re
                                 "config": {"model_arch": "paper", "mirror_average": True}},
         "evaluation-full-plain": {"kind": "evaluation", "scale": "full",
                                   "config": {"model_arch": "paper"}},
+        "evaluation-full-points": {"kind": "evaluation", "scale": "full",
+                                   "config": {"model_arch": "paper", "mirror_average": "points"}},
         "fig3-full-plain.npz": {"kind": "fig3", "scale": "full", "config": {"model_arch": "paper"}},
         "model-quick-q.pt": {"kind": "model", "scale": "quick", "config": {"model_arch": "paper"}},
     }
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL)
     assert kept == {"model-full-a.pt", "model-full-k.pt", "model-full-u.pt", "model-quick-q.pt",
-                    "evaluation-full-k", "evaluation-full-plain"}
+                    "evaluation-full-k", "evaluation-full-plain", "evaluation-full-points"}
+    # planning averaged as points, the run averaged as images is a comparison, and kept
+    kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(mirror_average="points"))
+    assert {"evaluation-full-old", "evaluation-full-plain"} <= kept
+    assert "evaluation-full-points" not in kept
     # planning with the model as trained, the mirror-averaged run is the comparison kept
     kept = pipeline.kept_results(manifest, {"model-full-a.pt"}, FULL.replace(mirror_average=None))
     assert "evaluation-full-old" in kept and "evaluation-full-plain" not in kept

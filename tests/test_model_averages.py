@@ -394,6 +394,31 @@ def test_for_planning_wraps_exactly_when_the_scale_says_so():
         for_planning(torch.nn.Linear(2, 2), mirror_average=True)
 
 
+def test_for_planning_averages_a_state_model_as_points_where_the_scale_says_points():
+    from cablerepro.models import MIRROR_AVERAGES, check_mirror_average, for_planning, mirror_label
+
+    net = state_model().train()
+    points = for_planning(net, mirror_average="points")
+    assert isinstance(points, MirrorAveraged) and points.combine == "points"
+    assert points.inner is net and not points.training
+    assert for_planning(points, mirror_average="points") is points
+    images = for_planning(net, mirror_average=True)
+    assert images.combine == "images"
+    img, jt, jn = batch(3)
+    with torch.no_grad():
+        assert torch.equal(points(img, jt, jn), MirrorAveraged(net, combine="points")(img, jt, jn))
+        assert not torch.allclose(points(img, jt, jn), images(img, jt, jn))
+    with pytest.raises(ValueError, match="as images already"):
+        for_planning(images, mirror_average="points")
+    with pytest.raises(ValueError, match="predicts images"):
+        for_planning(ForwardModel(ModelConfig()), mirror_average="points")
+    for bad in ("yes", "Points", 1, 0.0):
+        with pytest.raises(ValueError, match="mirror_average must be one of"):
+            check_mirror_average(bad)
+    assert [mirror_label(v) for v in MIRROR_AVERAGES] == [
+        "as trained", "as trained", "mirror-averaged", "mirror-averaged as points"]
+
+
 @pytest.mark.parametrize("mirror", [None, True])
 def test_the_evaluation_workers_plan_with_the_scales_model(tmp_path, monkeypatch, mirror):
     """`experiment.evaluate` loads the checkpoint in each worker as `scale.mirror_average`
@@ -408,6 +433,55 @@ def test_the_evaluation_workers_plan_with_the_scales_model(tmp_path, monkeypatch
     monkeypatch.setattr(pipeline, "model", lambda s, *a, **k: path)
     net, _ = pipeline.load_model(scale)
     assert isinstance(net, MirrorAveraged) is bool(mirror)
+
+
+def test_a_worker_plans_with_a_state_model_averaged_as_points(tmp_path):
+    from cablerepro import experiment
+
+    path = save_checkpoint(state_model(), tmp_path / "s.pt")
+    experiment._init_worker(str(path), 1, "points")
+    assert isinstance(experiment._MODEL, MirrorAveraged) and experiment._MODEL.combine == "points"
+
+
+def test_points_planning_has_keys_of_its_own_and_leaves_the_models_key():
+    from cablerepro import pipeline
+    from cablerepro.config import FULL
+
+    state = FULL.replace(model_arch="state")
+    points = state.replace(mirror_average="points")
+    for fields in (pipeline.EVAL_FIELDS, pipeline.SEED_EVAL_FIELDS, pipeline.FIG4_FIELDS):
+        keys = {pipeline.key(s, fields) for s in (points, state, state.replace(mirror_average=None))}
+        assert len(keys) == 3
+    assert pipeline.key(points, pipeline.MODEL_FIELDS) == pipeline.key(state, pipeline.MODEL_FIELDS)
+
+
+def test_a_comparison_averaged_as_points_of_a_model_of_images_is_refused_before_training(
+        monkeypatch):
+    from cablerepro import pipeline
+    from cablerepro.config import FULL
+
+    trained = []
+    monkeypatch.setattr(pipeline, "model", lambda *a, **k: trained.append(a) or "m.pt")
+    with pytest.raises(ValueError, match="'kin' predicts images"):
+        pipeline.arch_evaluation(FULL.replace(mirror_average="points"), "kin")
+    assert trained == []
+
+
+def test_evaluate_takes_mirror_average_only_with_compare_arch(monkeypatch, capsys):
+    from cablerepro import pipeline
+    from cablerepro.cli import main
+
+    seen = []
+    monkeypatch.setattr(pipeline, "arch_evaluation",
+                        lambda scale, arch, **k: seen.append((scale.mirror_average, arch)) or "out")
+    with pytest.raises(SystemExit, match="goes with --compare-arch"):
+        main(["evaluate", "--scale", "quick", "--mirror-average", "points"])
+    for choice, value in (("points", "points"), ("images", True), ("off", None)):
+        assert main(["evaluate", "--scale", "quick", "--compare-arch", "state",
+                     "--mirror-average", choice]) == 0
+        assert seen[-1] == (value, "state")
+    assert main(["evaluate", "--scale", "quick", "--compare-arch", "state"]) == 0
+    assert seen[-1] == (True, "state")  # the scale's own (quick mirror-averages)
 
 
 def test_the_switch_re_keys_the_plans_not_the_model_and_off_keeps_the_old_keys():
@@ -458,3 +532,8 @@ def test_the_runs_planned_as_trained_are_found_for_the_comparison_and_never_made
     new = make(paths.cache_dir(), kin, pipeline.key(kin, pipeline.SEED_EVAL_FIELDS))
     assert pipeline.existing_arch_evaluation(FULL, "kin") == new  # the scale's own first
     assert pipeline.existing_arch_evaluation(plain, "kin") == old
+    points = FULL.replace(model_arch="kin", mirror_average="points")
+    pts = make(tmp_path / "results", points, pipeline.key(points, pipeline.SEED_EVAL_FIELDS))
+    assert pipeline.existing_arch_evaluations(FULL, "kin") == [new, pts, old]  # own, points, plain
+    assert pipeline.existing_arch_evaluations(plain, "kin") == [old, pts]  # its own first
+    assert pipeline.existing_arch_evaluations(FULL, "unet") == []

@@ -108,6 +108,10 @@ def add_train(sub) -> None:
 # --- evaluate ----------------------------------------------------------------------------
 
 
+#: `evaluate --mirror-average`: the value of `Scale.mirror_average` each choice stands for.
+MIRROR_CHOICES = {"images": True, "points": "points", "off": None}
+
+
 def _run_evaluate(args) -> int:
     try:
         scale, spec = options.rig_of(args, options.scale_of(args))
@@ -134,10 +138,15 @@ def _run_evaluate(args) -> int:
                                        workers=args.workers, progress=not args.quiet)
         print(out)
         return 0
+    if args.mirror_average is not None and not args.compare_arch:
+        raise SystemExit("evaluate --mirror-average goes with --compare-arch: the book's own "
+                         "runs plan as the scale says (Scale.mirror_average)")
     if args.compare_arch:
         if args.out or args.model:
             raise SystemExit("evaluate --compare-arch takes neither --out nor --model: it "
                              "evaluates the pipeline's model of that architecture")
+        if args.mirror_average is not None:
+            scale = scale.replace(mirror_average=MIRROR_CHOICES[args.mirror_average])
         try:
             out = pipeline.arch_evaluation(scale, args.compare_arch,
                                            into=paths.RESULTS if args.commit else None,
@@ -179,6 +188,10 @@ def add_evaluate(sub) -> None:
     p.add_argument("--compare-arch", default=None, choices=sorted(models.ARCHITECTURES),
                    help="the planners with the model of this architecture on the first "
                    "seed_episodes episodes (pipeline.arch_evaluation), for Table I's comparison")
+    p.add_argument("--mirror-average", default=None, choices=sorted(MIRROR_CHOICES),
+                   help="with --compare-arch: how its planners use that model (images: the "
+                   "mean of its prediction and its mirror's; points: averaged as points, for "
+                   "a model that predicts them; off: as trained; default: as the scale says)")
     p.add_argument("--method-or-model", action="store_true",
                    help="BBO and Ours with the simulator as their forward model beside the "
                    "model at their budget, on the first sim_episodes episodes "

@@ -18,7 +18,15 @@ artefacts).  A planner that decodes in a loop should call `keep_freed_memory()` 
 """
 
 from . import frame, kin, paper, state, unet  # noqa: F401 - each registers its architecture
-from .averages import Ensemble, MirrorAveraged, for_planning, is_forward_model
+from .averages import (
+    MIRROR_AVERAGES,
+    Ensemble,
+    MirrorAveraged,
+    check_mirror_average,
+    for_planning,
+    is_forward_model,
+    mirror_label,
+)
 from .base import DECODE_CHUNK, ForwardModelBase
 from .checkpoint import (
     CHECKPOINT_FORMAT,
@@ -57,13 +65,14 @@ from .state import StateConfig, StateForwardModel
 from .unet import UNetConfig, UNetForwardModel
 
 __all__ = [
-    "ARCHITECTURES", "Architecture", "CHECKPOINT_FORMAT", "CheckpointError",
+    "ARCHITECTURES", "Architecture", "MIRROR_AVERAGES", "CHECKPOINT_FORMAT", "CheckpointError",
     "CheckpointNotFoundError", "DECODE_CHUNK", "Ensemble", "ForwardModel", "ForwardModelBase",
     "FrameConfig", "FrameForwardModel", "KinConfig", "KinematicForwardModel", "MirrorAveraged",
     "ModelConfig", "ModelInputError", "Recipe", "StateConfig", "StateForwardModel", "UNetConfig",
     "UNetForwardModel",
-    "block_artefact_ratio", "build_model", "count_parameters", "decode_repeats", "for_planning",
-    "get", "is_forward_model", "keep_freed_memory", "key_values", "layer_summary", "layer_table",
-    "load_checkpoint", "model_device", "recipe", "save_checkpoint", "scale_key", "time_decoder",
-    "train_batch", "unused_fields",
+    "block_artefact_ratio", "build_model", "check_mirror_average", "count_parameters",
+    "decode_repeats", "for_planning", "get", "is_forward_model", "keep_freed_memory",
+    "key_values", "layer_summary", "layer_table", "load_checkpoint", "mirror_label",
+    "model_device", "recipe", "save_checkpoint", "scale_key", "time_decoder", "train_batch",
+    "unused_fields",
 ]

@@ -108,16 +108,46 @@ class MirrorAveraged(nn.Module):
         return self.decode(self.encode(image_t, check=check), joints_t, joints_next, check=check)
 
 
-def for_planning(model: nn.Module, *, mirror_average: bool | None) -> nn.Module:
+#: The values of a scale's `mirror_average` field (`config.Scale`): None or False plans with
+#: the model as trained, True with it mirror-averaged as the mean of two images, "points"
+#: mirror-averaged as points (a model that predicts points only: `MirrorAveraged`'s
+#: `combine`).
+MIRROR_AVERAGES = (None, False, True, "points")
+
+
+def mirror_label(mirror_average) -> str:
+    """How a model is used for `mirror_average`, as the book's row labels say it: "as
+    trained", "mirror-averaged" or "mirror-averaged as points"."""
+    check_mirror_average(mirror_average)
+    return {True: "mirror-averaged", "points": "mirror-averaged as points"}.get(
+        mirror_average, "as trained")
+
+
+def check_mirror_average(mirror_average):
+    """`mirror_average` when it is one of `MIRROR_AVERAGES`, else a ValueError naming them."""
+    if not any(mirror_average is v or (isinstance(v, str) and mirror_average == v)
+               for v in MIRROR_AVERAGES):
+        raise ValueError(f"mirror_average must be one of {MIRROR_AVERAGES} (None or False: as "
+                         f"trained; True: the mean of two images; 'points': averaged as points), "
+                         f"got {mirror_average!r}")
+    return mirror_average
+
+
+def for_planning(model: nn.Module, *, mirror_average: bool | str | None) -> nn.Module:
     """The forward model as a planner uses it, in eval mode: `model` itself, or
-    `MirrorAveraged(model)` when `mirror_average` (a scale's `mirror_average` field)."""
-    if mirror_average not in (None, False, True):
-        raise ValueError(f"mirror_average must be True, False or None, got {mirror_average!r}")
+    `MirrorAveraged(model)` when `mirror_average` (a scale's `mirror_average` field), combined
+    as points where it is "points" (a ValueError for a model that predicts images)."""
+    check_mirror_average(mirror_average)
     if not is_forward_model(model):
         raise TypeError(f"expected one of cablerepro.models' forward models, got "
                         f"{type(model).__name__}")
-    if mirror_average and not isinstance(model, MirrorAveraged):
-        model = MirrorAveraged(model)
+    combine = "points" if mirror_average == "points" else "images"
+    if isinstance(model, MirrorAveraged):
+        if mirror_average and model.combine != combine:
+            raise ValueError(f"the model is mirror-averaged as {model.combine} already; "
+                             f"mirror_average={mirror_average!r} asks for {combine}")
+    elif mirror_average:
+        model = MirrorAveraged(model, combine=combine)
     return model.eval()
 
 
