@@ -162,14 +162,10 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     the same planner seeds as the main evaluation; planners only, rows labelled `arch`.  It
     tells what a more accurate model buys the planners, beside the book's model."""
     from .experiment import evaluate
-    from .models import get
 
-    spec = get(arch)  # an unknown architecture is refused by name
+    _points_check(scale, arch)  # an unknown architecture is refused by name
     if arch == scale.model_arch:
         raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
-    if scale.mirror_average == "points" and not getattr(spec.model, "predicts_points", False):
-        raise ValueError(f"mirror_average='points' needs a model that predicts points; "
-                         f"{arch!r} predicts images (mirror_average=True averages its images)")
     other = scale.replace(model_arch=arch)
     ckpt = model(other, into=into, progress=progress)
 
@@ -179,6 +175,62 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
                  progress=progress)
 
     return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
+
+
+#: The method of `objective_evaluation`'s rows: BBO with the learned model and the W2^2
+#: objective (`optimisers.model_ops.OBJECTIVES`).
+OBJECTIVE_METHOD = "bbo_w2"
+
+
+def _points_check(scale: Scale, arch: str):
+    """`arch`'s registration; a ValueError where `scale` averages as points a model of images."""
+    from .models import get
+
+    spec = get(arch)  # an unknown architecture is refused by name
+    if scale.mirror_average == "points" and not getattr(spec.model, "predicts_points", False):
+        raise ValueError(f"mirror_average='points' needs a model that predicts points; "
+                         f"{arch!r} predicts images (mirror_average=True averages its images)")
+    return spec
+
+
+def objective_evaluation(scale: Scale, arch: str | None = None, into: Path | None = None,
+                         workers: int | None = None, *, progress: bool = True) -> Path:
+    """Table I's BBO with the EMD the book evaluates with (W2^2 in mm^2 against I_target;
+    `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its objective in place
+    of the paper's pixel MSE, planning with the model of `arch` (default: the scale's own),
+    used as `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with
+    the main run's BBO seeds (rows `OBJECTIVE_METHOD`, labelled `arch`).  Beside the runs
+    planned with the MSE, it tells whether a model's accuracy pays once the objective sees
+    where the cable lies rather than how many of its pixels match."""
+    from .episodes import PLAN_STREAMS, Entry
+    from .experiment import evaluate
+    from .optimisers.planners import get_planner
+
+    arch = arch or scale.model_arch
+    _points_check(scale, arch)
+    other = scale.replace(model_arch=arch)
+    ckpt = model(other, into=into, progress=progress)
+
+    def compute(work: Path) -> None:
+        bbo = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
+        evaluate(other, ckpt, work, workers=workers, model_label=arch, references=False,
+                 ablation=False, methods=[Entry(OBJECTIVE_METHOD, bbo, PLAN_STREAMS["bbo"])],
+                 n_episodes=min(scale.seed_episodes, scale.n_episodes), progress=progress)
+
+    return store.artifact("objective", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
+
+
+def existing_objective_evaluation(scale: Scale, arch: str | None = None) -> Path | None:
+    """Where an `objective_evaluation` of `arch` (default: the scale's own) already is
+    (committed, else cached), planned as the scale says, else averaged as points, else as
+    trained; None where none was run (nothing is computed)."""
+    arch = arch or scale.model_arch
+    for mirror in dict.fromkeys((scale.mirror_average or None, "points", None)):
+        other = scale.replace(model_arch=arch, mirror_average=mirror)
+        path = store.find("objective", other, key(other, SEED_EVAL_FIELDS))
+        if path is not None:
+            return path
+    return None
 
 
 def existing_arch_evaluations(scale: Scale, arch: str) -> list[Path]:
@@ -489,13 +541,16 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     models of the Fig. 2 page, trained with `cablerepro train --arch`, and their Table I runs,
     `cablerepro evaluate --compare-arch`, which `reproduce` does not make), and the
     evaluations that planned with the model as trained where the scale mirror-averages it
-    (or the other way round, or averaged otherwise): Table I's comparison of the two."""
+    (or the other way round, or averaged otherwise): Table I's comparison of the two; and
+    the runs of BBO with the W2^2 objective (`objective_evaluation`, `cablerepro evaluate
+    --objective w2`), which `reproduce` does not make either."""
     def comparison(entry: dict) -> bool:
         config = entry.get("config") or {}
         arch = config.get("model_arch", "paper")
         planned = config.get("mirror_average") or None  # None, True or "points"
         return (entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
-                or entry.get("kind") == "evaluation" and planned != (scale.mirror_average or None))
+                or entry.get("kind") == "evaluation" and planned != (scale.mirror_average or None)
+                or entry.get("kind") == "objective")
 
     return set(produced) | {n for n, e in manifest.items()
                             if e.get("scale") != scale.name or comparison(e)}

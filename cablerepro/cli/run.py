@@ -129,6 +129,25 @@ def _run_evaluate(args) -> int:
                                 journals=args.keep_journals, protocol=args.protocol)
         print(args.out)
         return 0
+    if args.mirror_average is not None and not (args.compare_arch or args.objective):
+        raise SystemExit("evaluate --mirror-average goes with --compare-arch or --objective: "
+                         "the book's own runs plan as the scale says (Scale.mirror_average)")
+    if args.mirror_average is not None:
+        scale = scale.replace(mirror_average=MIRROR_CHOICES[args.mirror_average])
+    if args.objective:
+        if args.out or args.model or args.method_or_model or args.protocol:
+            raise SystemExit("evaluate --objective takes neither --out, --model, "
+                             "--method-or-model nor --protocol: it plans with the pipeline's "
+                             "model (of --compare-arch's architecture where given)")
+        try:
+            out = pipeline.objective_evaluation(scale, args.compare_arch,
+                                                into=paths.RESULTS if args.commit else None,
+                                                workers=args.workers, progress=not args.quiet)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(out)
+        return 0
     if args.method_or_model:
         if args.out or args.model or args.compare_arch:
             raise SystemExit("evaluate --method-or-model takes neither --out, --model nor "
@@ -138,15 +157,10 @@ def _run_evaluate(args) -> int:
                                        workers=args.workers, progress=not args.quiet)
         print(out)
         return 0
-    if args.mirror_average is not None and not args.compare_arch:
-        raise SystemExit("evaluate --mirror-average goes with --compare-arch: the book's own "
-                         "runs plan as the scale says (Scale.mirror_average)")
     if args.compare_arch:
         if args.out or args.model:
             raise SystemExit("evaluate --compare-arch takes neither --out nor --model: it "
                              "evaluates the pipeline's model of that architecture")
-        if args.mirror_average is not None:
-            scale = scale.replace(mirror_average=MIRROR_CHOICES[args.mirror_average])
         try:
             out = pipeline.arch_evaluation(scale, args.compare_arch,
                                            into=paths.RESULTS if args.commit else None,
@@ -189,9 +203,14 @@ def add_evaluate(sub) -> None:
                    help="the planners with the model of this architecture on the first "
                    "seed_episodes episodes (pipeline.arch_evaluation), for Table I's comparison")
     p.add_argument("--mirror-average", default=None, choices=sorted(MIRROR_CHOICES),
-                   help="with --compare-arch: how its planners use that model (images: the "
+                   help="with --compare-arch or --objective: how the planners use the model (images: the "
                    "mean of its prediction and its mirror's; points: averaged as points, for "
                    "a model that predicts them; off: as trained; default: as the scale says)")
+    p.add_argument("--objective", default=None, choices=("w2",),
+                   help="BBO alone, with W2^2 (the EMD the book evaluates with) as its "
+                   "objective instead of the pixel MSE, planning with the pipeline's model "
+                   "(of --compare-arch's architecture where given) on the first "
+                   "seed_episodes episodes (pipeline.objective_evaluation)")
     p.add_argument("--method-or-model", action="store_true",
                    help="BBO and Ours with the simulator as their forward model beside the "
                    "model at their budget, on the first sim_episodes episodes "
@@ -203,7 +222,7 @@ def add_evaluate(sub) -> None:
                    "only protocol).  Alone, --protocol paper runs the pipeline's study of it "
                    "on the simulator (the first protocol_episodes episodes)")
     p.add_argument("--commit", action="store_true",
-                   help="with --compare-arch, --method-or-model or --protocol paper: compute "
+                   help="with --compare-arch, --objective, --method-or-model or --protocol paper: compute "
                    "into data/results/ and list it in the manifest")
     options.add_rig(p)
     p.add_argument("--keep-journals", action="store_true",
