@@ -1,0 +1,171 @@
+"""BBO with the W2^2 objective beside BBO with the paper's MSE, with the book's model and
+with the state-space model (`pipeline.objective_evaluation`; book/specification.md,
+section Method or model).
+
+With a sharp prediction, the pixel MSE to I_target is lowest for an image with no cable at
+all (a cable beside the target counts twice), so a more accurate model can plan worse under
+it.  W2^2 (the EMD the book evaluates with) charges a prediction by where its cable lies.
+Each comparison pairs two BBO runs on the same (training seed, episode) cells: one model
+under both objectives, and two models under W2^2 (and the other model under W2^2 against
+the book's model under the MSE, as Table I plans it).
+
+`runs` gathers what has been run; `compare` makes the verdicts from any such runs, so the
+tests can give it constructed rows.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .. import verdicts
+from ..config import Scale
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+#: The other architecture whose runs are compared with the book's model.
+OTHER_ARCH = "state"
+COST = "emd_target_robot_w2"
+
+
+@dataclass(frozen=True)
+class Run:
+    """BBO's rows of one run: `label` names the model and how the planners used it ("paper,
+    mirror-averaged"), `objective` is "MSE" or "W2²"."""
+
+    label: str
+    objective: str
+    rows: pd.DataFrame
+
+    @property
+    def name(self) -> str:
+        return f"{self.label}, {self.objective}"
+
+
+@dataclass
+class Answer:
+    """The comparisons (`table`: one row each), a sentence per comparison, the mean plan
+    time of each W2^2 run (s), the episodes and the oracle's median on them."""
+
+    table: pd.DataFrame
+    sentences: list[str] = field(default_factory=list)
+    plan_s: dict[str, float] = field(default_factory=dict)
+    episodes: list[int] = field(default_factory=list)
+    oracle_median: float = float("nan")
+
+    @property
+    def found(self) -> bool:
+        return bool(self.sentences)
+
+    def note(self) -> str:
+        if not self.found:
+            return ("BBO with the W2² objective has not been run at this scale (`cablerepro "
+                    "evaluate --objective w2`, and with `--compare-arch state --mirror-average "
+                    "points`).")
+        cells = ", ".join(sorted({str(int(c)) for c in self.table["cells"]}))
+        oracle = ("" if not np.isfinite(self.oracle_median) else
+                  f"  The oracle's median on the same episodes is {self.oracle_median:,.0f} mm².")
+        return f"On {cells} paired (seed, episode) cells: " + "; ".join(self.sentences) + "." + oracle
+
+
+def _label(arch: str, mirror_average) -> str:
+    from ..models import mirror_label
+
+    return f"{arch}, {mirror_label(mirror_average or None)}"
+
+
+def _bbo(rows: pd.DataFrame) -> pd.DataFrame:
+    from ..pipeline import OBJECTIVE_METHOD
+
+    return rows[rows["method"].isin(["bbo", OBJECTIVE_METHOD])].assign(method="bbo")
+
+
+def _planned(folder: Path):
+    return json.loads((folder / "config.json").read_text())["scale"].get("mirror_average")
+
+
+def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
+    """The BBO runs there are for `scale` (nothing is computed): the book's under the MSE
+    (the model "main" rows of the robot experiment's frame `df`), the book's and the other
+    architecture's under W2^2 (`pipeline.existing_objective_evaluation`), and the other's
+    under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
+    from .. import experiment, pipeline
+
+    found = [Run(_label(scale.model_arch, scale.mirror_average), "MSE",
+                 _bbo(df[df["model"] == "main"]))]
+    for arch in dict.fromkeys((scale.model_arch, OTHER_ARCH)):
+        path = pipeline.existing_objective_evaluation(scale, arch)
+        if path is None:
+            continue
+        planned = _planned(path)
+        found.append(Run(_label(arch, planned), "W2²", _bbo(experiment.load_evaluation(path)[0])))
+        if arch == scale.model_arch:
+            continue
+        for mse in pipeline.existing_arch_evaluations(scale, arch):
+            if (_planned(mse) or None) == (planned or None):
+                found.append(Run(_label(arch, planned), "MSE",
+                                 _bbo(experiment.load_evaluation(mse)[0])))
+    return found
+
+
+def pairs(found: list[Run], book: str) -> list[tuple[Run, Run]]:
+    """(this run, against) for the comparisons: each model under W2^2 against itself under
+    the MSE; every other model under W2^2 against the book's (label `book`) under W2^2 and
+    under the MSE."""
+    by = {(r.label, r.objective): r for r in found}
+    out = [(r, by[(r.label, "MSE")]) for r in found
+           if r.objective == "W2²" and (r.label, "MSE") in by]
+    for r in found:
+        if r.objective == "W2²" and r.label != book:
+            out += [(r, by[(book, o)]) for o in ("W2²", "MSE") if (book, o) in by]
+    return out
+
+
+def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0) -> Answer:
+    """The paired verdict "BBO lands closer with this run than with the other" per pair
+    (`verdicts.model_comparison` on the cells both have; no cable in view counts as a miss),
+    with each side's count of outcomes with no cable in view."""
+    import pandas as pd
+
+    table, sentences = [], []
+    for run, base in pairs_:
+        a = run.rows.assign(model=run.name)
+        b = base.rows.assign(model=base.name)
+        cells = a.set_index(["model_seed", "episode"]).index.intersection(
+            b.set_index(["model_seed", "episode"]).index)
+        a = a[a.set_index(["model_seed", "episode"]).index.isin(cells)]
+        b = b[b.set_index(["model_seed", "episode"]).index.isin(cells)]
+        r = verdicts.model_comparison(pd.concat([b, a], ignore_index=True), run.name,
+                                      base=base.name, n_boot=n_boot, seed=seed).iloc[0]
+        empty = (int(a[COST].isna().sum()), int(b[COST].isna().sum()))
+        table.append({"BBO with": run.name, "against": base.name, "cells": int(r["n_cells"]),
+                      "median W2², against (mm²)": r["base"],
+                      "median W2², this run (mm²)": r["other"], "interval lo": r["lo"],
+                      "interval hi": r["hi"], "verdict": r["verdict"],
+                      "no cable in view (this run)": empty[0],
+                      "no cable in view (against)": empty[1]})
+        sentences.append(f"BBO with “{run.name}” against “{base.name}”: **{r['verdict']}** "
+                         f"(median W2² {r['other']:,.0f} against {r['base']:,.0f} mm²; no cable "
+                         f"in view {empty[0]} against {empty[1]} times)")
+    plan_s = {run.name: float(run.rows["plan_s"].mean()) for run, _ in pairs_
+              if run.objective == "W2²"}
+    return Answer(pd.DataFrame(table), sentences, plan_s)
+
+
+def answer(scale: Scale, df: pd.DataFrame, *, n_boot: int = 2000) -> Answer:
+    """`compare` on the runs there are for `scale` (`runs`), with the oracle's median
+    Target-Robot W2^2 (model "none" rows of `df`) on the episodes the W2^2 runs planned."""
+    found = runs(scale, df)
+    out = compare(pairs(found, found[0].label), n_boot=n_boot, seed=scale.seed)
+    episodes = sorted(set().union(*(set(r.rows["episode"]) for r in found
+                                    if r.objective == "W2²")))
+    out.episodes = [int(e) for e in episodes]
+    oracle = df[(df["method"] == "oracle") & df["episode"].isin(episodes)][COST]
+    if len(oracle):
+        out.oracle_median = float(np.median(verdicts.as_misses(oracle)))
+    return out

@@ -1,0 +1,107 @@
+"""BBO with the W2^2 objective beside the MSE (`studies.objective`): the comparisons it
+makes, each verdict on constructed rows, and the runs it finds."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cablerepro import verdicts
+from cablerepro.studies import objective as O
+
+
+def rows(values, method="bbo", seed=0, episodes=None, plan_s=1.0):
+    values = np.asarray(values, np.float64)
+    episodes = range(len(values)) if episodes is None else episodes
+    return pd.DataFrame({"method": method, "model_seed": seed, "episode": list(episodes),
+                         "emd_target_robot_w2": values, "plan_s": plan_s})
+
+
+def base_values(n=30, seed=0):
+    return np.random.default_rng(seed).uniform(2000, 6000, n)
+
+
+@pytest.mark.parametrize("factor, verdict", [(0.5, verdicts.HOLDS), (2.0, verdicts.DOES_NOT)])
+def test_a_run_that_lands_closer_holds_and_one_that_lands_further_does_not(factor, verdict):
+    base = base_values()
+    noise = np.random.default_rng(1).normal(1, 0.05, len(base))
+    run = O.Run("state, mirror-averaged as points", "W2²", rows(base * factor * noise, plan_s=9.0))
+    against = O.Run("paper, mirror-averaged", "MSE", rows(base))
+    ans = O.compare([(run, against)], n_boot=500)
+    (r,) = ans.table.to_dict("records")
+    assert r["verdict"] == verdict and r["cells"] == len(base)
+    assert r["BBO with"] == "state, mirror-averaged as points, W2²"
+    assert r["against"] == "paper, mirror-averaged, MSE"
+    assert np.isclose(r["median W2², against (mm²)"], np.median(base))
+    assert ans.plan_s == {run.name: 9.0} and ans.found
+    assert verdict in ans.note() and "On 30 paired (seed, episode) cells" in ans.note()
+
+
+def test_few_scattered_cells_are_undecided_and_only_shared_cells_count():
+    base = np.array([3000.0, 5000.0, 4000.0, 2000.0])
+    run = O.Run("state, as trained", "W2²", rows([9000.0, 1500.0, 12000.0, 700.0, 10.0],
+                                                  episodes=[0, 1, 2, 3, 7]))
+    ans = O.compare([(run, O.Run("paper, as trained", "MSE", rows(base)))], n_boot=500)
+    (r,) = ans.table.to_dict("records")
+    assert r["verdict"] == verdicts.UNDECIDED and r["cells"] == 4  # episode 7 is not shared
+
+
+def test_no_cable_in_view_counts_as_a_miss_and_is_counted():
+    base = base_values(24)
+    run_values = base * 0.5
+    run_values[:12] = np.nan  # half the run's outcomes show no cable: its median is a miss
+    run = O.Run("state, as trained", "W2²", rows(run_values))
+    ans = O.compare([(run, O.Run("state, as trained", "MSE", rows(base)))], n_boot=500)
+    (r,) = ans.table.to_dict("records")
+    assert r["no cable in view (this run)"] == 12 and r["no cable in view (against)"] == 0
+    assert r["verdict"] != verdicts.HOLDS
+
+
+def test_the_pairs_are_each_model_under_both_objectives_and_the_other_against_the_book():
+    book, other = "paper, mirror-averaged", "state, mirror-averaged as points"
+    found = [O.Run(book, "MSE", rows([1.0])), O.Run(book, "W2²", rows([1.0])),
+             O.Run(other, "W2²", rows([1.0])), O.Run(other, "MSE", rows([1.0]))]
+    names = [(a.name, b.name) for a, b in O.pairs(found, book)]
+    assert names == [(f"{book}, W2²", f"{book}, MSE"), (f"{other}, W2²", f"{other}, MSE"),
+                     (f"{other}, W2²", f"{book}, W2²"), (f"{other}, W2²", f"{book}, MSE")]
+    assert O.pairs(found[:1], book) == []  # nothing planned with W2² yet
+    empty = O.compare([], n_boot=10)
+    assert not empty.found and "has not been run" in empty.note()
+
+
+def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, tmp_path):
+    from cablerepro import experiment, pipeline
+    from cablerepro.config import FULL
+
+    def folder(name, mirror):
+        path = tmp_path / name
+        path.mkdir()
+        (path / "config.json").write_text(json.dumps({"scale": {"mirror_average": mirror}}))
+        return path
+
+    book_w2, state_w2 = folder("ob", True), folder("os", "points")
+    state_mse, state_images = folder("es", "points"), folder("ei", True)
+    frames = {book_w2: rows([3000.0] * 4, method=pipeline.OBJECTIVE_METHOD),
+              state_w2: rows([1000.0] * 4, method=pipeline.OBJECTIVE_METHOD),
+              state_mse: pd.concat([rows([4000.0] * 4), rows([9.0] * 4, method="ours")]),
+              state_images: rows([7.0] * 4)}
+    monkeypatch.setattr(pipeline, "existing_objective_evaluation",
+                        lambda scale, arch: {"paper": book_w2, "state": state_w2}[arch])
+    monkeypatch.setattr(pipeline, "existing_arch_evaluations",
+                        lambda scale, arch: [state_images, state_mse])
+    monkeypatch.setattr(experiment, "load_evaluation", lambda path: (frames[path], {}, {}))
+    df = pd.concat([rows([2000.0] * 6).assign(model="main"),
+                    rows([1500.0] * 6, method="oracle").assign(model="none"),
+                    rows([5.0] * 6, method="ours").assign(model="main")], ignore_index=True)
+    found = O.runs(FULL, df)
+    assert [(r.name, len(r.rows)) for r in found] == [
+        ("paper, mirror-averaged, MSE", 6), ("paper, mirror-averaged, W2²", 4),
+        ("state, mirror-averaged as points, W2²", 4), ("state, mirror-averaged as points, MSE", 4)]
+    assert all(set(r.rows["method"]) == {"bbo"} for r in found)
+    assert float(found[3].rows["emd_target_robot_w2"].iloc[0]) == 4000.0  # planned the same way
+    ans = O.answer(FULL, df, n_boot=200)
+    assert len(ans.table) == 4 and ans.episodes == [0, 1, 2, 3]
+    assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
