@@ -35,7 +35,7 @@ def test_a_run_that_lands_closer_holds_and_one_that_lands_further_does_not(facto
     assert r["verdict"] == verdict and r["cells"] == len(base)
     assert r["BBO with"] == "state, mirror-averaged as points, W2²"
     assert r["against"] == "paper, mirror-averaged, MSE"
-    assert np.isclose(r["median W2², against (mm²)"], np.median(base))
+    assert np.isclose(r["base"], np.median(base)) and "this" not in ans.shown()
     assert ans.plan_s == {run.name: 9.0} and ans.found
     assert verdict in ans.note() and "On 30 paired (seed, episode) cells" in ans.note()
 
@@ -56,7 +56,7 @@ def test_no_cable_in_view_counts_as_a_miss_and_is_counted():
     run = O.Run("state, as trained", "W2²", rows(run_values))
     ans = O.compare([(run, O.Run("state, as trained", "MSE", rows(base)))], n_boot=500)
     (r,) = ans.table.to_dict("records")
-    assert r["no cable in view (this run)"] == 12 and r["no cable in view (against)"] == 0
+    assert r["no cable in view, this / against"] == "12 / 0"
     assert r["verdict"] != verdicts.HOLDS
 
 
@@ -65,7 +65,8 @@ def test_the_pairs_are_each_model_under_both_objectives_and_the_other_against_th
     found = [O.Run(book, "MSE", rows([1.0])), O.Run(book, "W2²", rows([1.0])),
              O.Run(other, "W2²", rows([1.0])), O.Run(other, "MSE", rows([1.0]))]
     names = [(a.name, b.name) for a, b in O.pairs(found, book)]
-    assert names == [(f"{book}, W2²", f"{book}, MSE"), (f"{other}, W2²", f"{other}, MSE"),
+    assert names == [(f"{other}, MSE", f"{book}, MSE"),
+                     (f"{book}, W2²", f"{book}, MSE"), (f"{other}, W2²", f"{other}, MSE"),
                      (f"{other}, W2²", f"{book}, W2²"), (f"{other}, W2²", f"{book}, MSE")]
     assert O.pairs(found[:1], book) == []  # nothing planned with W2² yet
     empty = O.compare([], n_boot=10)
@@ -103,5 +104,6 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
     assert all(set(r.rows["method"]) == {"bbo"} for r in found)
     assert float(found[3].rows["emd_target_robot_w2"].iloc[0]) == 4000.0  # planned the same way
     ans = O.answer(FULL, df, n_boot=200)
-    assert len(ans.table) == 4 and ans.episodes == [0, 1, 2, 3]
+    assert len(ans.table) == 5 and ans.episodes == [0, 1, 2, 3]
+    assert ans.note().count("\n- BBO with") == 5
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()

@@ -49,14 +49,19 @@ class Run:
 
 @dataclass
 class Answer:
-    """The comparisons (`table`: one row each), a sentence per comparison, the mean plan
-    time of each W2^2 run (s), the episodes and the oracle's median on them."""
+    """The comparisons (`table`: one row each, `shown()` as a page shows it), a sentence per
+    comparison, the mean plan time of each W2^2 run (s), the episodes and the oracle's
+    median on them."""
 
     table: pd.DataFrame
     sentences: list[str] = field(default_factory=list)
     plan_s: dict[str, float] = field(default_factory=dict)
     episodes: list[int] = field(default_factory=list)
     oracle_median: float = float("nan")
+
+    def shown(self) -> pd.DataFrame:
+        """`table` as a page shows it (the medians as numbers left out)."""
+        return self.table.drop(columns=["this", "base"])
 
     @property
     def found(self) -> bool:
@@ -69,8 +74,9 @@ class Answer:
                     "points`).")
         cells = ", ".join(sorted({str(int(c)) for c in self.table["cells"]}))
         oracle = ("" if not np.isfinite(self.oracle_median) else
-                  f"  The oracle's median on the same episodes is {self.oracle_median:,.0f} mm².")
-        return f"On {cells} paired (seed, episode) cells: " + "; ".join(self.sentences) + "." + oracle
+                  f"\n\nThe oracle's median on the same episodes is {self.oracle_median:,.0f} mm².")
+        return (f"On {cells} paired (seed, episode) cells:\n\n"
+                + "\n".join(f"- {s}." for s in self.sentences) + oracle)
 
 
 def _label(arch: str, mirror_average) -> str:
@@ -114,12 +120,14 @@ def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
 
 
 def pairs(found: list[Run], book: str) -> list[tuple[Run, Run]]:
-    """(this run, against) for the comparisons: each model under W2^2 against itself under
-    the MSE; every other model under W2^2 against the book's (label `book`) under W2^2 and
-    under the MSE."""
+    """(this run, against) for the comparisons: every other model under the MSE against the
+    book's (label `book`) under the MSE; each model under W2^2 against itself under the
+    MSE; every other model under W2^2 against the book's under W2^2 and under the MSE."""
     by = {(r.label, r.objective): r for r in found}
-    out = [(r, by[(r.label, "MSE")]) for r in found
-           if r.objective == "W2²" and (r.label, "MSE") in by]
+    out = [(r, by[(book, "MSE")]) for r in found
+           if r.objective == "MSE" and r.label != book and (book, "MSE") in by]
+    out += [(r, by[(r.label, "MSE")]) for r in found
+            if r.objective == "W2²" and (r.label, "MSE") in by]
     for r in found:
         if r.objective == "W2²" and r.label != book:
             out += [(r, by[(book, o)]) for o in ("W2²", "MSE") if (book, o) in by]
@@ -144,11 +152,11 @@ def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0)
                                       base=base.name, n_boot=n_boot, seed=seed).iloc[0]
         empty = (int(a[COST].isna().sum()), int(b[COST].isna().sum()))
         table.append({"BBO with": run.name, "against": base.name, "cells": int(r["n_cells"]),
-                      "median W2², against (mm²)": r["base"],
-                      "median W2², this run (mm²)": r["other"], "interval lo": r["lo"],
-                      "interval hi": r["hi"], "verdict": r["verdict"],
-                      "no cable in view (this run)": empty[0],
-                      "no cable in view (against)": empty[1]})
+                      "median W2² (mm²), this / against": f"{r['other']:,.0f} / {r['base']:,.0f}",
+                      "difference, 95 % interval (mm²)": f"{r['lo']:,.0f} to {r['hi']:,.0f}",
+                      "verdict": r["verdict"],
+                      "no cable in view, this / against": f"{empty[0]} / {empty[1]}",
+                      "this": r["other"], "base": r["base"]})
         sentences.append(f"BBO with “{run.name}” against “{base.name}”: **{r['verdict']}** "
                          f"(median W2² {r['other']:,.0f} against {r['base']:,.0f} mm²; no cable "
                          f"in view {empty[0]} against {empty[1]} times)")
