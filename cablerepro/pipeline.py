@@ -177,9 +177,10 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
 
 
-#: The method of `objective_evaluation`'s rows: BBO with the learned model and the W2^2
-#: objective (`optimisers.model_ops.OBJECTIVES`).
-OBJECTIVE_METHOD = "bbo_w2"
+#: The method of `objective_evaluation`'s rows, per planner: BBO or Ours with the learned
+#: model and the W2^2 objective (`optimisers.model_ops.OBJECTIVES`).
+OBJECTIVE_METHODS = {"bbo": "bbo_w2", "ours": "ours_w2"}
+OBJECTIVE_METHOD = OBJECTIVE_METHODS["bbo"]
 
 
 def _points_check(scale: Scale, arch: str):
@@ -193,41 +194,60 @@ def _points_check(scale: Scale, arch: str):
     return spec
 
 
+def _objective_suffix(planner: str) -> str:
+    if planner not in OBJECTIVE_METHODS:
+        raise ValueError(f"unknown planner {planner!r} for the W2^2 objective; choose one of "
+                         f"{tuple(OBJECTIVE_METHODS)}")
+    return "" if planner == "bbo" else f"-{planner}"
+
+
 def objective_evaluation(scale: Scale, arch: str | None = None, into: Path | None = None,
-                         workers: int | None = None, *, progress: bool = True) -> Path:
-    """Table I's BBO with the EMD the book evaluates with (W2^2 in mm^2 against I_target;
-    `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its objective in place
-    of the paper's pixel MSE, planning with the model of `arch` (default: the scale's own),
-    used as `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with
-    the main run's BBO seeds (rows `OBJECTIVE_METHOD`, labelled `arch`).  Beside the runs
-    planned with the MSE, it tells whether a model's accuracy pays once the objective sees
-    where the cable lies rather than how many of its pixels match."""
+                         workers: int | None = None, *, planner: str = "bbo",
+                         progress: bool = True) -> Path:
+    """Table I's BBO (or Ours, `planner`) with the EMD the book evaluates with (W2^2 in mm^2
+    against I_target; `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its
+    objective in place of the paper's pixel MSE (Ours: g1 the mean W2^2 of its m samples),
+    planning with the model of `arch` (default: the scale's own), used as
+    `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with the main
+    run's seeds of that planner and its budget (rows `OBJECTIVE_METHODS[planner]`, labelled
+    `arch`).  Beside the runs planned with the MSE, it tells whether a model's accuracy pays
+    once the objective sees where the cable lies rather than how many of its pixels match."""
     from .episodes import PLAN_STREAMS, Entry
     from .experiment import evaluate
     from .optimisers.planners import get_planner
 
+    suffix = _objective_suffix(planner)
     arch = arch or scale.model_arch
     _points_check(scale, arch)
     other = scale.replace(model_arch=arch)
     ckpt = model(other, into=into, progress=progress)
 
     def compute(work: Path) -> None:
-        bbo = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
+        if planner == "bbo":
+            plan = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
+        else:
+            plan = get_planner("ours", other, n_trials=other.n_trials,
+                               m_samples=other.m_samples, sigma2_range=other.sigma2_robot,
+                               objective="w2")
+        entry = Entry(OBJECTIVE_METHODS[planner], plan, PLAN_STREAMS[planner])
         evaluate(other, ckpt, work, workers=workers, model_label=arch, references=False,
-                 ablation=False, methods=[Entry(OBJECTIVE_METHOD, bbo, PLAN_STREAMS["bbo"])],
+                 ablation=False, methods=[entry],
                  n_episodes=min(scale.seed_episodes, scale.n_episodes), progress=progress)
 
-    return store.artifact("objective", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
+    return store.artifact("objective", other, key(other, SEED_EVAL_FIELDS), compute,
+                          suffix=suffix, into=into)
 
 
-def existing_objective_evaluation(scale: Scale, arch: str | None = None) -> Path | None:
-    """Where an `objective_evaluation` of `arch` (default: the scale's own) already is
-    (committed, else cached), planned as the scale says, else averaged as points, else as
-    trained; None where none was run (nothing is computed)."""
+def existing_objective_evaluation(scale: Scale, arch: str | None = None, *,
+                                  planner: str = "bbo") -> Path | None:
+    """Where an `objective_evaluation` of `arch` (default: the scale's own) and `planner`
+    already is (committed, else cached), planned as the scale says, else averaged as points,
+    else as trained; None where none was run (nothing is computed)."""
+    suffix = _objective_suffix(planner)
     arch = arch or scale.model_arch
     for mirror in dict.fromkeys((scale.mirror_average or None, "points", None)):
         other = scale.replace(model_arch=arch, mirror_average=mirror)
-        path = store.find("objective", other, key(other, SEED_EVAL_FIELDS))
+        path = store.find("objective", other, key(other, SEED_EVAL_FIELDS), suffix)
         if path is not None:
             return path
     return None

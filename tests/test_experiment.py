@@ -531,6 +531,17 @@ def test_objective_evaluation_runs_bbo_with_w2_on_the_seed_episodes_with_the_mai
     with pytest.raises(ValueError, match="'paper' predicts images"):
         pipeline.objective_evaluation(points)
     assert len(asked) == n
+    ours = pipeline.objective_evaluation(points, "state", planner="ours", workers=1,
+                                         progress=False)
+    (entry,) = asked[-1]["methods"]
+    assert entry.method == "ours_w2" and entry.stream == episodes.PLAN_STREAMS["ours"]
+    assert entry.planner.objective == "w2" and entry.planner.m_samples == scale.m_samples
+    assert entry.planner.sigma2_range == tuple(scale.sigma2_robot)
+    assert ours.name == state.name + "-ours"
+    assert pipeline.existing_objective_evaluation(scale, "state", planner="ours") == ours
+    assert pipeline.existing_objective_evaluation(scale, planner="ours") is None
+    with pytest.raises(ValueError, match="unknown planner 'gradient'"):
+        pipeline.objective_evaluation(scale, planner="gradient")
     manifest = {own.name: {"kind": "objective", "scale": "quick",
                            "config": {"model_arch": "paper", "mirror_average": True}}}
     assert own.name in pipeline.kept_results(manifest, set(), scale)
@@ -542,15 +553,17 @@ def test_evaluate_objective_routes_to_its_run_and_refuses_what_it_does_not_take(
 
     seen = []
     monkeypatch.setattr(pipeline, "objective_evaluation", lambda scale, arch, **k: seen.append(
-        (arch, scale.mirror_average)) or "out")
+        (arch, scale.mirror_average, k["planner"])) or "out")
     assert main(["evaluate", "--scale", "quick", "--objective", "w2"]) == 0
-    assert seen[-1] == (None, True)
+    assert seen[-1] == (None, True, "bbo")
     assert main(["evaluate", "--scale", "quick", "--objective", "w2", "--compare-arch", "state",
-                 "--mirror-average", "points"]) == 0
-    assert seen[-1] == ("state", "points")
+                 "--mirror-average", "points", "--planner", "ours"]) == 0
+    assert seen[-1] == ("state", "points", "ours")
     for extra in (["--out", "x"], ["--method-or-model"], ["--protocol", "paper"]):
         with pytest.raises(SystemExit, match="--objective takes neither"):
             main(["evaluate", "--scale", "quick", "--objective", "w2", *extra])
+    with pytest.raises(SystemExit, match="--planner goes with --objective"):
+        main(["evaluate", "--scale", "quick", "--planner", "ours"])
 
 
 def test_extra_data_comes_from_the_next_seed_and_its_own_key(monkeypatch):

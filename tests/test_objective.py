@@ -33,8 +33,8 @@ def test_a_run_that_lands_closer_holds_and_one_that_lands_further_does_not(facto
     ans = O.compare([(run, against)], n_boot=500)
     (r,) = ans.table.to_dict("records")
     assert r["verdict"] == verdict and r["cells"] == len(base)
-    assert r["BBO with"] == "state, mirror-averaged as points, W2²"
-    assert r["against"] == "paper, mirror-averaged, MSE"
+    assert r["run"] == "BBO, state, mirror-averaged as points, W2²"
+    assert r["against"] == "BBO, paper, mirror-averaged, MSE"
     assert np.isclose(r["base"], np.median(base)) and "this" not in ans.shown()
     assert ans.plan_s == {run.name: 9.0} and ans.found
     assert verdict in ans.note() and "On 30 paired (seed, episode) cells" in ans.note()
@@ -60,17 +60,32 @@ def test_no_cable_in_view_counts_as_a_miss_and_is_counted():
     assert r["verdict"] != verdicts.HOLDS
 
 
-def test_the_pairs_are_each_model_under_both_objectives_and_the_other_against_the_book():
+def test_the_pairs_are_per_planner_then_ours_against_bbo_under_w2():
     book, other = "paper, mirror-averaged", "state, mirror-averaged as points"
     found = [O.Run(book, "MSE", rows([1.0])), O.Run(book, "W2²", rows([1.0])),
-             O.Run(other, "W2²", rows([1.0])), O.Run(other, "MSE", rows([1.0]))]
+             O.Run(other, "W2²", rows([1.0])), O.Run(other, "MSE", rows([1.0])),
+             O.Run(book, "MSE", rows([1.0], method="ours"), "ours"),
+             O.Run(other, "W2²", rows([1.0], method="ours_w2"), "ours"),
+             O.Run(other, "MSE", rows([1.0], method="ours"), "ours")]
     names = [(a.name, b.name) for a, b in O.pairs(found, book)]
-    assert names == [(f"{other}, MSE", f"{book}, MSE"),
-                     (f"{book}, W2²", f"{book}, MSE"), (f"{other}, W2²", f"{other}, MSE"),
-                     (f"{other}, W2²", f"{book}, W2²"), (f"{other}, W2²", f"{book}, MSE")]
+    bb, ob, bo, oo = (f"BBO, {book}", f"BBO, {other}", f"Ours, {book}", f"Ours, {other}")
+    assert names == [
+        (f"{ob}, MSE", f"{bb}, MSE"), (f"{bb}, W2²", f"{bb}, MSE"), (f"{ob}, W2²", f"{ob}, MSE"),
+        (f"{ob}, W2²", f"{bb}, W2²"), (f"{ob}, W2²", f"{bb}, MSE"),
+        (f"{oo}, MSE", f"{bo}, MSE"), (f"{oo}, W2²", f"{oo}, MSE"), (f"{oo}, W2²", f"{bo}, MSE"),
+        (f"{oo}, W2²", f"{ob}, W2²")]
     assert O.pairs(found[:1], book) == []  # nothing planned with W2² yet
     empty = O.compare([], n_boot=10)
     assert not empty.found and "has not been run" in empty.note()
+
+
+def test_ours_against_bbo_is_compared_on_one_method_name():
+    base = base_values()
+    ours = O.Run("state, as trained", "W2²", rows(base * 0.5, method="ours_w2"), "ours")
+    bbo = O.Run("state, as trained", "W2²", rows(base, method="bbo_w2"))
+    (r,) = O.compare([(ours, bbo)], n_boot=500).table.to_dict("records")
+    assert r["verdict"] == verdicts.HOLDS and r["cells"] == len(base)
+    assert r["run"].startswith("Ours, ") and r["against"].startswith("BBO, ")
 
 
 def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, tmp_path):
@@ -83,14 +98,17 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
         (path / "config.json").write_text(json.dumps({"scale": {"mirror_average": mirror}}))
         return path
 
-    book_w2, state_w2 = folder("ob", True), folder("os", "points")
+    book_w2, state_w2, state_ours = folder("ob", True), folder("os", "points"), folder("oo", "points")
     state_mse, state_images = folder("es", "points"), folder("ei", True)
-    frames = {book_w2: rows([3000.0] * 4, method=pipeline.OBJECTIVE_METHOD),
-              state_w2: rows([1000.0] * 4, method=pipeline.OBJECTIVE_METHOD),
+    frames = {book_w2: rows([3000.0] * 4, method="bbo_w2"),
+              state_w2: rows([1000.0] * 4, method="bbo_w2"),
+              state_ours: rows([900.0] * 4, method="ours_w2"),
               state_mse: pd.concat([rows([4000.0] * 4), rows([9.0] * 4, method="ours")]),
               state_images: rows([7.0] * 4)}
+    objective_runs = {("paper", "bbo"): book_w2, ("state", "bbo"): state_w2,
+                      ("state", "ours"): state_ours}
     monkeypatch.setattr(pipeline, "existing_objective_evaluation",
-                        lambda scale, arch: {"paper": book_w2, "state": state_w2}[arch])
+                        lambda scale, arch, planner: objective_runs.get((arch, planner)))
     monkeypatch.setattr(pipeline, "existing_arch_evaluations",
                         lambda scale, arch: [state_images, state_mse])
     monkeypatch.setattr(experiment, "load_evaluation", lambda path: (frames[path], {}, {}))
@@ -99,11 +117,17 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
                     rows([5.0] * 6, method="ours").assign(model="main")], ignore_index=True)
     found = O.runs(FULL, df)
     assert [(r.name, len(r.rows)) for r in found] == [
-        ("paper, mirror-averaged, MSE", 6), ("paper, mirror-averaged, W2²", 4),
-        ("state, mirror-averaged as points, W2²", 4), ("state, mirror-averaged as points, MSE", 4)]
-    assert all(set(r.rows["method"]) == {"bbo"} for r in found)
+        ("BBO, paper, mirror-averaged, MSE", 6), ("BBO, paper, mirror-averaged, W2²", 4),
+        ("BBO, state, mirror-averaged as points, W2²", 4),
+        ("BBO, state, mirror-averaged as points, MSE", 4),
+        ("Ours, paper, mirror-averaged, MSE", 6),
+        ("Ours, state, mirror-averaged as points, W2²", 4),
+        ("Ours, state, mirror-averaged as points, MSE", 4)]
+    assert [set(r.rows["method"]) for r in found] == [
+        {"bbo"}, {"bbo_w2"}, {"bbo_w2"}, {"bbo"}, {"ours"}, {"ours_w2"}, {"ours"}]
     assert float(found[3].rows["emd_target_robot_w2"].iloc[0]) == 4000.0  # planned the same way
     ans = O.answer(FULL, df, n_boot=200)
-    assert len(ans.table) == 5 and ans.episodes == [0, 1, 2, 3]
-    assert ans.note().count("\n- BBO with") == 5
+    assert len(ans.table) == 9 and ans.episodes == [0, 1, 2, 3]
+    assert ans.table["run"].iloc[-1].startswith("Ours") and ans.table["against"].iloc[-1].startswith("BBO")
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
+    assert ans.note().count("\n- “") == 9

@@ -129,6 +129,8 @@ def _run_evaluate(args) -> int:
                                 journals=args.keep_journals, protocol=args.protocol)
         print(args.out)
         return 0
+    if args.planner != "bbo" and not args.objective:
+        raise SystemExit("evaluate --planner goes with --objective")
     if args.mirror_average is not None and not (args.compare_arch or args.objective):
         raise SystemExit("evaluate --mirror-average goes with --compare-arch or --objective: "
                          "the book's own runs plan as the scale says (Scale.mirror_average)")
@@ -142,7 +144,8 @@ def _run_evaluate(args) -> int:
         try:
             out = pipeline.objective_evaluation(scale, args.compare_arch,
                                                 into=paths.RESULTS if args.commit else None,
-                                                workers=args.workers, progress=not args.quiet)
+                                                workers=args.workers, planner=args.planner,
+                                                progress=not args.quiet)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
@@ -211,6 +214,9 @@ def add_evaluate(sub) -> None:
                    "objective instead of the pixel MSE, planning with the pipeline's model "
                    "(of --compare-arch's architecture where given) on the first "
                    "seed_episodes episodes (pipeline.objective_evaluation)")
+    p.add_argument("--planner", default="bbo", choices=("bbo", "ours"),
+                   help="with --objective: the planner that scores with it (default: bbo; "
+                   "ours takes m EMDs a trial)")
     p.add_argument("--method-or-model", action="store_true",
                    help="BBO and Ours with the simulator as their forward model beside the "
                    "model at their budget, on the first sim_episodes episodes "

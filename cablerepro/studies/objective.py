@@ -1,13 +1,14 @@
-"""BBO with the W2^2 objective beside BBO with the paper's MSE, with the book's model and
-with the state-space model (`pipeline.objective_evaluation`; book/specification.md,
-section Method or model).
+"""BBO and Ours with the W2^2 objective beside the same planners with the paper's MSE, with
+the book's model and with the state-space model (`pipeline.objective_evaluation`;
+book/specification.md, section Method or model).
 
 With a sharp prediction, the pixel MSE to I_target is lowest for an image with no cable at
 all (a cable beside the target counts twice), so a more accurate model can plan worse under
 it.  W2^2 (the EMD the book evaluates with) charges a prediction by where its cable lies.
-Each comparison pairs two BBO runs on the same (training seed, episode) cells: one model
-under both objectives, and two models under W2^2 (and the other model under W2^2 against
-the book's model under the MSE, as Table I plans it).
+Each comparison pairs two runs on the same (training seed, episode) cells: a planner with
+one model under both objectives, with two models under one objective (and the other model
+under W2^2 against the book's model under the MSE, as Table I plans it), and under W2^2
+Ours against BBO with the same model.
 
 `runs` gathers what has been run; `compare` makes the verdicts from any such runs, so the
 tests can give it constructed rows.
@@ -33,18 +34,23 @@ OTHER_ARCH = "state"
 COST = "emd_target_robot_w2"
 
 
+#: The planners compared, and their names in the rows' labels.
+PLANNERS = {"bbo": "BBO", "ours": "Ours"}
+
+
 @dataclass(frozen=True)
 class Run:
-    """BBO's rows of one run: `label` names the model and how the planners used it ("paper,
-    mirror-averaged"), `objective` is "MSE" or "W2²"."""
+    """One planner's rows of one run: `label` names the model and how the planners used it
+    ("paper, mirror-averaged"), `objective` is "MSE" or "W2²", `planner` "bbo" or "ours"."""
 
     label: str
     objective: str
     rows: pd.DataFrame
+    planner: str = "bbo"
 
     @property
     def name(self) -> str:
-        return f"{self.label}, {self.objective}"
+        return f"{PLANNERS[self.planner]}, {self.label}, {self.objective}"
 
 
 @dataclass
@@ -85,10 +91,11 @@ def _label(arch: str, mirror_average) -> str:
     return f"{arch}, {mirror_label(mirror_average or None)}"
 
 
-def _bbo(rows: pd.DataFrame) -> pd.DataFrame:
-    from ..pipeline import OBJECTIVE_METHOD
+def _of(rows: pd.DataFrame, planner: str) -> pd.DataFrame:
+    """`planner`'s rows, under the MSE (its Table I name) or W2^2 (`OBJECTIVE_METHODS`)."""
+    from ..pipeline import OBJECTIVE_METHODS
 
-    return rows[rows["method"].isin(["bbo", OBJECTIVE_METHOD])].assign(method="bbo")
+    return rows[rows["method"].isin([planner, OBJECTIVE_METHODS[planner]])]
 
 
 def _planned(folder: Path):
@@ -96,54 +103,63 @@ def _planned(folder: Path):
 
 
 def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
-    """The BBO runs there are for `scale` (nothing is computed): the book's under the MSE
-    (the model "main" rows of the robot experiment's frame `df`), the book's and the other
-    architecture's under W2^2 (`pipeline.existing_objective_evaluation`), and the other's
-    under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
+    """The runs there are for `scale` (nothing is computed), per planner: the book's under
+    the MSE (the model "main" rows of the robot experiment's frame `df`), the book's and the
+    other architecture's under W2^2 (`pipeline.existing_objective_evaluation`), and the
+    other's under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
     from .. import experiment, pipeline
 
-    found = [Run(_label(scale.model_arch, scale.mirror_average), "MSE",
-                 _bbo(df[df["model"] == "main"]))]
-    for arch in dict.fromkeys((scale.model_arch, OTHER_ARCH)):
-        path = pipeline.existing_objective_evaluation(scale, arch)
-        if path is None:
-            continue
-        planned = _planned(path)
-        found.append(Run(_label(arch, planned), "W2²", _bbo(experiment.load_evaluation(path)[0])))
-        if arch == scale.model_arch:
-            continue
-        for mse in pipeline.existing_arch_evaluations(scale, arch):
-            if (_planned(mse) or None) == (planned or None):
-                found.append(Run(_label(arch, planned), "MSE",
-                                 _bbo(experiment.load_evaluation(mse)[0])))
+    book = _label(scale.model_arch, scale.mirror_average)
+    found = []
+    for planner in PLANNERS:
+        found.append(Run(book, "MSE", _of(df[df["model"] == "main"], planner), planner))
+        for arch in dict.fromkeys((scale.model_arch, OTHER_ARCH)):
+            path = pipeline.existing_objective_evaluation(scale, arch, planner=planner)
+            if path is None:
+                continue
+            planned = _planned(path)
+            found.append(Run(_label(arch, planned), "W2²",
+                             _of(experiment.load_evaluation(path)[0], planner), planner))
+            if arch == scale.model_arch:
+                continue
+            for mse in pipeline.existing_arch_evaluations(scale, arch):
+                if (_planned(mse) or None) == (planned or None):
+                    found.append(Run(_label(arch, planned), "MSE",
+                                     _of(experiment.load_evaluation(mse)[0], planner), planner))
     return found
 
 
 def pairs(found: list[Run], book: str) -> list[tuple[Run, Run]]:
-    """(this run, against) for the comparisons: every other model under the MSE against the
-    book's (label `book`) under the MSE; each model under W2^2 against itself under the
-    MSE; every other model under W2^2 against the book's under W2^2 and under the MSE."""
-    by = {(r.label, r.objective): r for r in found}
-    out = [(r, by[(book, "MSE")]) for r in found
-           if r.objective == "MSE" and r.label != book and (book, "MSE") in by]
-    out += [(r, by[(r.label, "MSE")]) for r in found
-            if r.objective == "W2²" and (r.label, "MSE") in by]
-    for r in found:
-        if r.objective == "W2²" and r.label != book:
-            out += [(r, by[(book, o)]) for o in ("W2²", "MSE") if (book, o) in by]
+    """(this run, against) for the comparisons, per planner: every other model under the
+    MSE against the book's (label `book`) under the MSE; each model under W2^2 against itself
+    under the MSE; every other model under W2^2 against the book's under W2^2 and under the
+    MSE.  Then, for each model with both planners under W2^2, Ours against BBO."""
+    by = {(r.planner, r.label, r.objective): r for r in found}
+    out = []
+    for p in PLANNERS:
+        mine = [r for r in found if r.planner == p]
+        out += [(r, by[(p, book, "MSE")]) for r in mine
+                if r.objective == "MSE" and r.label != book and (p, book, "MSE") in by]
+        out += [(r, by[(p, r.label, "MSE")]) for r in mine
+                if r.objective == "W2²" and (p, r.label, "MSE") in by]
+        for r in mine:
+            if r.objective == "W2²" and r.label != book:
+                out += [(r, by[(p, book, o)]) for o in ("W2²", "MSE") if (p, book, o) in by]
+    out += [(r, by[("bbo", r.label, "W2²")]) for r in found
+            if r.planner == "ours" and r.objective == "W2²" and ("bbo", r.label, "W2²") in by]
     return out
 
 
 def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0) -> Answer:
-    """The paired verdict "BBO lands closer with this run than with the other" per pair
+    """The paired verdict "this run lands closer than the other" per pair
     (`verdicts.model_comparison` on the cells both have; no cable in view counts as a miss),
     with each side's count of outcomes with no cable in view."""
     import pandas as pd
 
     table, sentences = [], []
-    for run, base in pairs_:
-        a = run.rows.assign(model=run.name)
-        b = base.rows.assign(model=base.name)
+    for run, base in pairs_:  # one method name for both sides, which may be two planners
+        a = run.rows.assign(model=run.name, method="bbo")
+        b = base.rows.assign(model=base.name, method="bbo")
         cells = a.set_index(["model_seed", "episode"]).index.intersection(
             b.set_index(["model_seed", "episode"]).index)
         a = a[a.set_index(["model_seed", "episode"]).index.isin(cells)]
@@ -151,13 +167,13 @@ def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0)
         r = verdicts.model_comparison(pd.concat([b, a], ignore_index=True), run.name,
                                       base=base.name, n_boot=n_boot, seed=seed).iloc[0]
         empty = (int(a[COST].isna().sum()), int(b[COST].isna().sum()))
-        table.append({"BBO with": run.name, "against": base.name, "cells": int(r["n_cells"]),
+        table.append({"run": run.name, "against": base.name, "cells": int(r["n_cells"]),
                       "median W2² (mm²), this / against": f"{r['other']:,.0f} / {r['base']:,.0f}",
                       "difference, 95 % interval (mm²)": f"{r['lo']:,.0f} to {r['hi']:,.0f}",
                       "verdict": r["verdict"],
                       "no cable in view, this / against": f"{empty[0]} / {empty[1]}",
                       "this": r["other"], "base": r["base"]})
-        sentences.append(f"BBO with “{run.name}” against “{base.name}”: **{r['verdict']}** "
+        sentences.append(f"“{run.name}” against “{base.name}”: **{r['verdict']}** "
                          f"(median W2² {r['other']:,.0f} against {r['base']:,.0f} mm²; no cable "
                          f"in view {empty[0]} against {empty[1]} times)")
     plan_s = {run.name: float(run.rows["plan_s"].mean()) for run, _ in pairs_
@@ -169,7 +185,8 @@ def answer(scale: Scale, df: pd.DataFrame, *, n_boot: int = 2000) -> Answer:
     """`compare` on the runs there are for `scale` (`runs`), with the oracle's median
     Target-Robot W2^2 (model "none" rows of `df`) on the episodes the W2^2 runs planned."""
     found = runs(scale, df)
-    out = compare(pairs(found, found[0].label), n_boot=n_boot, seed=scale.seed)
+    out = compare(pairs(found, _label(scale.model_arch, scale.mirror_average)), n_boot=n_boot,
+                  seed=scale.seed)
     episodes = sorted(set().union(*(set(r.rows["episode"]) for r in found
                                     if r.objective == "W2²")))
     out.episodes = [int(e) for e in episodes]
