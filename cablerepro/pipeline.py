@@ -162,8 +162,9 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     the same planner seeds as the main evaluation; planners only, rows labelled `arch`.  It
     tells what a more accurate model buys the planners, beside the book's model."""
     from .experiment import evaluate
+    from .models import check_points_for
 
-    _points_check(scale, arch)  # an unknown architecture is refused by name
+    check_points_for(arch, scale.mirror_average)  # an unknown architecture is refused by name
     if arch == scale.model_arch:
         raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
     other = scale.replace(model_arch=arch)
@@ -177,100 +178,19 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
 
 
-#: The method of `objective_evaluation`'s rows, per planner: BBO or Ours with the learned
-#: model and the W2^2 objective (`optimisers.model_ops.OBJECTIVES`).
-OBJECTIVE_METHODS = {"bbo": "bbo_w2", "ours": "ours_w2"}
-OBJECTIVE_METHOD = OBJECTIVE_METHODS["bbo"]
-
-
-def _points_check(scale: Scale, arch: str):
-    """`arch`'s registration; a ValueError where `scale` averages as points a model of images."""
-    from .models import get
-
-    spec = get(arch)  # an unknown architecture is refused by name
-    if scale.mirror_average == "points" and not getattr(spec.model, "predicts_points", False):
-        raise ValueError(f"mirror_average='points' needs a model that predicts points; "
-                         f"{arch!r} predicts images (mirror_average=True averages its images)")
-    return spec
-
-
-def _objective_suffix(planner: str) -> str:
-    if planner not in OBJECTIVE_METHODS:
-        raise ValueError(f"unknown planner {planner!r} for the W2^2 objective; choose one of "
-                         f"{tuple(OBJECTIVE_METHODS)}")
-    return "" if planner == "bbo" else f"-{planner}"
-
-
-def objective_evaluation(scale: Scale, arch: str | None = None, into: Path | None = None,
-                         workers: int | None = None, *, planner: str = "bbo",
-                         progress: bool = True) -> Path:
-    """Table I's BBO (or Ours, `planner`) with the EMD the book evaluates with (W2^2 in mm^2
-    against I_target; `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its
-    objective in place of the paper's pixel MSE (Ours: g1 the mean W2^2 of its m samples),
-    planning with the model of `arch` (default: the scale's own), used as
-    `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with the main
-    run's seeds of that planner and its budget (rows `OBJECTIVE_METHODS[planner]`, labelled
-    `arch`).  Beside the runs planned with the MSE, it tells whether a model's accuracy pays
-    once the objective sees where the cable lies rather than how many of its pixels match."""
-    from .episodes import PLAN_STREAMS, Entry
-    from .experiment import evaluate
-    from .optimisers.planners import get_planner
-
-    suffix = _objective_suffix(planner)
-    arch = arch or scale.model_arch
-    _points_check(scale, arch)
-    other = scale.replace(model_arch=arch)
-    ckpt = model(other, into=into, progress=progress)
-
-    def compute(work: Path) -> None:
-        if planner == "bbo":
-            plan = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
-        else:
-            plan = get_planner("ours", other, n_trials=other.n_trials,
-                               m_samples=other.m_samples, sigma2_range=other.sigma2_robot,
-                               objective="w2")
-        entry = Entry(OBJECTIVE_METHODS[planner], plan, PLAN_STREAMS[planner])
-        evaluate(other, ckpt, work, workers=workers, model_label=arch, references=False,
-                 ablation=False, methods=[entry],
-                 n_episodes=min(scale.seed_episodes, scale.n_episodes), progress=progress)
-
-    return store.artifact("objective", other, key(other, SEED_EVAL_FIELDS), compute,
-                          suffix=suffix, into=into)
-
-
-def existing_objective_evaluation(scale: Scale, arch: str | None = None, *,
-                                  planner: str = "bbo") -> Path | None:
-    """Where an `objective_evaluation` of `arch` (default: the scale's own) and `planner`
-    already is (committed, else cached), planned as the scale says, else averaged as points,
-    else as trained; None where none was run (nothing is computed)."""
-    suffix = _objective_suffix(planner)
-    arch = arch or scale.model_arch
-    for mirror in dict.fromkeys((scale.mirror_average or None, "points", None)):
-        other = scale.replace(model_arch=arch, mirror_average=mirror)
-        path = store.find("objective", other, key(other, SEED_EVAL_FIELDS), suffix)
-        if path is not None:
-            return path
-    return None
-
-
-def existing_arch_evaluations(scale: Scale, arch: str) -> list[Path]:
-    """Every `arch_evaluation` of `arch` already made (committed, else cached), one per way
-    its planners used the model: the scale's own `mirror_average` first, then averaged as
-    points (`Scale.mirror_average` "points"), then as trained; [] where none was run (the
-    book shows a comparison only where it was run; each folder's config.json tells which)."""
+def existing_arch_evaluations(scale: Scale, arch: str, kind: str = "evaluation",
+                              suffix: str = "") -> list[Path]:
+    """Every `arch_evaluation` of `arch` already made (committed, else cached; or of another
+    `kind` and `suffix` with the same key), one per way its planners used the model: the
+    scale's own `mirror_average` first, then averaged as points, then as trained; [] where
+    none was run (the book shows a comparison only where it was run)."""
     found = []
     for mirror in dict.fromkeys((scale.mirror_average or None, "points", None)):
         other = scale.replace(model_arch=arch, mirror_average=mirror)
-        path = store.find("evaluation", other, key(other, SEED_EVAL_FIELDS))
+        path = store.find(kind, other, key(other, SEED_EVAL_FIELDS), suffix)
         if path is not None:
             found.append(path)
     return found
-
-
-def existing_arch_evaluation(scale: Scale, arch: str) -> Path | None:
-    """The first of `existing_arch_evaluations(scale, arch)`, or None."""
-    found = existing_arch_evaluations(scale, arch)
-    return found[0] if found else None
 
 
 def as_trained_evaluations(scale: Scale) -> list[Path]:
@@ -562,7 +482,7 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     `cablerepro evaluate --compare-arch`, which `reproduce` does not make), and the
     evaluations that planned with the model as trained where the scale mirror-averages it
     (or the other way round, or averaged otherwise): Table I's comparison of the two; and
-    the runs of BBO with the W2^2 objective (`objective_evaluation`, `cablerepro evaluate
+    the runs with the W2^2 objective (`studies.objective.evaluation`, `cablerepro evaluate
     --objective w2`), which `reproduce` does not make either."""
     def comparison(entry: dict) -> bool:
         config = entry.get("config") or {}
@@ -570,7 +490,7 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
         planned = config.get("mirror_average") or None  # None, True or "points"
         return (entry.get("kind") in ("model", "evaluation") and arch != scale.model_arch
                 or entry.get("kind") == "evaluation" and planned != (scale.mirror_average or None)
-                or entry.get("kind") == "objective")
+                or entry.get("kind") == "objective")  # studies.objective.KIND
 
     return set(produced) | {n for n, e in manifest.items()
                             if e.get("scale") != scale.name or comparison(e)}

@@ -501,7 +501,7 @@ def test_the_runs_planned_as_trained_are_found_for_the_comparison_and_never_made
                                                                                   monkeypatch):
     """`pipeline.as_trained_evaluations`: the main run planned with the model as trained and
     each further seed's, where they exist (committed first, else cached); nothing without the
-    main run or for a scale that does not mirror-average.  `existing_arch_evaluation` falls
+    main run or for a scale that does not mirror-average.  `existing_arch_evaluations` falls
     back to another architecture's run planned as trained."""
     from cablerepro import paths, pipeline, store
     from cablerepro.config import FULL
@@ -526,12 +526,12 @@ def test_the_runs_planned_as_trained_are_found_for_the_comparison_and_never_made
                    for p in paths.cache_dir().iterdir())  # nothing was started
 
     kin, kin_plain = FULL.replace(model_arch="kin"), plain.replace(model_arch="kin")
-    assert pipeline.existing_arch_evaluation(FULL, "kin") is None
+    assert pipeline.existing_arch_evaluations(FULL, "kin") == []
     old = make(paths.cache_dir(), kin_plain, pipeline.key(kin_plain, pipeline.SEED_EVAL_FIELDS))
-    assert pipeline.existing_arch_evaluation(FULL, "kin") == old
+    assert pipeline.existing_arch_evaluations(FULL, "kin")[0] == old
     new = make(paths.cache_dir(), kin, pipeline.key(kin, pipeline.SEED_EVAL_FIELDS))
-    assert pipeline.existing_arch_evaluation(FULL, "kin") == new  # the scale's own first
-    assert pipeline.existing_arch_evaluation(plain, "kin") == old
+    assert pipeline.existing_arch_evaluations(FULL, "kin")[0] == new  # the scale's own first
+    assert pipeline.existing_arch_evaluations(plain, "kin")[0] == old
     points = FULL.replace(model_arch="kin", mirror_average="points")
     pts = make(tmp_path / "results", points, pipeline.key(points, pipeline.SEED_EVAL_FIELDS))
     assert pipeline.existing_arch_evaluations(FULL, "kin") == [new, pts, old]  # own, points, plain

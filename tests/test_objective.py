@@ -4,6 +4,7 @@ makes, each verdict on constructed rows, and the runs it finds."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -107,7 +108,7 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
               state_images: rows([7.0] * 4)}
     objective_runs = {("paper", "bbo"): book_w2, ("state", "bbo"): state_w2,
                       ("state", "ours"): state_ours}
-    monkeypatch.setattr(pipeline, "existing_objective_evaluation",
+    monkeypatch.setattr(O, "existing",
                         lambda scale, arch, planner: objective_runs.get((arch, planner)))
     monkeypatch.setattr(pipeline, "existing_arch_evaluations",
                         lambda scale, arch: [state_images, state_mse])
@@ -131,3 +132,81 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
     assert ans.table["run"].iloc[-1].startswith("Ours") and ans.table["against"].iloc[-1].startswith("BBO")
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
     assert ans.note().count("\n- “") == 9
+
+
+def test_evaluation_runs_bbo_with_w2_on_the_seed_episodes_with_the_main_seeds(
+        monkeypatch, tmp_path):
+    """`objective.evaluation`: BBO alone, its objective W2^2, the main run's BBO stream, the
+    scale's budget, the first `seed_episodes` episodes, rows labelled by the architecture, in
+    a folder of its own kind (found again, and kept by a reproduce); a model of images
+    averaged as points is refused before anything is trained."""
+    from cablerepro import episodes, experiment, paths, pipeline
+    from cablerepro.config import QUICK
+    from cablerepro.optimisers.planners import BBOPlanner
+
+    monkeypatch.setattr(paths, "cache_dir", lambda: tmp_path)
+    monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")
+    asked = []
+
+    def model(scale, into=None, **kw):
+        return tmp_path / f"{scale.model_arch}.pt"
+
+    def evaluate(scale, ckpt, work, **kw):
+        asked.append(dict(kw, ckpt=ckpt, arch=scale.model_arch, mirror=scale.mirror_average))
+        Path(work).mkdir()
+
+    monkeypatch.setattr(pipeline, "model", model)
+    monkeypatch.setattr(experiment, "evaluate", evaluate)
+    scale = QUICK.replace(seed_episodes=2, n_episodes=5)
+    assert O.existing(scale) is None
+    own = O.evaluation(scale, workers=1, progress=False)
+    run = asked[-1]
+    (entry,) = run["methods"]
+    assert entry.method == O.METHODS["bbo"] == "bbo_w2"
+    assert isinstance(entry.planner, BBOPlanner) and entry.planner.objective == "w2"
+    assert entry.planner.n_trials == scale.n_trials and entry.stream == episodes.PLAN_STREAMS["bbo"]
+    assert run["arch"] == run["model_label"] == "paper" and run["n_episodes"] == 2
+    assert run["references"] is False and run["ablation"] is False
+    assert own.name.startswith("objective-quick-") and O.existing(scale) == own
+    points = scale.replace(mirror_average="points")
+    state = O.evaluation(points, "state", workers=1, progress=False)
+    assert asked[-1]["arch"] == "state" and asked[-1]["mirror"] == "points"
+    assert asked[-1]["ckpt"] == tmp_path / "state.pt"
+    assert O.existing(scale, "state") == state  # points, found next
+    assert O.existing(scale, "kin") is None
+    n = len(asked)
+    with pytest.raises(ValueError, match="'paper' predicts images"):
+        O.evaluation(points)
+    assert len(asked) == n
+    ours = O.evaluation(points, "state", planner="ours", workers=1,
+                                         progress=False)
+    (entry,) = asked[-1]["methods"]
+    assert entry.method == "ours_w2" and entry.stream == episodes.PLAN_STREAMS["ours"]
+    assert entry.planner.objective == "w2" and entry.planner.m_samples == scale.m_samples
+    assert entry.planner.sigma2_range == tuple(scale.sigma2_robot)
+    assert ours.name == state.name + "-ours"
+    assert O.existing(scale, "state", planner="ours") == ours
+    assert O.existing(scale, planner="ours") is None
+    with pytest.raises(ValueError, match="unknown planner 'gradient'"):
+        O.evaluation(scale, planner="gradient")
+    manifest = {own.name: {"kind": "objective", "scale": "quick",
+                           "config": {"model_arch": "paper", "mirror_average": True}}}
+    assert own.name in pipeline.kept_results(manifest, set(), scale)
+
+
+def test_evaluate_objective_routes_to_its_run_and_refuses_what_it_does_not_take(monkeypatch):
+    from cablerepro.cli import main
+
+    seen = []
+    monkeypatch.setattr(O, "evaluation", lambda scale, arch, **k: seen.append(
+        (arch, scale.mirror_average, k["planner"])) or "out")
+    assert main(["evaluate", "--scale", "quick", "--objective", "w2"]) == 0
+    assert seen[-1] == (None, True, "bbo")
+    assert main(["evaluate", "--scale", "quick", "--objective", "w2", "--compare-arch", "state",
+                 "--mirror-average", "points", "--planner", "ours"]) == 0
+    assert seen[-1] == ("state", "points", "ours")
+    for extra in (["--out", "x"], ["--method-or-model"], ["--protocol", "paper"]):
+        with pytest.raises(SystemExit, match="--objective takes neither"):
+            main(["evaluate", "--scale", "quick", "--objective", "w2", *extra])
+    with pytest.raises(SystemExit, match="--planner goes with --objective"):
+        main(["evaluate", "--scale", "quick", "--planner", "ours"])

@@ -142,10 +142,12 @@ def _run_evaluate(args) -> int:
                              "--method-or-model nor --protocol: it plans with the pipeline's "
                              "model (of --compare-arch's architecture where given)")
         try:
-            out = pipeline.objective_evaluation(scale, args.compare_arch,
-                                                into=paths.RESULTS if args.commit else None,
-                                                workers=args.workers, planner=args.planner,
-                                                progress=not args.quiet)
+            from ..studies import objective
+
+            out = objective.evaluation(scale, args.compare_arch,
+                                       into=paths.RESULTS if args.commit else None,
+                                       workers=args.workers, planner=args.planner,
+                                       progress=not args.quiet)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
@@ -213,7 +215,7 @@ def add_evaluate(sub) -> None:
                    help="BBO alone, with W2^2 (the EMD the book evaluates with) as its "
                    "objective instead of the pixel MSE, planning with the pipeline's model "
                    "(of --compare-arch's architecture where given) on the first "
-                   "seed_episodes episodes (pipeline.objective_evaluation)")
+                   "seed_episodes episodes (studies.objective.evaluation)")
     p.add_argument("--planner", default="bbo", choices=("bbo", "ours"),
                    help="with --objective: the planner that scores with it (default: bbo; "
                    "ours takes m EMDs a trial)")

@@ -123,7 +123,7 @@ def mirror_label(mirror_average) -> str:
         mirror_average, "as trained")
 
 
-def check_mirror_average(mirror_average):
+def check_mirror_average(mirror_average: bool | str | None) -> bool | str | None:
     """`mirror_average` when it is one of `MIRROR_AVERAGES`, else a ValueError naming them."""
     if not any(mirror_average is v or (isinstance(v, str) and mirror_average == v)
                for v in MIRROR_AVERAGES):
@@ -131,6 +131,17 @@ def check_mirror_average(mirror_average):
                          f"trained; True: the mean of two images; 'points': averaged as points), "
                          f"got {mirror_average!r}")
     return mirror_average
+
+
+def check_points_for(arch: str, mirror_average) -> None:
+    """A ValueError where `mirror_average` is "points" and the architecture `arch` (an
+    unknown one is refused by name) predicts images: checked before anything is trained."""
+    from .registry import get
+
+    spec = get(arch)
+    if mirror_average == "points" and not getattr(spec.model, "predicts_points", False):
+        raise ValueError(f"mirror_average='points' needs a model that predicts points; "
+                         f"{arch!r} predicts images (mirror_average=True averages its images)")
 
 
 def for_planning(model: nn.Module, *, mirror_average: bool | str | None) -> nn.Module:

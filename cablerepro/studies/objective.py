@@ -1,5 +1,5 @@
 """BBO and Ours with the W2^2 objective beside the same planners with the paper's MSE, with
-the book's model and with the state-space model (`pipeline.objective_evaluation`;
+the book's model and with the state-space model (`evaluation`;
 book/specification.md, section Method or model).
 
 With a sharp prediction, the pixel MSE to I_target is lowest for an image with no cable at
@@ -10,8 +10,9 @@ one model under both objectives, with two models under one objective (and the ot
 under W2^2 against the book's model under the MSE, as Table I plans it), and under W2^2
 Ours against BBO with the same model.
 
-`runs` gathers what has been run; `compare` makes the verdicts from any such runs, so the
-tests can give it constructed rows.
+`evaluation` runs a planner so (resumable; `cablerepro reproduce` keeps it without making
+it); `runs` gathers what has been run; `compare` makes the verdicts from any such runs, so
+the tests can give it constructed rows.
 """
 
 from __future__ import annotations
@@ -32,6 +33,66 @@ if TYPE_CHECKING:
 #: The other architecture whose runs are compared with the book's model.
 OTHER_ARCH = "state"
 COST = "emd_target_robot_w2"
+#: The method of an `evaluation`'s rows, per planner: BBO or Ours with the learned model and
+#: the W2^2 objective (`optimisers.model_ops.OBJECTIVES`).
+METHODS = {"bbo": "bbo_w2", "ours": "ours_w2"}
+#: The artifact kind of an `evaluation` (a folder of episodes, as an evaluation's).
+KIND = "objective"
+
+
+def _suffix(planner: str) -> str:
+    if planner not in METHODS:
+        raise ValueError(f"unknown planner {planner!r} for the W2^2 objective; choose one of "
+                         f"{tuple(METHODS)}")
+    return "" if planner == "bbo" else f"-{planner}"
+
+
+def evaluation(scale: Scale, arch: str | None = None, into: Path | None = None,
+               workers: int | None = None, *, planner: str = "bbo",
+               progress: bool = True) -> Path:
+    """Table I's BBO (or Ours, `planner`) with the EMD the book evaluates with (W2^2 in mm^2
+    against I_target; `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its
+    objective in place of the paper's pixel MSE (Ours: g1 the mean W2^2 of its m samples),
+    planning with the model of `arch` (default: the scale's own), used as
+    `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with the main
+    run's seeds of that planner and its budget (rows `METHODS[planner]`, labelled `arch`);
+    one file per episode, resumable (`cablerepro evaluate --objective w2`)."""
+    from .. import episodes, experiment, pipeline, store
+    from ..models import check_points_for
+    from ..optimisers.planners import get_planner
+
+    suffix = _suffix(planner)
+    arch = arch or scale.model_arch
+    check_points_for(arch, scale.mirror_average)
+    other = scale.replace(model_arch=arch)
+    ckpt = pipeline.model(other, into=into, progress=progress)
+
+    def compute(work: Path) -> None:
+        if planner == "bbo":
+            plan = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
+        else:
+            plan = get_planner("ours", other, n_trials=other.n_trials,
+                               m_samples=other.m_samples, sigma2_range=other.sigma2_robot,
+                               objective="w2")
+        entry = episodes.Entry(METHODS[planner], plan, episodes.PLAN_STREAMS[planner])
+        experiment.evaluate(other, ckpt, work, workers=workers, model_label=arch,
+                            references=False, ablation=False, methods=[entry],
+                            n_episodes=min(scale.seed_episodes, scale.n_episodes),
+                            progress=progress)
+
+    return store.artifact(KIND, other, pipeline.key(other, pipeline.SEED_EVAL_FIELDS), compute,
+                          suffix=suffix, into=into)
+
+
+def existing(scale: Scale, arch: str | None = None, *, planner: str = "bbo") -> Path | None:
+    """Where an `evaluation` of `arch` (default: the scale's own) and `planner` already is
+    (committed, else cached), planned as the scale says, else averaged as points, else as
+    trained; None where none was run (nothing is computed)."""
+    from .. import pipeline
+
+    found = pipeline.existing_arch_evaluations(scale, arch or scale.model_arch, KIND,
+                                               _suffix(planner))
+    return found[0] if found else None
 
 
 #: The planners compared, and their names in the rows' labels.
@@ -92,10 +153,8 @@ def _label(arch: str, mirror_average) -> str:
 
 
 def _of(rows: pd.DataFrame, planner: str) -> pd.DataFrame:
-    """`planner`'s rows, under the MSE (its Table I name) or W2^2 (`OBJECTIVE_METHODS`)."""
-    from ..pipeline import OBJECTIVE_METHODS
-
-    return rows[rows["method"].isin([planner, OBJECTIVE_METHODS[planner]])]
+    """`planner`'s rows, under the MSE (its Table I name) or W2^2 (`METHODS`)."""
+    return rows[rows["method"].isin([planner, METHODS[planner]])]
 
 
 def _planned(folder: Path):
@@ -105,7 +164,7 @@ def _planned(folder: Path):
 def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
     """The runs there are for `scale` (nothing is computed), per planner: the book's under
     the MSE (the model "main" rows of the robot experiment's frame `df`), the book's and the
-    other architecture's under W2^2 (`pipeline.existing_objective_evaluation`), and the
+    other architecture's under W2^2 (`existing`), and the
     other's under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
     from .. import experiment, pipeline
 
@@ -114,7 +173,7 @@ def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
     for planner in PLANNERS:
         found.append(Run(book, "MSE", _of(df[df["model"] == "main"], planner), planner))
         for arch in dict.fromkeys((scale.model_arch, OTHER_ARCH)):
-            path = pipeline.existing_objective_evaluation(scale, arch, planner=planner)
+            path = existing(scale, arch, planner=planner)
             if path is None:
                 continue
             planned = _planned(path)
