@@ -77,7 +77,7 @@ def test_the_pairs_are_per_planner_then_ours_against_bbo_under_w2():
         (f"{oo}, W2²", f"{ob}, W2²")]
     assert O.pairs(found[:1], book) == []  # nothing planned with W2² yet
     empty = O.compare([], n_boot=10)
-    assert not empty.found and "has not been run" in empty.note()
+    assert not empty.found and "No planner has been run" in empty.note()
 
 
 def test_ours_against_bbo_is_compared_on_one_method_name():

@@ -136,9 +136,9 @@ class Answer:
 
     def note(self) -> str:
         if not self.found:
-            return ("BBO with the W2² objective has not been run at this scale (`cablerepro "
-                    "evaluate --objective w2`, and with `--compare-arch state --mirror-average "
-                    "points`).")
+            return ("No planner has been run with the W2² objective at this scale "
+                    "(`cablerepro evaluate --objective w2`, with `--planner ours` for Ours and "
+                    "`--compare-arch state --mirror-average points` for the state-space model).")
         cells = ", ".join(sorted({str(int(c)) for c in self.table["cells"]}))
         oracle = ("" if not np.isfinite(self.oracle_median) else
                   f"\n\nThe oracle's median on the same episodes is {self.oracle_median:,.0f} mm².")
