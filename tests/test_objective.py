@@ -78,6 +78,7 @@ def test_the_pairs_are_per_planner_then_ours_against_bbo_under_w2():
     assert O.pairs(found[:1], book) == []  # nothing planned with W2² yet
     empty = O.compare([], n_boot=10)
     assert not empty.found and "No planner has been run" in empty.note()
+    assert empty.headline() == empty.note()
 
 
 def test_ours_against_bbo_is_compared_on_one_method_name():
@@ -132,6 +133,13 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
     assert ans.table["run"].iloc[-1].startswith("Ours") and ans.table["against"].iloc[-1].startswith("BBO")
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
     assert ans.note().count("\n- “") == 9
+    head = ans.headline()  # other model with W2² against the book's with the MSE; Ours v BBO
+    assert head.count("” against “") == 3
+    state, paper = "state, mirror-averaged as points", "paper, mirror-averaged"
+    for run, against in ((f"BBO, {state}, W2²", f"BBO, {paper}, MSE"),
+                         (f"Ours, {state}, W2²", f"Ours, {paper}, MSE"),
+                         (f"Ours, {state}, W2²", f"BBO, {state}, W2²")):
+        assert f"“{run}” against “{against}”" in head
 
 
 def test_evaluation_runs_bbo_with_w2_on_the_seed_episodes_with_the_main_seeds(

@@ -118,13 +118,14 @@ class Run:
 class Answer:
     """The comparisons (`table`: one row each, `shown()` as a page shows it), a sentence per
     comparison, the mean plan time of each W2^2 run (s), the episodes and the oracle's
-    median on them."""
+    median on them, and the runs each row compares (`pairs`)."""
 
     table: pd.DataFrame
     sentences: list[str] = field(default_factory=list)
     plan_s: dict[str, float] = field(default_factory=dict)
     episodes: list[int] = field(default_factory=list)
     oracle_median: float = float("nan")
+    pairs: list[tuple[Run, Run]] = field(default_factory=list)  # (this run, against) per row
 
     def shown(self) -> pd.DataFrame:
         """`table` as a page shows it (the medians as numbers left out)."""
@@ -133,6 +134,21 @@ class Answer:
     @property
     def found(self) -> bool:
         return bool(self.sentences)
+
+    def headline(self) -> str:
+        """One paragraph: each other model under W2^2 against the book's model as Table I
+        plans it (its planner under the MSE), and under W2^2 Ours against BBO."""
+        if not self.found:
+            return self.note()
+        keep = [i for i, (run, base) in enumerate(self.pairs)
+                if (run.planner == base.planner and run.label != base.label
+                    and (run.objective, base.objective) == ("W2²", "MSE"))
+                or (run.planner, base.planner) == ("ours", "bbo")]
+        if not keep:
+            return self.note()
+        cells = ", ".join(sorted({str(int(self.table["cells"][i])) for i in keep}))
+        return (f"On {cells} paired (seed, episode) cells: "
+                + "; ".join(self.sentences[i] for i in keep) + ".")
 
     def note(self) -> str:
         if not self.found:
@@ -237,7 +253,7 @@ def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0)
                          f"in view {empty[0]} against {empty[1]} times)")
     plan_s = {run.name: float(run.rows["plan_s"].mean()) for run, _ in pairs_
               if run.objective == "W2²"}
-    return Answer(pd.DataFrame(table), sentences, plan_s)
+    return Answer(pd.DataFrame(table), sentences, plan_s, pairs=list(pairs_))
 
 
 def answer(scale: Scale, df: pd.DataFrame, *, n_boot: int = 2000) -> Answer:
