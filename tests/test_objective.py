@@ -134,7 +134,7 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
     assert ans.note().count("\n- “") == 9
     head = ans.headline()  # other model with W2² against the book's with the MSE; Ours v BBO
-    assert head.count("” against “") == 3
+    assert head.count("” against “") == 3 and head.count("\n- “") == 3
     state, paper = "state, mirror-averaged as points", "paper, mirror-averaged"
     for run, against in ((f"BBO, {state}, W2²", f"BBO, {paper}, MSE"),
                          (f"Ours, {state}, W2²", f"Ours, {paper}, MSE"),

@@ -147,8 +147,8 @@ class Answer:
         if not keep:
             return self.note()
         cells = ", ".join(sorted({str(int(self.table["cells"][i])) for i in keep}))
-        return (f"On {cells} paired (seed, episode) cells: "
-                + "; ".join(self.sentences[i] for i in keep) + ".")
+        return (f"On {cells} paired (seed, episode) cells:\n\n"
+                + "\n".join(f"- {self.sentences[i]}." for i in keep))
 
     def note(self) -> str:
         if not self.found:
@@ -249,8 +249,8 @@ def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0)
                       "no cable in view, this / against": f"{empty[0]} / {empty[1]}",
                       "this": r["other"], "base": r["base"]})
         sentences.append(f"“{run.name}” against “{base.name}”: **{r['verdict']}** "
-                         f"(median W2² {r['other']:,.0f} against {r['base']:,.0f} mm²; no cable "
-                         f"in view {empty[0]} against {empty[1]} times)")
+                         f"(median W2² {r['other']:,.0f} against {r['base']:,.0f} mm²; "
+                         f"outcomes with no cable in view {empty[0]} against {empty[1]})")
     plan_s = {run.name: float(run.rows["plan_s"].mean()) for run, _ in pairs_
               if run.objective == "W2²"}
     return Answer(pd.DataFrame(table), sentences, plan_s, pairs=list(pairs_))
