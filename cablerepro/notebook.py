@@ -13,6 +13,7 @@ as in the paper's source (book/specification.md, section Figures).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -238,6 +239,57 @@ def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *,
     rows, spread = study.load(pipeline.method_or_model(scale))
     frame = study.paired_frame(df, rows, scale.seed)
     return study.answer(frame, fit, n_boot=n_boot, seed=scale.seed), frame, spread
+
+
+def objective_runs(scale: Scale, df: Any) -> list:
+    """The runs `studies.objective` compares that there are for `scale` (nothing is
+    computed), per planner: the book's under the MSE (the model "main" rows of the robot
+    experiment's frame `df`), the book's and the state-space model's under W2^2, and the
+    latter's under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
+    from . import experiment, pipeline
+    from .studies import objective as O
+
+    def planned(folder: Path):
+        return json.loads((folder / "config.json").read_text())["scale"].get("mirror_average")
+
+    book = O.label(scale.model_arch, scale.mirror_average)
+    found = []
+    for planner in O.PLANNERS:
+        found.append(O.Run(book, "MSE", O.planner_rows(df[df["model"] == "main"], planner),
+                           planner))
+        for arch in dict.fromkeys((scale.model_arch, O.OTHER_ARCH)):
+            runs = pipeline.existing_arch_evaluations(scale, arch, O.KIND, O.suffix(planner))
+            if not runs:
+                continue
+            how = planned(runs[0])
+            rows = O.planner_rows(experiment.load_evaluation(runs[0])[0], planner)
+            found.append(O.Run(O.label(arch, how), "W2²", rows, planner))
+            if arch == scale.model_arch:
+                continue
+            for mse in pipeline.existing_arch_evaluations(scale, arch):
+                if (planned(mse) or None) == (how or None):
+                    rows = O.planner_rows(experiment.load_evaluation(mse)[0], planner)
+                    found.append(O.Run(O.label(arch, how), "MSE", rows, planner))
+    return found
+
+
+def objective_answer(scale: Scale, df: Any, *, n_boot: int = 2000) -> Any:
+    """`studies.objective.compare` on the runs there are for `scale` (`objective_runs`),
+    with the oracle's median Target-Robot W2^2 (model "none" rows of `df`) on the episodes
+    the W2^2 runs planned."""
+    from . import verdicts
+    from .studies import objective as O
+
+    found = objective_runs(scale, df)
+    out = O.compare(O.pairs(found, O.label(scale.model_arch, scale.mirror_average)),
+                    n_boot=n_boot, seed=scale.seed)
+    episodes = sorted(set().union(*(set(r.rows["episode"]) for r in found
+                                    if r.objective == "W2²")))
+    out.episodes = [int(e) for e in episodes]
+    oracle = df[(df["method"] == "oracle") & df["episode"].isin(episodes)][O.COST]
+    if len(oracle):
+        out.oracle_median = float(np.median(verdicts.as_misses(oracle)))
+    return out
 
 
 def column(df: Any, name: str, method: str) -> np.ndarray:

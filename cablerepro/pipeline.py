@@ -156,16 +156,19 @@ def seed_evaluation(scale: Scale, train_seed: int, into: Path | None = None,
 
 
 def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
-                    workers: int | None = None, *, progress: bool = True) -> Path:
+                    workers: int | None = None, *, progress: bool = True, methods=None,
+                    kind: str = "evaluation", suffix: str = "") -> Path:
     """The planners of Table I with the forward model of another architecture (`arch`, e.g.
     "kin") trained on the same data, on the same first `scale.seed_episodes` episodes with
     the same planner seeds as the main evaluation; planners only, rows labelled `arch`.  It
-    tells what a more accurate model buys the planners, beside the book's model."""
+    tells what a more accurate model buys the planners, beside the book's model.  `methods`
+    (`episodes.Entry`s) plans with others instead, into an artifact of `kind` and `suffix`,
+    also with the scale's own architecture (the W2^2 runs: `studies.objective.entries`)."""
     from .experiment import evaluate
     from .models import check_points_for
 
     check_points_for(arch, scale.mirror_average)  # an unknown architecture is refused by name
-    if arch == scale.model_arch:
+    if arch == scale.model_arch and methods is None:
         raise ValueError(f"{arch!r} is the scale's own architecture: use evaluation(scale)")
     other = scale.replace(model_arch=arch)
     ckpt = model(other, into=into, progress=progress)
@@ -173,9 +176,10 @@ def arch_evaluation(scale: Scale, arch: str, into: Path | None = None,
     def compute(work: Path) -> None:
         evaluate(other, ckpt, work, workers=workers, model_label=arch, references=False,
                  ablation=False, n_episodes=min(scale.seed_episodes, scale.n_episodes),
-                 progress=progress)
+                 progress=progress, **({} if methods is None else {"methods": methods}))
 
-    return store.artifact("evaluation", other, key(other, SEED_EVAL_FIELDS), compute, into=into)
+    return store.artifact(kind, other, key(other, SEED_EVAL_FIELDS), compute, suffix=suffix,
+                          into=into)
 
 
 def existing_arch_evaluations(scale: Scale, arch: str, kind: str = "evaluation",
@@ -482,7 +486,7 @@ def kept_results(manifest: dict, produced: set[str], scale: Scale) -> set[str]:
     `cablerepro evaluate --compare-arch`, which `reproduce` does not make), and the
     evaluations that planned with the model as trained where the scale mirror-averages it
     (or the other way round, or averaged otherwise): Table I's comparison of the two; and
-    the runs with the W2^2 objective (`studies.objective.evaluation`, `cablerepro evaluate
+    the runs with the W2^2 objective (`studies.objective.entries`, `cablerepro evaluate
     --objective w2`), which `reproduce` does not make either."""
     def comparison(entry: dict) -> bool:
         config = entry.get("config") or {}

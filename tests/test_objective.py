@@ -90,8 +90,9 @@ def test_ours_against_bbo_is_compared_on_one_method_name():
     assert r["run"].startswith("Ours, ") and r["against"].startswith("BBO, ")
 
 
-def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, tmp_path):
+def test_the_book_finds_the_committed_runs_and_adds_the_oracle(monkeypatch, tmp_path):
     from cablerepro import experiment, pipeline
+    from cablerepro import notebook as nb
     from cablerepro.config import FULL
 
     def folder(name, mirror):
@@ -109,15 +110,18 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
               state_images: rows([7.0] * 4)}
     objective_runs = {("paper", "bbo"): book_w2, ("state", "bbo"): state_w2,
                       ("state", "ours"): state_ours}
-    monkeypatch.setattr(O, "existing",
-                        lambda scale, arch, planner: objective_runs.get((arch, planner)))
-    monkeypatch.setattr(pipeline, "existing_arch_evaluations",
-                        lambda scale, arch: [state_images, state_mse])
+    def existing(scale, arch, kind="evaluation", suffix=""):
+        if kind == "evaluation":
+            return [state_images, state_mse] if arch == "state" else []
+        planner = {"": "bbo", "-ours": "ours"}[suffix]
+        return [objective_runs[(arch, planner)]] if (arch, planner) in objective_runs else []
+
+    monkeypatch.setattr(pipeline, "existing_arch_evaluations", existing)
     monkeypatch.setattr(experiment, "load_evaluation", lambda path: (frames[path], {}, {}))
     df = pd.concat([rows([2000.0] * 6).assign(model="main"),
                     rows([1500.0] * 6, method="oracle").assign(model="none"),
                     rows([5.0] * 6, method="ours").assign(model="main")], ignore_index=True)
-    found = O.runs(FULL, df)
+    found = nb.objective_runs(FULL, df)
     assert [(r.name, len(r.rows)) for r in found] == [
         ("BBO, paper, mirror-averaged, MSE", 6), ("BBO, paper, mirror-averaged, W2²", 4),
         ("BBO, state, mirror-averaged as points, W2²", 4),
@@ -128,7 +132,7 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
     assert [set(r.rows["method"]) for r in found] == [
         {"bbo"}, {"bbo_w2"}, {"bbo_w2"}, {"bbo"}, {"ours"}, {"ours_w2"}, {"ours"}]
     assert float(found[3].rows["emd_target_robot_w2"].iloc[0]) == 4000.0  # planned the same way
-    ans = O.answer(FULL, df, n_boot=200)
+    ans = nb.objective_answer(FULL, df, n_boot=200)
     assert len(ans.table) == 9 and ans.episodes == [0, 1, 2, 3]
     assert ans.table["run"].iloc[-1].startswith("Ours") and ans.table["against"].iloc[-1].startswith("BBO")
     assert ans.oracle_median == 1500.0 and "1,500 mm²" in ans.note()
@@ -142,15 +146,15 @@ def test_runs_finds_the_committed_runs_and_answer_adds_the_oracle(monkeypatch, t
         assert f"“{run}” against “{against}”" in head
 
 
-def test_evaluation_runs_bbo_with_w2_on_the_seed_episodes_with_the_main_seeds(
-        monkeypatch, tmp_path):
-    """`objective.evaluation`: BBO alone, its objective W2^2, the main run's BBO stream, the
-    scale's budget, the first `seed_episodes` episodes, rows labelled by the architecture, in
-    a folder of its own kind (found again, and kept by a reproduce); a model of images
-    averaged as points is refused before anything is trained."""
+def test_a_run_with_w2_plans_on_the_seed_episodes_with_the_main_seeds(monkeypatch, tmp_path):
+    """`objective.entries` through `pipeline.arch_evaluation`: BBO (or Ours) alone, its
+    objective W2^2, the main run's stream, the scale's budget, the first `seed_episodes`
+    episodes, rows labelled by the architecture (the scale's own allowed), in a folder of its
+    own kind and suffix (found again, and kept by a reproduce); a model of images averaged as
+    points is refused before anything is trained."""
     from cablerepro import episodes, experiment, paths, pipeline
     from cablerepro.config import QUICK
-    from cablerepro.optimisers.planners import BBOPlanner
+    from cablerepro.optimisers.planners import BBOPlanner, OursPlanner
 
     monkeypatch.setattr(paths, "cache_dir", lambda: tmp_path)
     monkeypatch.setattr(paths, "RESULTS", tmp_path / "results")
@@ -163,56 +167,65 @@ def test_evaluation_runs_bbo_with_w2_on_the_seed_episodes_with_the_main_seeds(
         asked.append(dict(kw, ckpt=ckpt, arch=scale.model_arch, mirror=scale.mirror_average))
         Path(work).mkdir()
 
+    def run(scale, arch, planner="bbo"):
+        return pipeline.arch_evaluation(scale, arch, workers=1, progress=False,
+                                        methods=O.entries(scale, planner), kind=O.KIND,
+                                        suffix=O.suffix(planner))
+
+    def existing(scale, arch, planner="bbo"):
+        return pipeline.existing_arch_evaluations(scale, arch, O.KIND, O.suffix(planner))
+
     monkeypatch.setattr(pipeline, "model", model)
     monkeypatch.setattr(experiment, "evaluate", evaluate)
     scale = QUICK.replace(seed_episodes=2, n_episodes=5)
-    assert O.existing(scale) is None
-    own = O.evaluation(scale, workers=1, progress=False)
-    run = asked[-1]
-    (entry,) = run["methods"]
+    assert existing(scale, "paper") == []
+    own = run(scale, "paper")
+    (entry,) = asked[-1]["methods"]
     assert entry.method == O.METHODS["bbo"] == "bbo_w2"
     assert isinstance(entry.planner, BBOPlanner) and entry.planner.objective == "w2"
     assert entry.planner.n_trials == scale.n_trials and entry.stream == episodes.PLAN_STREAMS["bbo"]
-    assert run["arch"] == run["model_label"] == "paper" and run["n_episodes"] == 2
-    assert run["references"] is False and run["ablation"] is False
-    assert own.name.startswith("objective-quick-") and O.existing(scale) == own
+    assert asked[-1]["arch"] == asked[-1]["model_label"] == "paper"
+    assert asked[-1]["n_episodes"] == 2
+    assert asked[-1]["references"] is False and asked[-1]["ablation"] is False
+    assert own.name.startswith("objective-quick-") and existing(scale, "paper") == [own]
     points = scale.replace(mirror_average="points")
-    state = O.evaluation(points, "state", workers=1, progress=False)
+    state = run(points, "state")
     assert asked[-1]["arch"] == "state" and asked[-1]["mirror"] == "points"
     assert asked[-1]["ckpt"] == tmp_path / "state.pt"
-    assert O.existing(scale, "state") == state  # points, found next
-    assert O.existing(scale, "kin") is None
+    assert existing(scale, "state") == [state]  # averaged as points, found after the scale's own
     n = len(asked)
     with pytest.raises(ValueError, match="'paper' predicts images"):
-        O.evaluation(points)
+        run(points, "paper")
     assert len(asked) == n
-    ours = O.evaluation(points, "state", planner="ours", workers=1,
-                                         progress=False)
+    ours = run(points, "state", "ours")
     (entry,) = asked[-1]["methods"]
-    assert entry.method == "ours_w2" and entry.stream == episodes.PLAN_STREAMS["ours"]
-    assert entry.planner.objective == "w2" and entry.planner.m_samples == scale.m_samples
+    assert isinstance(entry.planner, OursPlanner) and entry.method == "ours_w2"
+    assert entry.stream == episodes.PLAN_STREAMS["ours"] and entry.planner.objective == "w2"
+    assert entry.planner.m_samples == scale.m_samples
     assert entry.planner.sigma2_range == tuple(scale.sigma2_robot)
-    assert ours.name == state.name + "-ours"
-    assert O.existing(scale, "state", planner="ours") == ours
-    assert O.existing(scale, planner="ours") is None
+    assert ours.name == state.name + "-ours" and existing(scale, "state", "ours") == [ours]
+    assert existing(scale, "paper", "ours") == []
     with pytest.raises(ValueError, match="unknown planner 'gradient'"):
-        O.evaluation(scale, planner="gradient")
+        O.entries(scale, "gradient")
+    with pytest.raises(ValueError, match="own architecture"):  # Table I's planners, no methods
+        pipeline.arch_evaluation(scale, "paper")
     manifest = {own.name: {"kind": "objective", "scale": "quick",
                            "config": {"model_arch": "paper", "mirror_average": True}}}
     assert own.name in pipeline.kept_results(manifest, set(), scale)
 
 
 def test_evaluate_objective_routes_to_its_run_and_refuses_what_it_does_not_take(monkeypatch):
+    from cablerepro import pipeline
     from cablerepro.cli import main
 
     seen = []
-    monkeypatch.setattr(O, "evaluation", lambda scale, arch, **k: seen.append(
-        (arch, scale.mirror_average, k["planner"])) or "out")
+    monkeypatch.setattr(pipeline, "arch_evaluation", lambda scale, arch, **k: seen.append(
+        (arch, scale.mirror_average, k["kind"], k["suffix"], k["methods"][0].method)) or "out")
     assert main(["evaluate", "--scale", "quick", "--objective", "w2"]) == 0
-    assert seen[-1] == (None, True, "bbo")
+    assert seen[-1] == ("paper", True, "objective", "", "bbo_w2")
     assert main(["evaluate", "--scale", "quick", "--objective", "w2", "--compare-arch", "state",
                  "--mirror-average", "points", "--planner", "ours"]) == 0
-    assert seen[-1] == ("state", "points", "ours")
+    assert seen[-1] == ("state", "points", "objective", "-ours", "ours_w2")
     for extra in (["--out", "x"], ["--method-or-model"], ["--protocol", "paper"]):
         with pytest.raises(SystemExit, match="--objective takes neither"):
             main(["evaluate", "--scale", "quick", "--objective", "w2", *extra])

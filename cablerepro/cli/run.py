@@ -144,10 +144,11 @@ def _run_evaluate(args) -> int:
         try:
             from ..studies import objective
 
-            out = objective.evaluation(scale, args.compare_arch,
-                                       into=paths.RESULTS if args.commit else None,
-                                       workers=args.workers, planner=args.planner,
-                                       progress=not args.quiet)
+            arch = args.compare_arch or scale.model_arch
+            out = pipeline.arch_evaluation(
+                scale, arch, into=paths.RESULTS if args.commit else None, workers=args.workers,
+                progress=not args.quiet, methods=objective.entries(scale, args.planner),
+                kind=objective.KIND, suffix=objective.suffix(args.planner))
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return 2
@@ -215,7 +216,7 @@ def add_evaluate(sub) -> None:
                    help="BBO alone, with W2^2 (the EMD the book evaluates with) as its "
                    "objective instead of the pixel MSE, planning with the pipeline's model "
                    "(of --compare-arch's architecture where given) on the first "
-                   "seed_episodes episodes (studies.objective.evaluation)")
+                   "seed_episodes episodes (studies.objective.entries)")
     p.add_argument("--planner", default="bbo", choices=("bbo", "ours"),
                    help="with --objective: the planner that scores with it (default: bbo; "
                    "ours takes m EMDs a trial)")

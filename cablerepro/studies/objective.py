@@ -1,5 +1,5 @@
 """BBO and Ours with the W2^2 objective beside the same planners with the paper's MSE, with
-the book's model and with the state-space model (`evaluation`;
+the book's model and with the state-space model (`entries`;
 book/specification.md, section Method or model).
 
 With a sharp prediction, the pixel MSE to I_target is lowest for an image with no cable at
@@ -10,16 +10,15 @@ one model under both objectives, with two models under one objective (and the ot
 under W2^2 against the book's model under the MSE, as Table I plans it), and under W2^2
 Ours against BBO with the same model.
 
-`evaluation` runs a planner so (resumable; `cablerepro reproduce` keeps it without making
-it); `runs` gathers what has been run; `compare` makes the verdicts from any such runs, so
-the tests can give it constructed rows.
+`entries` gives the planners of such a run (`pipeline.arch_evaluation` runs them,
+resumable; `cablerepro reproduce` keeps the runs without making them); `pairs` and
+`compare` make the verdicts from any runs (`notebook.objective_answer` gathers the book's),
+so the tests can give them constructed rows.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -33,66 +32,39 @@ if TYPE_CHECKING:
 #: The other architecture whose runs are compared with the book's model.
 OTHER_ARCH = "state"
 COST = "emd_target_robot_w2"
-#: The method of an `evaluation`'s rows, per planner: BBO or Ours with the learned model and
+#: The method of a run's rows, per planner: BBO or Ours with the learned model and
 #: the W2^2 objective (`optimisers.model_ops.OBJECTIVES`).
 METHODS = {"bbo": "bbo_w2", "ours": "ours_w2"}
-#: The artifact kind of an `evaluation` (a folder of episodes, as an evaluation's).
+#: The artifact kind of such a run (a folder of episodes, as an evaluation's).
 KIND = "objective"
 
 
-def _suffix(planner: str) -> str:
+def suffix(planner: str) -> str:
+    """The artifact suffix of `planner`'s runs ("" for BBO); a ValueError naming the planners."""
     if planner not in METHODS:
         raise ValueError(f"unknown planner {planner!r} for the W2^2 objective; choose one of "
                          f"{tuple(METHODS)}")
     return "" if planner == "bbo" else f"-{planner}"
 
 
-def evaluation(scale: Scale, arch: str | None = None, into: Path | None = None,
-               workers: int | None = None, *, planner: str = "bbo",
-               progress: bool = True) -> Path:
+def entries(scale: Scale, planner: str = "bbo") -> list:
     """Table I's BBO (or Ours, `planner`) with the EMD the book evaluates with (W2^2 in mm^2
     against I_target; `model_ops.NO_CABLE_COST` for a predicted image with no cable) as its
     objective in place of the paper's pixel MSE (Ours: g1 the mean W2^2 of its m samples),
-    planning with the model of `arch` (default: the scale's own), used as
-    `scale.mirror_average` says, on the first `scale.seed_episodes` episodes with the main
-    run's seeds of that planner and its budget (rows `METHODS[planner]`, labelled `arch`);
-    one file per episode, resumable (`cablerepro evaluate --objective w2`)."""
-    from .. import episodes, experiment, pipeline, store
-    from ..models import check_points_for
+    with the scale's budget and the main run's seeds of that planner (rows
+    `METHODS[planner]`): what `pipeline.arch_evaluation(..., methods=entries(...), kind=KIND,
+    suffix=suffix(planner))` plans on the first `seed_episodes` episodes (`cablerepro
+    evaluate --objective w2`)."""
+    from ..episodes import PLAN_STREAMS, Entry
     from ..optimisers.planners import get_planner
 
-    suffix = _suffix(planner)
-    arch = arch or scale.model_arch
-    check_points_for(arch, scale.mirror_average)
-    other = scale.replace(model_arch=arch)
-    ckpt = pipeline.model(other, into=into, progress=progress)
-
-    def compute(work: Path) -> None:
-        if planner == "bbo":
-            plan = get_planner("bbo", other, n_trials=other.n_trials, objective="w2")
-        else:
-            plan = get_planner("ours", other, n_trials=other.n_trials,
-                               m_samples=other.m_samples, sigma2_range=other.sigma2_robot,
-                               objective="w2")
-        entry = episodes.Entry(METHODS[planner], plan, episodes.PLAN_STREAMS[planner])
-        experiment.evaluate(other, ckpt, work, workers=workers, model_label=arch,
-                            references=False, ablation=False, methods=[entry],
-                            n_episodes=min(scale.seed_episodes, scale.n_episodes),
-                            progress=progress)
-
-    return store.artifact(KIND, other, pipeline.key(other, pipeline.SEED_EVAL_FIELDS), compute,
-                          suffix=suffix, into=into)
-
-
-def existing(scale: Scale, arch: str | None = None, *, planner: str = "bbo") -> Path | None:
-    """Where an `evaluation` of `arch` (default: the scale's own) and `planner` already is
-    (committed, else cached), planned as the scale says, else averaged as points, else as
-    trained; None where none was run (nothing is computed)."""
-    from .. import pipeline
-
-    found = pipeline.existing_arch_evaluations(scale, arch or scale.model_arch, KIND,
-                                               _suffix(planner))
-    return found[0] if found else None
+    suffix(planner)
+    if planner == "bbo":
+        plan = get_planner("bbo", scale, n_trials=scale.n_trials, objective="w2")
+    else:
+        plan = get_planner("ours", scale, n_trials=scale.n_trials, m_samples=scale.m_samples,
+                           sigma2_range=scale.sigma2_robot, objective="w2")
+    return [Entry(METHODS[planner], plan, PLAN_STREAMS[planner])]
 
 
 #: The planners compared, and their names in the rows' labels.
@@ -151,10 +123,10 @@ class Answer:
                 + "\n".join(f"- {self.sentences[i]}." for i in keep))
 
     def note(self) -> str:
+        """Every comparison as a list of sentences, and the oracle's median."""
         if not self.found:
-            return ("No planner has been run with the W2² objective at this scale "
-                    "(`cablerepro evaluate --objective w2`, with `--planner ours` for Ours and "
-                    "`--compare-arch state --mirror-average points` for the state-space model).")
+            return ("No planner has been run with the W2² objective at this scale (the "
+                    "Table I page, continued, says how).")
         cells = ", ".join(sorted({str(int(c)) for c in self.table["cells"]}))
         oracle = ("" if not np.isfinite(self.oracle_median) else
                   f"\n\nThe oracle's median on the same episodes is {self.oracle_median:,.0f} mm².")
@@ -162,46 +134,15 @@ class Answer:
                 + "\n".join(f"- {s}." for s in self.sentences) + oracle)
 
 
-def _label(arch: str, mirror_average) -> str:
+def label(arch: str, mirror_average) -> str:
     from ..models import mirror_label
 
     return f"{arch}, {mirror_label(mirror_average or None)}"
 
 
-def _of(rows: pd.DataFrame, planner: str) -> pd.DataFrame:
+def planner_rows(rows: pd.DataFrame, planner: str) -> pd.DataFrame:
     """`planner`'s rows, under the MSE (its Table I name) or W2^2 (`METHODS`)."""
     return rows[rows["method"].isin([planner, METHODS[planner]])]
-
-
-def _planned(folder: Path):
-    return json.loads((folder / "config.json").read_text())["scale"].get("mirror_average")
-
-
-def runs(scale: Scale, df: pd.DataFrame) -> list[Run]:
-    """The runs there are for `scale` (nothing is computed), per planner: the book's under
-    the MSE (the model "main" rows of the robot experiment's frame `df`), the book's and the
-    other architecture's under W2^2 (`existing`), and the
-    other's under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
-    from .. import experiment, pipeline
-
-    book = _label(scale.model_arch, scale.mirror_average)
-    found = []
-    for planner in PLANNERS:
-        found.append(Run(book, "MSE", _of(df[df["model"] == "main"], planner), planner))
-        for arch in dict.fromkeys((scale.model_arch, OTHER_ARCH)):
-            path = existing(scale, arch, planner=planner)
-            if path is None:
-                continue
-            planned = _planned(path)
-            found.append(Run(_label(arch, planned), "W2²",
-                             _of(experiment.load_evaluation(path)[0], planner), planner))
-            if arch == scale.model_arch:
-                continue
-            for mse in pipeline.existing_arch_evaluations(scale, arch):
-                if (_planned(mse) or None) == (planned or None):
-                    found.append(Run(_label(arch, planned), "MSE",
-                                     _of(experiment.load_evaluation(mse)[0], planner), planner))
-    return found
 
 
 def pairs(found: list[Run], book: str) -> list[tuple[Run, Run]]:
@@ -254,18 +195,3 @@ def compare(pairs_: list[tuple[Run, Run]], *, n_boot: int = 2000, seed: int = 0)
     plan_s = {run.name: float(run.rows["plan_s"].mean()) for run, _ in pairs_
               if run.objective == "W2²"}
     return Answer(pd.DataFrame(table), sentences, plan_s, pairs=list(pairs_))
-
-
-def answer(scale: Scale, df: pd.DataFrame, *, n_boot: int = 2000) -> Answer:
-    """`compare` on the runs there are for `scale` (`runs`), with the oracle's median
-    Target-Robot W2^2 (model "none" rows of `df`) on the episodes the W2^2 runs planned."""
-    found = runs(scale, df)
-    out = compare(pairs(found, _label(scale.model_arch, scale.mirror_average)), n_boot=n_boot,
-                  seed=scale.seed)
-    episodes = sorted(set().union(*(set(r.rows["episode"]) for r in found
-                                    if r.objective == "W2²")))
-    out.episodes = [int(e) for e in episodes]
-    oracle = df[(df["method"] == "oracle") & df["episode"].isin(episodes)][COST]
-    if len(oracle):
-        out.oracle_median = float(np.median(verdicts.as_misses(oracle)))
-    return out
