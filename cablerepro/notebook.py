@@ -241,18 +241,31 @@ def method_or_model(scale: Scale, df: Any = None, fit: Any = None, *,
     return study.answer(frame, fit, n_boot=n_boot, seed=scale.seed), frame, spread
 
 
+def planned_as(folder: Path) -> bool | str | None:
+    """How the planners of a results folder used their model: its config.json's
+    `Scale.mirror_average` (None, True or "points")."""
+    return json.loads((Path(folder) / "config.json").read_text())["scale"].get(
+        "mirror_average") or None
+
+
 def objective_runs(scale: Scale, df: Any) -> list:
     """The runs `studies.objective` compares that there are for `scale` (nothing is
     computed), per planner: the book's under the MSE (the model "main" rows of the robot
     experiment's frame `df`), the book's and the state-space model's under W2^2, and the
-    latter's under the MSE planned the same way (`pipeline.existing_arch_evaluations`)."""
+    latter's under the MSE planned the same way (`pipeline.existing_arch_evaluations`).
+    Each folder is read once."""
+    from functools import cache
+
     from . import experiment, pipeline
     from .studies import objective as O
 
-    def planned(folder: Path):
-        return json.loads((folder / "config.json").read_text())["scale"].get("mirror_average")
+    @cache
+    def rows_of(folder: Path):
+        return experiment.load_evaluation(folder)[0]
 
     book = O.label(scale.model_arch, scale.mirror_average)
+    mse_runs = {arch: pipeline.existing_arch_evaluations(scale, arch) for arch in
+                dict.fromkeys((scale.model_arch, O.OTHER_ARCH)) if arch != scale.model_arch}
     found = []
     for planner in O.PLANNERS:
         found.append(O.Run(book, "MSE", O.planner_rows(df[df["model"] == "main"], planner),
@@ -261,15 +274,12 @@ def objective_runs(scale: Scale, df: Any) -> list:
             runs = pipeline.existing_arch_evaluations(scale, arch, O.KIND, O.suffix(planner))
             if not runs:
                 continue
-            how = planned(runs[0])
-            rows = O.planner_rows(experiment.load_evaluation(runs[0])[0], planner)
-            found.append(O.Run(O.label(arch, how), "W2²", rows, planner))
-            if arch == scale.model_arch:
-                continue
-            for mse in pipeline.existing_arch_evaluations(scale, arch):
-                if (planned(mse) or None) == (how or None):
-                    rows = O.planner_rows(experiment.load_evaluation(mse)[0], planner)
-                    found.append(O.Run(O.label(arch, how), "MSE", rows, planner))
+            how = planned_as(runs[0])
+            found.append(O.Run(O.label(arch, how), "W2²",
+                               O.planner_rows(rows_of(runs[0]), planner), planner))
+            found += [O.Run(O.label(arch, how), "MSE", O.planner_rows(rows_of(mse), planner),
+                            planner)
+                      for mse in mse_runs.get(arch, []) if planned_as(mse) == how]
     return found
 
 

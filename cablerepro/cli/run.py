@@ -213,8 +213,9 @@ def add_evaluate(sub) -> None:
                    "mean of its prediction and its mirror's; points: averaged as points, for "
                    "a model that predicts them; off: as trained; default: as the scale says)")
     p.add_argument("--objective", default=None, choices=("w2",),
-                   help="BBO alone, with W2^2 (the EMD the book evaluates with) as its "
-                   "objective instead of the pixel MSE, planning with the pipeline's model "
+                   help="BBO (or Ours: --planner) alone, with W2^2 (the EMD the book "
+                   "evaluates with) as its objective instead of the pixel MSE, planning with "
+                   "the pipeline's model "
                    "(of --compare-arch's architecture where given) on the first "
                    "seed_episodes episodes (studies.objective.entries)")
     p.add_argument("--planner", default="bbo", choices=("bbo", "ours"),

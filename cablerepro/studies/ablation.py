@@ -23,9 +23,9 @@ from ..config import MODEL_FIELDS, Scale
 from ..models import (
     Ensemble,
     KinConfig,
-    MirrorAveraged,
     block_artefact_ratio,
     decode_repeats,
+    for_planning,
     load_checkpoint,
     recipe,
     time_decoder,
@@ -351,7 +351,6 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
         weights = (made_by, config)  # the same weights, mirror-averaged or not
         mirrored = v.get("mirror_average") or False  # True, "points" (as points) or False
         made_by = {**made_by, "mirror_average": mirrored}
-        combine = "points" if mirrored == "points" else "images"
         old_row = done.get(v["variant"])
         if (old_row is not None and all(old_row.get(k, val) == val for k, val in made_by.items())
                 and (config is None or old_row.get("config") == config)):
@@ -360,7 +359,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
                 loaded = [load_checkpoint(f, expect_data_key=data_key, device="cpu")[0]
                           for f in files]
                 model = loaded[0] if len(loaded) == 1 else Ensemble(loaded)
-                model = MirrorAveraged(model, combine) if mirrored else model
+                model = for_planning(model, mirror_average=mirrored)
                 write_example(ex_path, settings, val_pairs, ex_index, v["variant"],
                               _validation_predictions(model, _take(val_pairs, ex_index))[:, 0])
             continue
@@ -382,7 +381,7 @@ def ablation(scale: Scale, data_path: str | Path, out_path: str | Path, *,
             history, source = rec["history"], {}
         last = (weights, model, rec, history, source)
         if mirrored:  # the trained weights, averaged with their own mirror image at use
-            model = MirrorAveraged(model, combine)
+            model = for_planning(model, mirror_average=mirrored)
         pred = _validation_predictions(model, val_pairs)
         write_example(ex_path, settings, val_pairs, ex_index, v["variant"], pred[ex_index, 0])
         # a checkpoint's (or a mirror-averaged model's) MSE from the same predictions (one
